@@ -49,6 +49,37 @@ def curved_model(n=40):
     return m
 
 
+def dense_system_model(n=12):
+    """Rows ``sum_j K_ij(p, q) y_j`` of nonlinear kernel entries times variables (the shape of a
+    circulation system), mixed with ordinary terms and a fixed variable, and the same sums
+    squared in the objective: exercises the bilinear-sum bridge with ``L_ss``, ``L_xs`` and
+    the second-derivative term ``E + E'`` all nonzero."""
+    m = pyo.ConcreteModel()
+    m.i = pyo.RangeSet(0, n - 1)
+    m.p = pyo.Var(initialize=0.8, bounds=(0.2, 3.0))
+    m.q = pyo.Var(initialize=1.3, bounds=(0.2, 3.0))
+    m.y = pyo.Var(m.i, initialize=lambda m, i: 0.1 * (i % 5) - 0.15)
+    m.y[n - 1].fix(0.05)  # a fixed variable's term is a constant coefficient, not bilinear
+    m.entry = pyo.Expression(
+        m.i, m.i,
+        # every number differs from 0 and 1, so Pyomo simplifies no entry into another shape
+        rule=lambda m, i, j: pyo.exp(-m.p * (abs(i - j) + 2) / n) * pyo.cos(m.q * (i + 2))
+        / (1 + m.q**2 * (i - j + 0.5) ** 2) + pyo.sin(m.p * m.q * (j + 2)) / n
+        + pyo.atan(m.p * (i - j + 0.5) / n) * pyo.sqrt(m.p**2 + m.q**2 + 0.1 * (j + 2))
+        + pyo.log(1 + (m.q * (i + j + 2) / n) ** 2) * pyo.exp(-0.01 * (i + 2) * m.q)
+        / (2 + pyo.tanh(m.p - m.q) ** 2),
+    )
+    m.system = pyo.Constraint(
+        # diagonally dominant: a well-posed system, so the solve path does not hinge on rounding
+        m.i, rule=lambda m, i: sum(m.entry[i, j] * m.y[j] for j in m.i) / n + (2 + m.p) * m.y[i]
+        + m.p * m.y[i] ** 2 == 0.02 * (i - n / 3))
+    m.obj = pyo.Objective(
+        expr=sum((sum(m.y[j] * m.entry[i, j] for j in m.i) - m.q * m.y[i]) ** 2 for i in m.i)
+        + (m.p - 1.1) ** 2 + (m.q - 0.9) ** 2 + sum(m.y[i] ** 2 for i in m.i)
+    )
+    return m
+
+
 def _dense(rows, cols, values, shape):
     matrix = np.zeros(shape)
     np.add.at(matrix, (rows, cols), values)
@@ -124,6 +155,24 @@ def test_free_planform_vlm_same_iterations_as_flat():
     assert templated.solver.iterations == flat.solver.iterations
     assert pyo.value(templated_model.total_drag) == pytest.approx(pyo.value(flat_model.total_drag),
                                                                    rel=1e-10)
+    assert_kkt(templated_model, templated)
+
+
+def test_bilinear_sums_equal_flat():
+    n = 12
+    _, templated = _compare_at_random_points(dense_system_model(n))
+    sums = templated.bilinear_sums
+    # one sum per constraint row and one per objective term, each over the n - 1 free y
+    assert sums.n_sums == 2 * n and sums.n_terms == 2 * n * (n - 1)
+
+
+def test_bilinear_sums_same_iterations_and_kkt():
+    flat_model, templated_model = dense_system_model(), dense_system_model()
+    flat = solve(flat_model, options={"tol": 1e-9}, templates=False)
+    templated = solve(templated_model, options={"tol": 1e-9})
+    assert check_optimal_termination(flat) and check_optimal_termination(templated)
+    assert templated.solver.iterations == flat.solver.iterations
+    assert pyo.value(templated_model.obj) == pytest.approx(pyo.value(flat_model.obj), rel=1e-10)
     assert_kkt(templated_model, templated)
 
 

@@ -459,7 +459,8 @@ def build_vlm(block, conditions, config: VLMConfig):
     each entry one Biot-Savart expression of the mesh-level named Expressions (points, normals,
     vortex nodes), so the solver maps one kernel per shape over the entries. The
     body-fixed wake makes them common to every condition; the freestream wake adds per-condition
-    leg terms that depend on ``alpha``. A force point lies on its own bound segment, whose
+    leg terms that depend on ``alpha`` (named Expressions
+    ``surface[s].<collocation|force>_wake_influence_from_<source>[n]``, any geometry). A force point lies on its own bound segment, whose
     (singular, zero) contribution is left out, as OpenAeroStruct does with its 1e-10 cut-off.
 
     States: ``freestream[c, k]`` (m/s), ``surface[s].circulation[c, i, j]`` (m^2/s, ring
@@ -644,13 +645,19 @@ def build_vlm(block, conditions, config: VLMConfig):
     gamma_lists = {c: gammas(c) for c in conds}
     per_condition_wake = {}
     if wake == "freestream":
-        for c in conds:
-            direction = wake_direction(c)
-            for target in names:
-                for kind in ("collocation", "force"):
-                    per_condition_wake[c, target, kind] = [
-                        (te_columns[source], wake_terms(target, source, kind, direction)) for source in names
-                    ]
+        # The leg terms depend on alpha, so they are symbolic even for fixed geometry; as one named
+        # Expression per (target, source, kind) over all conditions the solver maps one kernel over
+        # their entries instead of differentiating every Biot-Savart expression flat.
+        for target in names:
+            for kind in ("collocation", "force"):
+                for source in names:
+                    legs = np.stack([wake_terms(target, source, kind, wake_direction(c)) for c in conds])
+                    legs = _named_array(block.surface[target], f"{kind}_wake_influence_from_{source}", legs,
+                                        "velocity of the trailing-edge wake legs per unit circulation (1/m), "
+                                        "per condition")
+                    for position, c in enumerate(conds):
+                        per_condition_wake.setdefault((c, target, kind), []).append(
+                            (te_columns[source], legs[position]))
 
     def linear_combination(coeffs, gam, c, target, kind, p, axis=None):
         """sum_k coeffs[k] Gamma_k (+ per-condition wake terms), as an expression."""

@@ -85,14 +85,12 @@ def structured_jacobian(expr: ca.SX, wrt: ca.SX) -> ca.SX:
     sparse_part = stacked[inverse.tolist(), :]
     if not dense_columns.size:
         return sparse_part
-    # Scatter the sparse columns back among the dense ones.
-    pieces = [None] * n_cols
-    for position, j in enumerate(sparse_columns):
-        pieces[j] = sparse_part[:, position]
+    # Put the sparse columns back among the dense ones by one column permutation (slicing
+    # column by column costs the whole matrix per column).
     dense_part = ca.jacobian(expr, ca.vertcat(*[wrt_entries[j] for j in dense_columns]))
-    for position, j in enumerate(dense_columns):
-        pieces[j] = dense_part[:, position]
-    return ca.horzcat(*pieces)
+    position = np.empty(n_cols, dtype=np.int64)
+    position[np.concatenate([sparse_columns, dense_columns])] = np.arange(n_cols)
+    return ca.horzcat(sparse_part, dense_part)[:, position.tolist()]
 
 
 def _smaller_graph(candidates) -> ca.SX:

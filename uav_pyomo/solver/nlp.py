@@ -121,6 +121,7 @@ class CasadiNLP:
             [_numeric_bound(v.ub, np.inf) for v in self.variables], dtype=float
         )
         self.template_blocks = getattr(converter, "template_blocks", [])
+        self.bilinear_sums = converter.bilinear_sums() if self.templates else None
         self.times.conversion = time.perf_counter() - start
 
         start = time.perf_counter()
@@ -200,7 +201,7 @@ class CasadiNLP:
     def _build_templated_functions(self) -> None:
         self._templated = TemplatedDerivatives(
             self.x_sym, self.f_sym, self.g_sym, self.template_blocks, self.exact_hessian,
-            self._row_groups(),
+            self._row_groups(), self.bilinear_sums,
         )
         jacobian, hessian = self._templated.jacobian_pattern, self._templated.hessian_pattern
         self.jacobian_rows, self.jacobian_cols = jacobian.rows, jacobian.cols

@@ -75,6 +75,15 @@ def plan_product(left: Pattern, right: Pattern) -> ProductPlan:
     return ProductPlan(result, out.astype(np.int64), p_index, q_index)
 
 
+def _sorted_unique(keys: np.ndarray) -> np.ndarray:
+    """Sorted distinct values; by sorting, which for integer keys in the millions is some 50x
+    faster than the hash table ``numpy.unique`` uses (numpy 2.4)."""
+    keys = np.sort(keys)
+    distinct = np.ones(keys.size, dtype=bool)
+    np.not_equal(keys[1:], keys[:-1], out=distinct[1:])
+    return keys[distinct]
+
+
 @dataclass(frozen=True)
 class Scatter:
     """Adds the values of a term into the slots of a target pattern (with weights)."""
@@ -108,10 +117,15 @@ class PatternUnion:
         self.lower = lower
         self._terms: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
 
-    def add_term(self, term: Pattern, kind: str = "general") -> int:
-        """Register a term; returns its index for :meth:`scatter`."""
+    def add_term(self, term: Pattern, kind: str = "general", source=None) -> int:
+        """Register a term; returns its index in the scatters of :meth:`finalize`.
+
+        ``source`` (optional) gives, per entry of ``term``, the position of its value in the
+        value vectors the scatter will receive (default: entry ``k`` reads value ``k``).
+        """
         rows, cols = term.rows, term.cols
-        source = np.arange(term.nnz, dtype=np.int64)
+        source = (np.arange(term.nnz, dtype=np.int64) if source is None
+                  else np.asarray(source, dtype=np.int64))
         weights = np.ones(term.nnz)
         if self.lower:
             if kind == "lower":
@@ -131,7 +145,7 @@ class PatternUnion:
     def finalize(self) -> tuple[Pattern, list[Scatter]]:
         """Return the union pattern (sorted column-major) and one scatter per term."""
         all_keys = [cols * self.shape[0] + rows for rows, cols, _, _ in self._terms]
-        keys = np.unique(np.concatenate(all_keys)) if all_keys else np.zeros(0, np.int64)
+        keys = _sorted_unique(np.concatenate(all_keys)) if all_keys else np.zeros(0, np.int64)
         union = Pattern(keys % self.shape[0], keys // self.shape[0], self.shape)
         scatters = []
         for (rows, cols, source, weights), term_keys in zip(self._terms, all_keys):

@@ -20,6 +20,18 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    with ``C = L_xa A_x``, ``mu = dL/da`` and ``w = D' mu``; every product has a fixed pattern
    planned once (:mod:`uav_pyomo.solver.sparse_plan`).
 
+4. **Bilinear sums.** A circulation system multiplies every influence coefficient by a
+   circulation: ``N^2 K`` products that would make the outer graph (and its Jacobian and
+   Hessian construction) as large as the flat one. A sum with at least
+   :data:`MIN_BILINEAR_TERMS` terms ``a_p * x_v`` (placeholder times free variable) becomes
+   one symbol ``s_q`` in the outer graph (:class:`BilinearSums`); the bridge evaluates
+   ``s = sum_t a_p(t) x_v(t)`` by ``numpy.bincount`` and treats ``b = (a, s)`` as the outer
+   placeholders, with ``B_x = [A_x; S_x]``, ``S_x = s_x + s_a A_x`` (``s_x``: the ``a_p`` at
+   ``(q, v)``, ``s_a``: the ``x_v`` at ``(q, p)``). In the formulas above ``A_x`` becomes
+   ``B_x``, the placeholder weights become ``mu_a + s_a' mu_s`` and the Hessian gains
+   ``E + E'``, ``E = sum_t mu_s,q(t) e_v(t) A_x[p(t), :]``. The cost of a circulation system
+   is then ``N^2 K`` numbers per evaluation, not ``N^2 K`` graph nodes to differentiate.
+
 Results equal the flat path's to rounding (tested); templates are used when found, and the flat
 path is the fallback for everything else.
 """
@@ -45,6 +57,10 @@ DEFAULT_MIN_TEMPLATE_SIZE = 32
 # measured on the trajectory problems, whose per-node lift and drag (6 instructions) ran 40 %
 # slower as kernels, while Biot-Savart coefficients (hundreds of instructions) gain 10-30x.
 MIN_KERNEL_INSTRUCTIONS = 40
+
+# A sum with at least this many placeholder-times-variable terms (a row of a circulation system)
+# leaves the outer graph as one bilinear-sum symbol (module docstring, item 4).
+MIN_BILINEAR_TERMS = 8
 
 _CONSTANT = "c"
 
@@ -80,6 +96,33 @@ class TemplateBlock:
     @property
     def n_arguments(self) -> int:
         return self.kernel.nnz_in(0)
+
+
+@dataclass
+class BilinearSums:
+    """Sums ``s_q = sum_t a[p_t] x[v_t]`` of placeholders times NLP variables, one term per entry.
+
+    Attributes
+    ----------
+    symbols : list of SX
+        The symbol standing for each sum in the outer graph.
+    sum_index, placeholder_index, variable_index : numpy.ndarray
+        Per term: its sum ``q``, its placeholder ``p`` (over all template blocks) and its
+        variable ``v`` (position in the NLP's variables).
+    """
+
+    symbols: list
+    sum_index: np.ndarray
+    placeholder_index: np.ndarray
+    variable_index: np.ndarray
+
+    @property
+    def n_sums(self) -> int:
+        return len(self.symbols)
+
+    @property
+    def n_terms(self) -> int:
+        return int(self.sum_index.size)
 
 
 class _KernelBuilder(PyomoToCasadi):
@@ -127,7 +170,64 @@ class TemplatingConverter(PyomoToCasadi):
         self.template_blocks: list[TemplateBlock] = []
         self._visited_components: set[int] = set()
         self._placeholder_symbols: list[ca.SX] = []
+        self._entry_position: dict[int, int] = {}  # id of a templated entry -> its placeholder
         self._building_arguments = False
+        self._sum_symbols: list[ca.SX] = []
+        self._terms: list[tuple[int, int, int]] = []  # (sum, placeholder, id of the variable)
+
+    def bilinear_sums(self) -> BilinearSums:
+        """The bilinear sums met so far, with variables resolved to their NLP positions."""
+        position = {id(var): i for i, var in enumerate(self.variables)}
+        terms = np.array(self._terms, dtype=np.int64).reshape(-1, 3)
+        variable_index = np.array([position[key] for key in terms[:, 2]], dtype=np.int64)
+        return BilinearSums(list(self._sum_symbols), terms[:, 0].copy(), terms[:, 1].copy(),
+                            variable_index)
+
+    # ------------------------------------------------------------------ bilinear sums
+    def _sum(self, node):
+        """A long sum whose terms are mostly ``placeholder * variable`` (influence coefficient
+        times circulation) becomes ``s_q + rest``: the bridge evaluates and differentiates the
+        ``s_q`` as sparse numbers, so their ``N^2 K`` products never enter the SX graph."""
+        if self._building_arguments or len(node.args) < MIN_BILINEAR_TERMS:
+            return super()._sum(node)
+        pairs = []
+        rest = 0.0
+        for arg in node.args:
+            pair = self._placeholder_times_variable(arg)
+            if pair is None:
+                rest = self._add(rest, self._node(arg))
+            else:
+                pairs.append(pair)
+        if len(pairs) < MIN_BILINEAR_TERMS:
+            for placeholder, var in pairs:
+                rest = self._add(rest, self._mul(self._placeholder_symbols[placeholder],
+                                                 self._node(var)))
+            return rest
+        q = len(self._sum_symbols)
+        symbol = ca.SX.sym(f"s{q}")
+        self._sum_symbols.append(symbol)
+        self._terms.extend((q, placeholder, id(var)) for placeholder, var in pairs)
+        return self._add(rest, symbol)
+
+    def _placeholder_times_variable(self, arg):
+        """``(placeholder position, VarData)`` if ``arg`` is a template entry times a free
+        variable, else ``None``."""
+        if type(arg) is not ne.ProductExpression:
+            return None
+        first, second = arg.args
+        if isinstance(second, VarData):
+            coefficient, var = first, second
+        elif isinstance(first, VarData):
+            coefficient, var = second, first
+        else:
+            return None
+        if var.fixed or not getattr(coefficient, "is_named_expression_type", lambda: False)():
+            return None
+        # converted in the product's own order, so variables are numbered as on the flat path
+        self._node(first)
+        self._node(second)
+        position = self._entry_position.get(id(coefficient))
+        return None if position is None else (position, var)
 
     def _named_expression(self, node):
         key = id(node)
@@ -246,8 +346,9 @@ class TemplatingConverter(PyomoToCasadi):
         offset = len(self._placeholder_symbols)
         placeholders = [ca.SX.sym(f"a{offset + k}") for k in range(len(members))]
         self._placeholder_symbols.extend(placeholders)
-        for (entry, _), symbol in zip(members, placeholders):
+        for k, ((entry, _), symbol) in enumerate(zip(members, placeholders)):
             self._named[id(entry)] = (entry, symbol)
+            self._entry_position[id(entry)] = offset + k
         self.template_blocks.append(
             TemplateBlock(kernel, arguments, constants, placeholders, name)
         )
@@ -280,12 +381,17 @@ class TemplatedDerivatives:
         (:func:`uav_pyomo.solver.jacobian.lagrangian_hessian`); all rows together by default.
     """
 
-    def __init__(self, x, f, g, blocks, exact_hessian: bool = True, row_groups=None) -> None:
+    def __init__(self, x, f, g, blocks, exact_hessian: bool = True, row_groups=None,
+                 bilinear: BilinearSums | None = None) -> None:
         self.n = x.numel()
         self.m = g.numel()
         self.blocks = blocks
         a = ca.vertcat(*[s for b in blocks for s in b.placeholders])
         self.na = a.numel()
+        self.bilinear = bilinear if bilinear is not None and bilinear.n_sums else None
+        self.ns = self.bilinear.n_sums if self.bilinear else 0
+        # The outer graph's placeholders b = (a, s): kernel entries, then bilinear sums.
+        b = ca.vertcat(a, *self.bilinear.symbols) if self.bilinear else a
 
         # Distinct arguments v and the selection of every argument slot (U = P v).
         slot_arguments = [arg for b in blocks for column in b.arguments for arg in column]
@@ -310,118 +416,160 @@ class TemplatedDerivatives:
 
         # Mapped kernels: values, gradients and Hessians of every entry.
         self._maps = []
-        d_rows, d_slots, h_rows, h_cols = [], [], [], []
-        a_offset = u_offset = 0
+        d_rows, d_slots, h_rows, h_cols, h_sources = [], [], [], [], []
+        a_offset = u_offset = h_offset = 0
         for block in blocks:
             kernel = block.kernel
             uk, ck = kernel.sx_in()
             body = kernel(uk, ck)
             outputs = [ca.gradient(body, uk)]
-            if exact_hessian:
-                outputs.append(ca.densify(ca.hessian(body, uk)[0]))
-            derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
             n_e, n_u = block.n_entries, block.n_arguments
+            n_h = 0
+            if exact_hessian:
+                # the structural nonzeros of the lower triangle only: about a third of n_u^2
+                hessian = ca.tril(ca.hessian(body, uk)[0])
+                outputs.append(hessian.nz[:])
+                lower_r, lower_c = (np.asarray(i, dtype=np.int64)
+                                    for i in hessian.sparsity().get_triplet())
+                n_h = lower_r.size
+                # both triangles of the entry's Hessian, each slot reading its lower value;
+                # mapped, the values come entry after entry (n_h x n_e, column-major)
+                off = lower_r != lower_c
+                local_r = np.concatenate([lower_r, lower_c[off]])
+                local_c = np.concatenate([lower_c, lower_r[off]])
+                local_source = np.concatenate([np.arange(n_h), np.flatnonzero(off)])
+                offsets = (np.arange(n_e) * n_u)[:, None]
+                h_rows.append(u_offset + (local_r[None, :] + offsets).ravel())
+                h_cols.append(u_offset + (local_c[None, :] + offsets).ravel())
+                h_sources.append(h_offset + (local_source[None, :] + (np.arange(n_e) * n_h)[:, None]).ravel())
+            derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
             self._maps.append((evaluator(kernel.map(n_e)), evaluator(derivative.map(n_e)), n_e, n_u,
-                               np.asarray(block.constants).ravel(order="F")))
+                               np.asarray(block.constants).ravel(order="F"), n_h))
             d_rows.append(a_offset + np.repeat(np.arange(n_e), n_u))
             d_slots.append(u_offset + np.arange(n_e * n_u))
-            if exact_hessian:
-                local_r, local_c = np.meshgrid(np.arange(n_u), np.arange(n_u), indexing="ij")
-                # Mapped Hessians come as [H_0 H_1 ...] (n_u x n_e n_u), column-major values.
-                offsets = (np.arange(n_e) * n_u)[:, None]
-                h_rows.append(u_offset + (local_r.ravel(order="F")[None, :] + offsets).ravel())
-                h_cols.append(u_offset + (local_c.ravel(order="F")[None, :] + offsets).ravel())
             a_offset += n_e
             u_offset += n_e * n_u
+            h_offset += n_e * n_h
         self._d_entry = np.concatenate(d_rows)
         # D P: the kernel gradients gathered onto the distinct arguments.
         union = PatternUnion((self.na, self.nv))
         union.add_term(pattern(self._d_entry, select[np.concatenate(d_slots)], (self.na, self.nv)))
         self._dp_pattern, (self._dp_scatter,) = union.finalize()
 
-        # Outer graph in (x, a).
-        self._fg = evaluator(ca.Function("fg_outer", [x, a], [f, g]))
-        f_x, f_a = ca.gradient(f, x), ca.gradient(f, a)
-        self._grad_fun = evaluator(ca.Function("grad_outer", [x, a], [f_x, f_a]))
-        g_x, g_a = structured_jacobian(g, x), structured_jacobian(g, a)
-        self._jac_fun = evaluator(ca.Function("jac_outer", [x, a], [g_x.nz[:], g_a.nz[:]]))
-        g_x_pattern, g_a_pattern = _sx_pattern(g_x), _sx_pattern(g_a)
+        # Outer graph in (x, b).
+        self._fg = evaluator(ca.Function("fg_outer", [x, b], [f, g]))
+        f_x, f_b = ca.gradient(f, x), ca.gradient(f, b)
+        self._grad_fun = evaluator(ca.Function("grad_outer", [x, b], [f_x, f_b]))
+        g_x, g_b = structured_jacobian(g, x), structured_jacobian(g, b)
+        self._jac_fun = evaluator(ca.Function("jac_outer", [x, b], [g_x.nz[:], g_b.nz[:]]))
+        g_x_pattern, g_b_pattern = _sx_pattern(g_x), _sx_pattern(g_b)
 
-        # J = g_x + g_a A_x with A_x = (D P) v_x
+        # B_x = [A_x; S_x] with A_x = (D P) v_x and S_x = s_x + s_a A_x; J = g_x + g_b B_x
         self._a_x_plan = plan_product(self._dp_pattern, self._v_x_pattern)
-        self._ga_ax_plan = plan_product(g_a_pattern, self._a_x_plan.result)
+        a_x = self._a_x_plan.result
+        b_x = a_x
+        if self.bilinear:
+            terms = self.bilinear
+            self._sa_ax_plan = plan_product(
+                pattern(terms.sum_index, terms.placeholder_index, (self.ns, self.na)), a_x)
+            union = PatternUnion((self.ns, self.n))
+            union.add_term(pattern(terms.sum_index, terms.variable_index, (self.ns, self.n)))
+            union.add_term(self._sa_ax_plan.result)
+            s_x, self._s_x_scatter = union.finalize()
+            b_x = pattern(np.concatenate([a_x.rows, s_x.rows + self.na]),
+                          np.concatenate([a_x.cols, s_x.cols]), (self.na + self.ns, self.n))
+            self._s_x_nnz = s_x.nnz
+        self._b_x_pattern = b_x
+        self._gb_bx_plan = plan_product(g_b_pattern, b_x)
         union = PatternUnion((self.m, self.n))
         union.add_term(g_x_pattern)
-        union.add_term(self._ga_ax_plan.result)
+        union.add_term(self._gb_bx_plan.result)
         self.jacobian_pattern, self._jac_scatter = union.finalize()
 
         self.hessian_pattern = pattern([], [], (self.n, self.n))
         if exact_hessian:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
-            self._plan_hessian(x, a, v, f, g, np.concatenate(h_rows), np.concatenate(h_cols),
-                               row_groups)
+            self._plan_hessian(x, b, v, f, g, np.concatenate(h_rows), np.concatenate(h_cols),
+                               np.concatenate(h_sources), row_groups)
         self._cache_x = None
         self._values_x = None
 
-    def _plan_hessian(self, x, a, v, f, g, h_rows, h_cols, row_groups) -> None:
+    def _plan_hessian(self, x, b, v, f, g, h_rows, h_cols, h_sources, row_groups) -> None:
         sigma = ca.SX.sym("sigma")
         lam = ca.SX.sym("lambda", self.m)
         lagrangian = sigma * f + (ca.dot(lam, g) if self.m else 0)
-        l_x, l_a = ca.gradient(lagrangian, x), ca.gradient(lagrangian, a)
+        l_x, l_b = ca.gradient(lagrangian, x), ca.gradient(lagrangian, b)
         l_xx = lagrangian_hessian(x, sigma, f, lam, g, row_groups)
-        l_xa = structured_jacobian(l_x, a)
-        l_aa = structured_jacobian(l_a, a)
+        l_xb = structured_jacobian(l_x, b)
+        l_bb = structured_jacobian(l_b, b)
         self._lag_fun = evaluator(ca.Function(
-            "lagrangian_outer", [x, a, sigma, lam], [l_a, l_xx.nz[:], l_xa.nz[:], l_aa.nz[:]]
+            "lagrangian_outer", [x, b, sigma, lam], [l_b, l_xb.nz[:], l_xx.nz[:], l_bb.nz[:]]
         ))
         weights = ca.SX.sym("w", self.nv)
         w_v_hessian = ca.tril(ca.hessian(ca.dot(weights, v), x)[0])
         self._wv_fun = evaluator(
             ca.Function("weighted_arguments_xx", [x, weights], [w_v_hessian.nz[:]]))
 
-        l_xa_pattern, l_aa_pattern = _sx_pattern(l_xa), _sx_pattern(l_aa)
-        a_x = self._a_x_plan.result
-        self._c_plan = plan_product(l_xa_pattern, a_x)
-        self._laa_ax_plan = plan_product(l_aa_pattern, a_x)
-        self._ax_laa_ax_plan = plan_product(a_x.transpose(), self._laa_ax_plan.result)
+        b_x = self._b_x_pattern
+        self._c_plan = plan_product(_sx_pattern(l_xb), b_x)
+        self._lbb_bx_plan = plan_product(_sx_pattern(l_bb), b_x)
+        self._bx_lbb_bx_plan = plan_product(b_x.transpose(), self._lbb_bx_plan.result)
         # P' blockdiag(mu_k H_k) P on the distinct arguments, then v_x' (.) v_x.
         union = PatternUnion((self.nv, self.nv))
-        union.add_term(pattern(self._select[h_rows], self._select[h_cols], (self.nv, self.nv)))
+        union.add_term(pattern(self._select[h_rows], self._select[h_cols], (self.nv, self.nv)),
+                       source=h_sources)
         self._m_pattern, (self._m_scatter,) = union.finalize()
         self._m_vx_plan = plan_product(self._m_pattern, self._v_x_pattern)
         self._vx_m_vx_plan = plan_product(self._v_x_pattern.transpose(), self._m_vx_plan.result)
         union = PatternUnion((self.n, self.n), lower=True)
         union.add_term(_sx_pattern(l_xx), "lower")
         union.add_term(self._c_plan.result, "plus_transpose")
-        union.add_term(self._ax_laa_ax_plan.result, "symmetric")
+        union.add_term(self._bx_lbb_bx_plan.result, "symmetric")
         union.add_term(self._vx_m_vx_plan.result, "symmetric")
         union.add_term(_sx_pattern(w_v_hessian), "lower")
+        if self.bilinear:
+            # sum_q mu_q d2 s_q / dx2 beyond the placeholders' own second derivatives:
+            # E + E' with E = sum_t mu_q(t) e_v(t) A_x[p(t), :]
+            terms = self.bilinear
+            self._e_plan = plan_product(
+                pattern(terms.variable_index, terms.placeholder_index, (self.n, self.na)),
+                self._a_x_plan.result)
+            union.add_term(self._e_plan.result, "plus_transpose")
         self.hessian_pattern, self._hess_scatter = union.finalize()
 
     # ------------------------------------------------------------------ evaluation
     def _values(self, x: np.ndarray):
-        """Argument slots and placeholder values at x (cached per point)."""
+        """Argument slots, placeholder values ``a`` and outer placeholders ``b = (a, s)`` at x
+        (cached per point)."""
         if self._values_x is not None and np.array_equal(x, self._values_x):
             return self._values_cache
         u_values = self._v_fun(x)[0][self._select] if self.nv else np.zeros(0)
         parts = []
         offset = 0
-        for values_map, _, n_e, n_u, constants in self._maps:
+        for values_map, _, n_e, n_u, constants, _ in self._maps:
             parts.append(values_map(u_values[offset: offset + n_e * n_u], constants)[0])
             offset += n_e * n_u
-        self._values_cache = (u_values, np.concatenate(parts))
+        a = np.concatenate(parts)
+        b = a
+        if self.bilinear:
+            terms = self.bilinear
+            sums = np.bincount(terms.sum_index,
+                               weights=a[terms.placeholder_index] * x[terms.variable_index],
+                               minlength=self.ns)
+            b = np.concatenate([a, sums])
+        self._values_cache = (u_values, a, b)
         self._values_x = x.copy()
         return self._values_cache
 
     def _point(self, x: np.ndarray):
-        """Placeholder values, kernel gradients and Hessians and ``v_x`` at x (cached)."""
+        """Placeholder values, kernel gradients and Hessians, ``v_x`` and ``B_x`` at x (cached)."""
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache
-        u_values, a = self._values(x)
+        u_values, a, b = self._values(x)
         gradients, hessians = [], []
         offset = 0
-        for _, derivative_map, n_e, n_u, constants in self._maps:
+        for _, derivative_map, n_e, n_u, constants, _ in self._maps:
             outputs = derivative_map(u_values[offset: offset + n_e * n_u], constants)
             # concatenate below copies out of the evaluator's buffers
             gradients.append(outputs[0])
@@ -431,19 +579,22 @@ class TemplatedDerivatives:
         d = np.concatenate(gradients)
         dp = np.zeros(self._dp_pattern.nnz)
         self._dp_scatter.add_into(dp, d)
-        self._cache = (
-            a,
-            d,
-            dp,
-            np.concatenate(hessians) if hessians else None,
-            self._v_x_fun(x)[0].copy(),
-        )
+        v_x = self._v_x_fun(x)[0].copy()
+        a_x = self._a_x_plan(dp, v_x)
+        b_x = a_x
+        if self.bilinear:
+            terms = self.bilinear
+            s_x = np.zeros(self._s_x_nnz)
+            self._s_x_scatter[0].add_into(s_x, a[terms.placeholder_index])
+            self._s_x_scatter[1].add_into(s_x, self._sa_ax_plan(x[terms.variable_index], a_x))
+            b_x = np.concatenate([a_x, s_x])
+        self._cache = (a, b, d, np.concatenate(hessians) if hessians else None, v_x, a_x, b_x)
         self._cache_x = x.copy()
         return self._cache
 
     def objective_and_constraints(self, x):
-        _, a = self._values(x)
-        f, g = self._fg(x, a)
+        _, _, b = self._values(x)
+        f, g = self._fg(x, b)
         return float(f[0]) if f.size else 0.0, g
 
     def _argument_weights(self, d, entry_weights):
@@ -451,43 +602,64 @@ class TemplatedDerivatives:
         return np.bincount(self._select, weights=d * entry_weights[self._d_entry],
                            minlength=self.nv)
 
+    def _placeholder_weights(self, x, outer_weights):
+        """Total weights of the placeholders ``a``: ``w_a + s_a' w_s`` for outer weights
+        ``w = (w_a, w_s)`` (the bilinear sums pass theirs on to the entries they read)."""
+        weights = outer_weights[: self.na]
+        if not self.bilinear:
+            return weights
+        terms = self.bilinear
+        return weights + np.bincount(
+            terms.placeholder_index,
+            weights=outer_weights[self.na:][terms.sum_index] * x[terms.variable_index],
+            minlength=self.na)
+
     def objective_gradient(self, x):
-        a, d, _, _, v_x = self._point(x)
-        f_x, f_a = self._grad_fun(x, a)
-        w = self._argument_weights(d, f_a)
+        a, b, d, _, v_x, _, _ = self._point(x)
+        f_x, f_b = self._grad_fun(x, b)
+        w = self._argument_weights(d, self._placeholder_weights(x, f_b))
         v_x_pattern = self._v_x_pattern
-        return f_x + np.bincount(v_x_pattern.cols, weights=v_x * w[v_x_pattern.rows],
-                                 minlength=self.n)
+        gradient = f_x + np.bincount(v_x_pattern.cols, weights=v_x * w[v_x_pattern.rows],
+                                     minlength=self.n)
+        if self.bilinear:
+            terms = self.bilinear
+            gradient += np.bincount(
+                terms.variable_index,
+                weights=f_b[self.na:][terms.sum_index] * a[terms.placeholder_index],
+                minlength=self.n)
+        return gradient
 
     def jacobian_values(self, x):
-        a, _, dp, _, v_x = self._point(x)
-        g_x, g_a = self._jac_fun(x, a)
-        a_x = self._a_x_plan(dp, v_x)
+        _, b, _, _, _, _, b_x = self._point(x)
+        g_x, g_b = self._jac_fun(x, b)
         values = np.zeros(self.jacobian_pattern.nnz)
         self._jac_scatter[0].add_into(values, g_x)
-        self._jac_scatter[1].add_into(values, self._ga_ax_plan(g_a, a_x))
+        self._jac_scatter[1].add_into(values, self._gb_bx_plan(g_b, b_x))
         return values
 
     def hessian_values(self, x, sigma, lam):
-        a, d, dp, h, v_x = self._point(x)
-        l_a, l_xx, l_xa, l_aa = self._lag_fun(x, a, sigma, lam)
-        a_x = self._a_x_plan(dp, v_x)
+        _, b, d, h, v_x, a_x, b_x = self._point(x)
+        l_b, l_xb, l_xx, l_bb = self._lag_fun(x, b, sigma, lam)
+        mu = self._placeholder_weights(x, l_b)
         m_values = np.zeros(self._m_pattern.nnz)
-        self._m_scatter.add_into(m_values, h * self._hessian_weights(l_a))
+        self._m_scatter.add_into(m_values, h * self._hessian_weights(mu))
         values = np.zeros(self.hessian_pattern.nnz)
         scatter = self._hess_scatter
         scatter[0].add_into(values, l_xx)
-        scatter[1].add_into(values, self._c_plan(l_xa, a_x))
-        scatter[2].add_into(values, self._ax_laa_ax_plan(a_x, self._laa_ax_plan(l_aa, a_x)))
+        scatter[1].add_into(values, self._c_plan(l_xb, b_x))
+        scatter[2].add_into(values, self._bx_lbb_bx_plan(b_x, self._lbb_bx_plan(l_bb, b_x)))
         scatter[3].add_into(values, self._vx_m_vx_plan(v_x, self._m_vx_plan(m_values, v_x)))
-        scatter[4].add_into(values, self._wv_fun(x, self._argument_weights(d, l_a))[0])
+        scatter[4].add_into(values, self._wv_fun(x, self._argument_weights(d, mu))[0])
+        if self.bilinear:
+            terms = self.bilinear
+            scatter[5].add_into(values, self._e_plan(l_b[self.na:][terms.sum_index], a_x))
         return values
 
     def _hessian_weights(self, l_a):
-        """mu_k repeated over the n_u^2 Hessian values of entry k."""
+        """mu_k repeated over the lower-triangle Hessian values of entry k."""
         parts = []
         offset = 0
-        for _, _, n_e, n_u, _ in self._maps:
-            parts.append(np.repeat(l_a[offset: offset + n_e], n_u * n_u))
+        for _, _, n_e, _, _, n_h in self._maps:
+            parts.append(np.repeat(l_a[offset: offset + n_e], n_h))
             offset += n_e
         return np.concatenate(parts)
