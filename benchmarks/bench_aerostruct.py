@@ -36,23 +36,36 @@ EMPTY_MASS_KG, GRAVITY, LOAD_FACTOR = 2.5, 9.80665, 3.0
 RADIUS_M, THICKNESS_BOUNDS_M = 0.006, (1e-4, 0.9 * 0.006)
 
 
-def run_case(num_x, num_y):
+def build_model(num_x, num_y, coupling="nonlinear"):
+    """The initialised, scaled spar-mass optimization of one mesh (see the module docstring).
+
+    Parameters
+    ----------
+    num_x, num_y : int
+        Chordwise and spanwise wing nodes (``num_y`` odd).
+    coupling : str
+        Aerostructural coupling of :class:`~uav_pyomo.blocks.aerostructure.AerostructureConfig`,
+        'nonlinear' (the benchmark's) or 'linear'.
+
+    Returns
+    -------
+    pyomo ConcreteModel
+        The wing aerostructure in ``m.aero``, ``lift_balance`` and ``spar_mass_objective`` (kg).
+    """
     import pyomo.environ as pyo
 
     import uav_pyomo  # noqa: F401
     from uav_pyomo.blocks.aerostructure import AerostructureConfig, build_aerostructure, initialize_aerostructure
     from uav_pyomo.blocks.geometry import LiftingSurfaceConfig
     from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig
-    from uav_pyomo.solver import assert_kkt, solve
 
     u = pyo.units
-    start = time.perf_counter()
     aluminium = SparMaterial(70e9, 30e9, 3000.0, 500e6, 2.5)
     config = AerostructureConfig(
         wing=LiftingSurfaceConfig(num_x, num_y, num_twist_cp=3),
         spar=TubeSparConfig(num_nodes=(num_y + 1) // 2, material=aluminium, num_radius_cp=1, num_thickness_cp=3,
                             failure="ks", ks_rho=100.0),
-        coupling="nonlinear", spar_within_airfoil=False)
+        coupling=coupling, spar_within_airfoil=False)
     m = pyo.ConcreteModel()
     m.aero = pyo.Block()
     a = build_aerostructure(m.aero, ["point"], config)
@@ -83,6 +96,19 @@ def run_case(num_x, num_y):
     initialize_aerostructure(a, lift_target={"point": target})
     m.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
     m.scaling_factor[m.lift_balance] = 1.0 / target
+    return m
+
+
+def run_case(num_x, num_y):
+    """Build, solve and certify one mesh; return its timings, size, optimum and peak memory."""
+    import pyomo.environ as pyo
+
+    import uav_pyomo.blocks.aerostructure  # noqa: F401  (module imports stay outside the timed build)
+    from uav_pyomo.solver import assert_kkt, solve
+
+    start = time.perf_counter()
+    m = build_model(num_x, num_y)
+    s = m.aero.spar
     build_time = time.perf_counter() - start
     results = solve(m, options={"tol": 1e-9})
     solved = time.perf_counter()
