@@ -13,10 +13,15 @@ import uav_pyomo  # noqa: F401
 from uav_pyomo.solver import assert_kkt, solve
 from uav_pyomo.solver.nlp import CasadiNLP
 from uav_pyomo.solver.sparse_plan import PatternUnion, pattern, plan_product
+from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from bench_aero import build_model as wing_and_tail  # noqa: E402
+from bench_aerostruct import build_model as spar_mass_problem  # noqa: E402
 from bench_solver import build_model as vortex_lattice_like  # noqa: E402
+from uav_pyomo.config import load_config  # noqa: E402
+from uav_pyomo.scenarios.airframe import AirframeOptions  # noqa: E402
+from uav_pyomo.scenarios.problems import IPOPT_OPTIONS, Scenario, ScenarioOptions  # noqa: E402
 
 
 def curved_model(n=40):
@@ -55,9 +60,31 @@ def _dense(rows, cols, values, shape):
     return matrix
 
 
-def _compare_at_random_points(model, n_points=3):
+def _scaled_difference(actual, expected, lower_triangle=False):
+    """Largest ``|actual - expected|`` of an entry over the largest ``|expected|`` of its row.
+
+    One matrix-wide scale would be blind to errors in small rows next to large ones (tube-spar
+    stiffness ~1e10 beside aerodynamic coefficients ~1). ``lower_triangle``: the matrices hold
+    the lower triangle of a symmetric one, and an entry's scale is the larger of its row's and
+    its column's largest entry of the whole matrix. Rows of zeros compare absolutely.
+    """
+    magnitude = np.abs(expected)
+    if lower_triangle:
+        magnitude = np.maximum(magnitude, magnitude.T)
+    row = magnitude.max(axis=1)
+    scale = np.maximum(row[:, None], row[None, :]) if lower_triangle else row[:, None]
+    return (np.abs(actual - expected) / np.where(scale > 0, scale, 1.0)).max()
+
+
+def _compare_at_random_points(model, n_points=3, min_template_size=DEFAULT_MIN_TEMPLATE_SIZE):
+    """Templated and flat f, g, grad f, Jacobian and Hessian of ``model`` agree at ``n_points``
+    random points near the initial point, and the derivative patterns are the same.
+
+    The tolerance 1e-12 (about 5e3 machine epsilons of the row's scale) allows for the two
+    paths summing the chain rule's terms in different orders. Returns the two CasadiNLPs.
+    """
     flat = CasadiNLP(model, templates=False)
-    templated = CasadiNLP(model, templates=True)
+    templated = CasadiNLP(model, templates=True, min_template_size=min_template_size)
     assert templated.template_blocks, "no template was detected"
     assert [v.name for v in flat.variables] == [v.name for v in templated.variables]
     rng = np.random.default_rng(7)
@@ -77,18 +104,49 @@ def _compare_at_random_points(model, n_points=3):
         jac_flat = _dense(flat.jacobian_rows, flat.jacobian_cols, flat.jacobian_values(x), shape_j)
         jac_tpl = _dense(templated.jacobian_rows, templated.jacobian_cols,
                          templated.jacobian_values(x), shape_j)
-        assert np.abs(jac_tpl - jac_flat).max() <= 1e-12 * np.abs(jac_flat).max()
+        assert _scaled_difference(jac_tpl, jac_flat) <= 1e-12
         hess_flat = _dense(flat.hessian_rows, flat.hessian_cols,
                            flat.hessian_values(x, sigma, lam), shape_h)
         hess_tpl = _dense(templated.hessian_rows, templated.hessian_cols,
                           templated.hessian_values(x, sigma, lam), shape_h)
-        assert np.abs(hess_tpl - hess_flat).max() <= 1e-12 * np.abs(hess_flat).max()
+        assert _scaled_difference(hess_tpl, hess_flat, lower_triangle=True) <= 1e-12
     # Same sparsity: the templated patterns hold exactly the flat structural nonzeros.
     assert set(zip(flat.jacobian_rows, flat.jacobian_cols)) == set(
         zip(templated.jacobian_rows, templated.jacobian_cols))
     assert set(zip(flat.hessian_rows, flat.hessian_cols)) == set(
         zip(templated.hessian_rows, templated.hessian_cols))
     return flat, templated
+
+
+def _objective_value(model):
+    return pyo.value(next(model.component_data_objects(pyo.Objective, active=True)))
+
+
+def _solve_both_ways(flat_model, templated_model, options):
+    """Solve two copies of one initialised model, flat and templated: both end optimal, pass
+    :func:`assert_kkt` and take as many iterations.
+
+    Parameters
+    ----------
+    flat_model, templated_model : pyomo ConcreteModel
+        Two separately built, identical models.
+    options : dict
+        IPOPT options of both solves.
+
+    Returns
+    -------
+    flat, templated : float
+        The active objective at each optimum.
+    """
+    objectives, iterations = [], []
+    for model, templates in ((flat_model, False), (templated_model, True)):
+        results = solve(model, options=options, templates=templates)
+        assert check_optimal_termination(results), templates
+        assert_kkt(model, results)
+        objectives.append(_objective_value(model))
+        iterations.append(results.solver.iterations)
+    assert iterations[1] == iterations[0]
+    return tuple(objectives)
 
 
 def test_vortex_lattice_like_derivatives_equal_flat():
@@ -117,14 +175,9 @@ def test_free_planform_wing_and_tail_vlm_equals_flat():
 
 
 def test_free_planform_vlm_same_iterations_as_flat():
-    flat_model, templated_model = (wing_and_tail(3, 11, 2, "free") for _ in range(2))
-    flat = solve(flat_model, options={"tol": 1e-8}, templates=False)
-    templated = solve(templated_model, options={"tol": 1e-8})
-    assert check_optimal_termination(flat) and check_optimal_termination(templated)
-    assert templated.solver.iterations == flat.solver.iterations
-    assert pyo.value(templated_model.total_drag) == pytest.approx(pyo.value(flat_model.total_drag),
-                                                                   rel=1e-10)
-    assert_kkt(templated_model, templated)
+    models = (wing_and_tail(3, 11, 2, "free") for _ in range(2))
+    flat, templated = _solve_both_ways(*models, {"tol": 1e-8})
+    assert templated == pytest.approx(flat, rel=1e-10)
 
 
 def test_small_groups_stay_flat():
@@ -137,15 +190,88 @@ def test_small_groups_stay_flat():
 # iterations, so its iteration count is a property of the rounding, not of the derivatives.
 @pytest.mark.parametrize("build", [lambda: vortex_lattice_like(12, 3), curved_model])
 def test_same_iterations_and_optimum_as_flat(build):
-    flat_model, templated_model = build(), build()
-    flat = solve(flat_model, options={"tol": 1e-9}, templates=False)
-    templated = solve(templated_model, options={"tol": 1e-9}, templates=True)
-    assert check_optimal_termination(flat) and check_optimal_termination(templated)
-    assert templated.solver.iterations == flat.solver.iterations
-    assert pyo.value(templated_model.component_data_objects(pyo.Objective).__next__()) == (
-        pytest.approx(pyo.value(next(flat_model.component_data_objects(pyo.Objective))),
-                      rel=1e-10))
-    assert_kkt(templated_model, templated)
+    flat, templated = _solve_both_ways(build(), build(), {"tol": 1e-9})
+    assert templated == pytest.approx(flat, rel=1e-10)
+
+
+#: The coarsest mesh of the spar-mass problem with kernels of the default size: at 3 x 9 nodes
+#: the influence-coefficient groups have at most 24 entries, at 2 x 11 (one chordwise panel)
+#: none reaches 32.
+AEROSTRUCTURE_MESH = (3, 11)
+#: Kernels of each coupling: influence coefficients on the deformed mesh ('nonlinear') or of the
+#: jig mesh's collocation points ('linear'), and the force influence in both.
+AEROSTRUCTURE_KERNELS = {"nonlinear": {"aic", "force_influence"},
+                         "linear": {"collocation_influence", "force_influence"}}
+
+
+@pytest.mark.parametrize("coupling", sorted(AEROSTRUCTURE_KERNELS))
+def test_aerostructure_derivatives_equal_flat(coupling):
+    """The spar-mass problem of the coupled wing (VLM, tube-spar FEM, load and displacement
+    transfer, lift balance): only the wing's influence coefficients become kernels."""
+    _, templated = _compare_at_random_points(spar_mass_problem(*AEROSTRUCTURE_MESH, coupling),
+                                             n_points=2)
+    assert {b.name for b in templated.template_blocks} == {
+        f"aero.vlm.surface[wing].{name}" for name in AEROSTRUCTURE_KERNELS[coupling]}
+    assert all(b.n_entries >= DEFAULT_MIN_TEMPLATE_SIZE for b in templated.template_blocks)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("coupling", sorted(AEROSTRUCTURE_KERNELS))
+def test_aerostructure_same_iterations_and_optimum_as_flat(coupling):
+    # tol 1e-9 bounds each optimum's scaled KKT error, so the masses agree to 1e-8 whatever the
+    # rounding of the two derivative paths does to the iterates
+    models = (spar_mass_problem(*AEROSTRUCTURE_MESH, coupling) for _ in range(2))
+    flat, templated = _solve_both_ways(*models, {"tol": 1e-9})
+    assert templated == pytest.approx(flat, rel=1e-8)
+
+
+#: The VLM surfaces of the scenario's airframe.
+DTP_SURFACES = "airframe.aero.vlm.surface"
+
+
+def small_dtp(nfe):
+    """The minimum-energy DTP (design and trajectory free) on the tests' coarse mesh (wing 2 x 7
+    nodes), ``nfe`` Radau elements, after the staged initialization."""
+    options = ScenarioOptions(nfe=nfe, airframe=AirframeOptions(wing_mesh=(2, 7)))
+    return Scenario(load_config(), "DTP", "min_energy", options).model
+
+
+@pytest.mark.slow
+def test_small_dtp_derivatives_equal_flat():
+    """The whole DTP NLP (dynamics, electric chain, mass, aerostructure at 3 nfe + 1 = 13 flight
+    conditions) around its initialized point. At this size no group reaches the default kernel
+    size, so kernels start at 8 entries: the viscous drag coefficient of each surface (one entry
+    per condition) and the wing's collocation influence become kernels."""
+    _, templated = _compare_at_random_points(small_dtp(4), n_points=2, min_template_size=8)
+    assert {b.name for b in templated.template_blocks} == {
+        f"{DTP_SURFACES}[wing].CDv", f"{DTP_SURFACES}[tail].CDv",
+        f"{DTP_SURFACES}[wing].collocation_influence"}
+    # one viscous drag coefficient per condition: 3 Radau points in each of 4 elements, sizing
+    viscous = [b for b in templated.template_blocks if b.name.endswith("CDv")]
+    assert [b.n_entries for b in viscous] == [3 * 4 + 1] * 2
+
+
+@pytest.mark.slow
+def test_small_dtp_same_iterations_and_optimum_as_flat():
+    """With 11 elements the 34 flight conditions reach the default kernel size: each surface's
+    viscous drag coefficient is a kernel in the solve."""
+    templated_model = small_dtp(11)
+    detected = CasadiNLP(templated_model, exact_hessian=False).template_blocks
+    assert {b.name for b in detected} == {f"{DTP_SURFACES}[{s}].CDv" for s in ("wing", "tail")}
+    # the scenarios' tol 1e-8 bounds each optimum's scaled KKT error: the energies agree to 1e-7
+    flat, templated = _solve_both_ways(small_dtp(11), templated_model, IPOPT_OPTIONS)
+    assert templated == pytest.approx(flat, rel=1e-7)
+
+
+def test_scaled_difference_sees_errors_in_small_rows():
+    expected = np.array([[1e10, 0.0], [3.0, 1.0]])
+    actual = expected + np.array([[0.0, 0.0], [0.0, 1e-6]])
+    assert _scaled_difference(actual, expected) == pytest.approx(1e-6 / 3.0)
+    # as the lower triangle of [[1e10, 3], [3, 1]]: the (1, 1) entry's scale is its row's 3, the
+    # (1, 0) entry's the larger of rows 1 and 0, 1e10
+    assert _scaled_difference(actual, expected, lower_triangle=True) == pytest.approx(1e-6 / 3.0)
+    assert _scaled_difference(expected + np.array([[0.0, 0.0], [1.0, 0.0]]), expected,
+                              lower_triangle=True) == pytest.approx(1e-10)
 
 
 def test_product_plan_matches_dense_product():
