@@ -247,9 +247,11 @@ def test_same_iterations_and_optimum_as_flat(build):
 #: the influence-coefficient groups have at most 24 entries, at 2 x 11 (one chordwise panel)
 #: none reaches 32.
 AEROSTRUCTURE_MESH = (3, 11)
-#: Kernels of each coupling: influence coefficients on the deformed mesh ('nonlinear') or of the
-#: jig mesh's collocation points ('linear'), and the force influence in both.
-AEROSTRUCTURE_KERNELS = {"nonlinear": {"aic", "force_influence"},
+#: Kernels of each coupling: influence coefficients on the deformed mesh ('nonlinear', with the
+#: freestream wake of OpenAeroStruct, whose legs follow alpha) or of the jig mesh's collocation
+#: points ('linear', body-fixed wake), and the force influence in both.
+AEROSTRUCTURE_KERNELS = {"nonlinear": {"aic", "force_influence", "collocation_wake_influence_from_wing",
+                                       "force_wake_influence_from_wing"},
                          "linear": {"collocation_influence", "force_influence"}}
 
 
