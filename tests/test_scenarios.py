@@ -127,6 +127,11 @@ def test_optimal_certified_and_physical(solved, config, problem, objective):
     stresses = np.array([pyo.value(s) for s in aero.spar.von_mises_stress.values()])
     assert stresses.max() <= allowable * (1 + 1e-6)
     weight = pyo.value(airframe.mass.weight)
+    # an airframe gliding without thrust loses energy: drag, and with it the induced drag of
+    # wing and tail together (Munk), is positive at every flight condition and at the sizing point
+    for c in list(airframe.conditions) + [SIZING]:
+        assert pyo.value(aero.vlm.drag_induced[c]) > 0.0, c
+        assert pyo.value(aero.vlm.drag[c]) > pyo.value(aero.vlm.drag_induced[c]), c
     for c in airframe.conditions:
         assert abs(pyo.value(aero.vlm.pitching_moment[c])) <= 1e-6 * weight * pyo.value(aero.wing.root_chord)
     assert pyo.value(aero.vlm.lift[SIZING]) == pytest.approx(config.mission.limits.load_factor * weight, rel=1e-7)
