@@ -139,9 +139,14 @@ def lagrangian_hessian(x: ca.SX, sigma: ca.SX, f: ca.SX, lam: ca.SX, g: ca.SX, r
     for rows in row_groups:
         rows = [int(i) for i in rows]
         lam_b = ca.vertcat(*[lam_rows[i] for i in rows])
-        candidates = [ca.gradient(ca.dot(lam_b, ca.vertcat(*[g_rows[i] for i in rows])), x)]
+        block = None
         if jacobian is not None:
-            candidates.append(ca.mtimes(jacobian[rows, :].T, lam_b))
+            block = jacobian[rows, :]
+            if not ca.depends_on(block, x):
+                continue  # affine rows (circulation systems of a fixed geometry): no curvature
+        candidates = [ca.gradient(ca.dot(lam_b, ca.vertcat(*[g_rows[i] for i in rows])), x)]
+        if block is not None:
+            candidates.append(ca.mtimes(block.T, lam_b))
         gradients.append(_smaller_graph(candidates))
     hessian = ca.SX(n, n)
     for gradient in gradients:
