@@ -490,17 +490,17 @@ class TemplatedDerivatives:
         if exact_hessian:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
-            self._plan_hessian(x, b, v, f, g, np.concatenate(h_rows), np.concatenate(h_cols),
+            self._plan_hessian(x, b, v, f, g, g_x, np.concatenate(h_rows), np.concatenate(h_cols),
                                np.concatenate(h_sources), row_groups)
         self._cache_x = None
         self._values_x = None
 
-    def _plan_hessian(self, x, b, v, f, g, h_rows, h_cols, h_sources, row_groups) -> None:
+    def _plan_hessian(self, x, b, v, f, g, g_x, h_rows, h_cols, h_sources, row_groups) -> None:
         sigma = ca.SX.sym("sigma")
         lam = ca.SX.sym("lambda", self.m)
         lagrangian = sigma * f + (ca.dot(lam, g) if self.m else 0)
         l_x, l_b = ca.gradient(lagrangian, x), ca.gradient(lagrangian, b)
-        l_xx = lagrangian_hessian(x, sigma, f, lam, g, row_groups)
+        l_xx = lagrangian_hessian(x, sigma, f, lam, g, row_groups, g_x)
         l_xb = structured_jacobian(l_x, b)
         l_bb = structured_jacobian(l_b, b)
         self._lag_fun = evaluator(ca.Function(
