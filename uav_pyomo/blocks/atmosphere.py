@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import declare_input
+from uav_pyomo.blocks.block_tools import OutOfDomainError, declare_input
 
 u = pyo.units
 
@@ -52,11 +52,12 @@ class AtmosphereState:
 def isa_troposphere(altitude_m) -> AtmosphereState:
     """Numpy twin of :func:`build_atmosphere` (same equations and constants).
 
-    Raises ``ValueError`` for altitudes outside [-500, 11000] m (the troposphere model's range).
+    Raises :class:`~uav_pyomo.blocks.block_tools.OutOfDomainError` (a ``ValueError``) for altitudes
+    outside [-500, 11000] m (the troposphere model's range).
     """
     h = np.asarray(altitude_m, dtype=float)
     if np.any(h < -500.0) or np.any(h > TROPOPAUSE_ALTITUDE_M):
-        raise ValueError(f"altitude_m = {altitude_m!r} is outside the ISA troposphere range "
+        raise OutOfDomainError(f"altitude_m = {altitude_m!r} is outside the ISA troposphere range "
                          f"[-500, {TROPOPAUSE_ALTITUDE_M}] m")
     temperature = SEA_LEVEL_TEMPERATURE_K - LAPSE_RATE_K_PER_M * h
     exponent = STANDARD_GRAVITY_M_PER_S2 / (GAS_CONSTANT_J_PER_KG_K * LAPSE_RATE_K_PER_M)

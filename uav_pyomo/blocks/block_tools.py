@@ -14,6 +14,16 @@ import math
 import pyomo.environ as pyo
 
 
+class OutOfDomainError(ValueError):
+    """An input outside the range where a model's equations hold.
+
+    Raised by the numpy twins of the blocks (an altitude outside the troposphere, a non-positive
+    airspeed) instead of returning numbers the equations do not define. A ``ValueError``, so
+    callers that treat bad input alike need not know it; the re-simulation tells it apart to
+    reject an integrator's trial step that leaves the domain (see :mod:`uav_pyomo.dae.simulate`).
+    """
+
+
 def require_in_range(field: str, value: float, low: float = -math.inf, high: float = math.inf,
                      *, low_open: bool = False, high_open: bool = False) -> None:
     """Raise ``ValueError`` naming ``field`` when ``value`` lies outside [low, high].

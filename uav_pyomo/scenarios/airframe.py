@@ -38,6 +38,7 @@ import pyomo.environ as pyo
 
 from uav_pyomo.blocks.aerostructure import AerostructureConfig, build_aerostructure, initialize_aerostructure
 from uav_pyomo.blocks.atmosphere import isa_troposphere
+from uav_pyomo.blocks.block_tools import OutOfDomainError
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig, initialize_lifting_surface, mesh_values, panel_geometry
 from uav_pyomo.blocks.mass_balance import build_mass_balance, initialize_mass_balance
 from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig, solve_clamped_spar, spar_arrays
@@ -447,8 +448,18 @@ class AirframeTwin:
         self.tol, self.max_passes = tol, max_passes
 
     def forces(self, altitude_m: float, airspeed_m_s: float, alpha_rad: float, incidence_rad: float):
-        """(lift N, drag N) of the trimmed-or-not aircraft at one condition (scalars)."""
+        """(lift N, drag N) of the trimmed-or-not aircraft at one condition (scalars).
+
+        Raises :class:`~uav_pyomo.blocks.block_tools.OutOfDomainError` for an altitude outside the
+        troposphere or an airspeed outside (0, speed of sound): the body-fixed wake and the
+        Reynolds and Mach numbers of the viscous drag (raised to fractional powers) assume forward
+        flight, the VLM incompressible flow.
+        """
         state = isa_troposphere(altitude_m)
+        speed_of_sound = float(state.speed_of_sound_m_s)
+        if not 0.0 < airspeed_m_s < speed_of_sound:
+            raise OutOfDomainError(f"airspeed_m_s = {airspeed_m_s!r} is outside (0, {speed_of_sound:.1f}) "
+                                   "m/s: the airframe's aerodynamics are those of subsonic forward flight")
         rho = float(state.density_kg_m3)
         wing, tail = self.geometries
         tail_vectors = [rotate_panel_vectors(tail[key], incidence=incidence_rad)
@@ -471,7 +482,7 @@ class AirframeTwin:
             if change <= self.tol:
                 break
         reynolds = rho * airspeed_m_s / float(state.dynamic_viscosity_Pa_s)
-        mach = airspeed_m_s / float(state.speed_of_sound_m_s)
+        mach = airspeed_m_s / speed_of_sound
         area = result["s_ref"]
         cdv = sum(viscous_drag_coefficient(g, reynolds, mach, tc, self.k_lam, self.c_max_t) * g["s_ref"]
                   for g, tc in zip(self.geometries, self.t_over_c)) / area
