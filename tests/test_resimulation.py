@@ -14,10 +14,11 @@ import pytest
 
 import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.blocks.atmosphere import isa_troposphere
-from uav_pyomo.dae.dynamics import STATE_NAMES
+from uav_pyomo.blocks.block_tools import OutOfDomainError
+from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2, STATE_NAMES
 from uav_pyomo.dae.performance import PolarAircraft
 from uav_pyomo.dae.phase import PhaseConfig
-from uav_pyomo.dae.simulate import integrate_phase, resimulate, transfer_solution
+from uav_pyomo.dae.simulate import exact_tau, integrate_phase, resimulate, state_jacobian, transfer_solution
 from uav_pyomo.dae.trajectory import build_climb_problem
 from uav_pyomo.dae.transcription import TranscriptionConfig
 from uav_pyomo.solver import assert_kkt
@@ -124,6 +125,65 @@ def test_braked_climb_resimulates_within_half_percent(braked_climb):
     collocated = result.timeseries[list(STATE_NAMES)].to_numpy()
     miss = np.max(np.abs(unbraked - collocated), axis=0) / np.ptp(collocated, axis=0)
     assert miss[STATE_NAMES.index("altitude")] > 10 * 5e-3, miss
+
+
+def test_per_element_resimulation_restarts_each_element_from_its_collocated_state(braked_climb):
+    climb = braked_climb.trajectory.phases["climb"]
+    full = resimulate(climb)
+    per_element = resimulate(climb, per_element=True)
+    # each element's own collocation error, within the half percent
+    relative = per_element.summary["relative_difference"].dropna()
+    assert (relative < 5e-3).all(), per_element.summary
+    # restarting every element from the state the full run reached there reproduces that run
+    taus = exact_tau(climb)
+    controls = {name: climb.node_values(name) for name in climb.control_names()}
+    simulated = full.timeseries[[f"{name}_simulated" for name in STATE_NAMES]].to_numpy()
+    starts = simulated[np.searchsorted(taus, climb.grid.boundaries[:-1] - 1e-12)]
+    np.testing.assert_array_equal(integrate_phase(climb, starts[0], controls, element_starts=starts),
+                                  simulated)
+    with pytest.raises(ValueError, match=r"element_starts has shape \(3, 5\)"):
+        integrate_phase(climb, starts[0], controls, element_starts=starts[:3])
+
+
+def test_state_jacobian_has_the_kinematics_of_the_point_mass(braked_climb):
+    climb = braked_climb.trajectory.phases["climb"]
+    tau = float(climb.grid.exact_nodes()[3, 1])
+    point = int(np.argmin(np.abs(exact_tau(climb) - tau)))
+    airspeed, gamma = climb.values("airspeed")[point], climb.values("flight_path_angle")[point]
+    jacobian = state_jacobian(climb, tau)
+    x, h, v, g, e = (STATE_NAMES.index(name) for name in STATE_NAMES)
+    # dx/dt = V cos(gamma), dh/dt = V sin(gamma), gravity in dV/dt = ... - g sin(gamma)
+    expected = {(x, v): math.cos(gamma), (x, g): -airspeed * math.sin(gamma), (h, v): math.sin(gamma),
+                (h, g): airspeed * math.cos(gamma), (v, g): -STANDARD_GRAVITY_M_PER_S2 * math.cos(gamma)}
+    for (i, j), value in expected.items():
+        assert jacobian[i, j] == pytest.approx(value, rel=1e-6, abs=1e-9), (STATE_NAMES[i], STATE_NAMES[j])
+    np.testing.assert_array_equal(jacobian[:, x], 0.0)  # nothing depends on the distance flown
+    with pytest.raises(ValueError, match="no point of"):
+        state_jacobian(climb, 0.5 * (tau + climb.grid.boundaries[4]))
+
+
+@dataclass(frozen=True)
+class CeilingAircraft(PolarAircraft):
+    """Polar aircraft whose model is declared valid only below ``ceiling_m``."""
+
+    ceiling_m: float = 0.0
+
+    def numpy_forces(self, altitude_m, airspeed_m_s, alpha_rad, throttle, **keywords):
+        if altitude_m > self.ceiling_m:
+            raise OutOfDomainError(f"altitude_m = {altitude_m!r} is above the ceiling {self.ceiling_m} m")
+        return super().numpy_forces(altitude_m, airspeed_m_s, alpha_rad, throttle, **keywords)
+
+
+def test_resimulation_leaving_the_model_domain_names_the_state():
+    problem = build_climb_problem(PolarAircraft(), objective="min_time")
+    assert problem.solve().optimal
+    climb = problem.trajectory.phases["climb"]
+    top = float(np.max(climb.values("altitude")))
+    climb.aircraft = CeilingAircraft(ceiling_m=top + 1.0)
+    assert (resimulate(climb).summary["relative_difference"].dropna() < 5e-3).all()
+    climb.aircraft = CeilingAircraft(ceiling_m=top - 1.0)  # the climb ends above it
+    with pytest.raises(RuntimeError, match=r"failed in element .*altitude_m = .* is above the ceiling"):
+        resimulate(climb)
 
 
 def test_extra_controls_transfer_to_a_finer_grid(braked_climb):

@@ -9,7 +9,14 @@ it with piecewise-linear controls instead gives errors one to three orders of ma
 Polynomial controls can leave their bounds between nodes (a throttle slightly above 1); the report
 gives the largest such excursion rather than clipping, since clipping would integrate different
 dynamics from the ones collocated. Integration restarts at every element boundary, where the
-control polynomials may jump, and element k's polynomials drive it on all of [t_k, t_k+1].
+control polynomials may jump, and element k's polynomials drive it on all of [t_k, t_k+1]; with
+``per_element=True`` each element restarts from its collocated start state instead (the error of
+each element alone). An integrator's trial stage may probe states far from the path (a negative
+or supersonic airspeed, an altitude above the troposphere): the aircraft's numpy model raises
+:class:`~uav_pyomo.blocks.block_tools.OutOfDomainError` there, the rates become NaN and the
+integrator rejects the step and retries a shorter one; a trajectory that really leaves the domain
+ends in an error naming the last such state. :func:`state_jacobian` linearises the open-loop
+dynamics about a point of the path (its eigenvalues tell whether small differences grow).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
 
+from uav_pyomo.blocks.block_tools import OutOfDomainError
 from uav_pyomo.dae.dynamics import CONTROL_NAMES, STANDARD_GRAVITY_M_PER_S2, STATE_NAMES, point_mass_rates
 from uav_pyomo.dae.performance import has_numpy_forces, numpy_forces_function
 from uav_pyomo.dae.transcription import lagrange_weights
@@ -32,6 +40,15 @@ def exact_tau(phase) -> np.ndarray:
     if merged.size != keys.size or np.max(np.abs(merged - keys)) > 1e-5:
         raise RuntimeError(f"tau points of {phase.block.name} do not match its element grid")
     return merged
+
+
+def _phase_forces(phase):
+    """(extra control names, forces function) of ``phase``'s aircraft at arbitrary states."""
+    if not has_numpy_forces(phase.aircraft):
+        raise ValueError(f"aircraft {type(phase.aircraft).__name__} has no numpy_forces(); "
+                         "re-simulation needs the aircraft's forces at arbitrary states")
+    extra_names = phase.control_names()[len(CONTROL_NAMES):]
+    return extra_names, numpy_forces_function(phase.aircraft, extra_names)
 
 
 def _element_rates(phase, forces, extra_names, element, node_values, tau, y):
@@ -48,38 +65,130 @@ def _element_rates(phase, forces, extra_names, element, node_values, tau, y):
     return phase.duration_value() * np.array(rates, dtype=float)
 
 
-def integrate_phase(phase, initial_state: np.ndarray, controls: dict, rtol: float = 1e-10
-                    ) -> np.ndarray:
-    """States at the phase's exact tau points, integrating from ``initial_state`` (order
-    ``STATE_NAMES``) with controls given by node values ``controls[name]`` of shape (nfe, ncp), one
-    for every name of ``phase.control_names()`` (alpha, throttle and the extra controls)."""
-    if not has_numpy_forces(phase.aircraft):
-        raise ValueError(f"aircraft {type(phase.aircraft).__name__} has no numpy_forces(); "
-                         "re-simulation needs the aircraft's forces at arbitrary states")
+def integrate_phase(phase, initial_state: np.ndarray, controls: dict, rtol: float = 1e-10,
+                    element_starts: np.ndarray | None = None) -> np.ndarray:
+    """States at the phase's exact tau points from a scipy integration with given controls.
+
+    Parameters
+    ----------
+    phase : Phase
+        A discretised phase whose aircraft has ``numpy_forces``.
+    initial_state : ndarray (n_states,)
+        State at tau = 0, in the order of ``STATE_NAMES``.
+    controls : dict
+        Node values ``controls[name]`` of shape (nfe, ncp), one for every name of
+        ``phase.control_names()`` (alpha, throttle and the extra controls).
+    rtol : float
+        Relative tolerance of the integrator (the absolute one is ``rtol`` times max(|y|, 1)).
+    element_starts : ndarray (nfe, n_states), optional
+        If given, element k is integrated from ``element_starts[k]`` (at its start boundary)
+        instead of from the end of element k - 1: each element separately, so that errors do not
+        propagate from one element to the next. Row 0 must equal ``initial_state``.
+
+    Returns
+    -------
+    ndarray (n_points, n_states)
+        States at :func:`exact_tau`: ``initial_state`` at tau = 0, elsewhere those of the
+        integration of the element ending at or containing the point (with ``element_starts``,
+        an interior boundary holds the end of the element before it, not the next one's start).
+    """
     names = phase.control_names()
     if set(controls) != set(names):
         raise ValueError(f"controls given for {sorted(controls)}; the phase {phase.block.name} "
                          f"needs exactly {sorted(names)}")
-    extra_names = names[len(CONTROL_NAMES):]
-    forces = numpy_forces_function(phase.aircraft, extra_names)
+    if element_starts is not None:
+        element_starts = np.asarray(element_starts, dtype=float)
+        if element_starts.shape != (phase.grid.nfe, len(STATE_NAMES)):
+            raise ValueError(f"element_starts has shape {element_starts.shape}; the phase "
+                             f"{phase.block.name} needs (nfe, n_states) = "
+                             f"{(phase.grid.nfe, len(STATE_NAMES))}")
+        if not np.array_equal(element_starts[0], np.asarray(initial_state, dtype=float)):
+            raise ValueError("element_starts[0] must equal initial_state (both are the state at "
+                             "tau = 0)")
+    extra_names, forces = _phase_forces(phase)
     stacked = np.stack([np.asarray(controls[name], dtype=float) for name in names])  # (c, nfe, ncp)
     taus = exact_tau(phase)
     boundaries = phase.grid.boundaries
     states = np.empty((taus.size, len(STATE_NAMES)))
     states[0] = initial_state
     y = np.asarray(initial_state, dtype=float)
+    outside = []  # the last OutOfDomainError of the element's evaluations
+
+    def rates(k, t, z):
+        try:
+            return _element_rates(phase, forces, extra_names, k, stacked[:, k], t, z)
+        except OutOfDomainError as error:
+            outside[:] = [error]
+            return np.full(len(STATE_NAMES), np.nan)
+
     for k in range(phase.grid.nfe):
+        if element_starts is not None:
+            y = element_starts[k]
         inside = (taus > boundaries[k] + 1e-12) & (taus <= boundaries[k + 1] + 1e-12)
-        solution = solve_ivp(
-            lambda t, z, k=k: _element_rates(phase, forces, extra_names, k, stacked[:, k], t, z),
-            (boundaries[k], boundaries[k + 1]), y, method="DOP853", t_eval=taus[inside], rtol=rtol,
-            atol=rtol * np.maximum(np.abs(y), 1.0))
+        outside.clear()
+        solution = solve_ivp(lambda t, z, k=k: rates(k, t, z), (boundaries[k], boundaries[k + 1]), y,
+                             method="DOP853", t_eval=taus[inside], rtol=rtol,
+                             atol=rtol * np.maximum(np.abs(y), 1.0))
         if not solution.success:
+            reason = f" (last state outside the models' domain: {outside[0]})" if outside else ""
             raise RuntimeError(f"re-simulation of {phase.block.name} failed in element {k}: "
-                               f"{solution.message}")
+                               f"{solution.message}{reason}")
         states[inside] = solution.y.T
         y = solution.y[:, -1]
     return states
+
+
+def state_jacobian(phase, tau: float, state: np.ndarray | None = None,
+                   relative_step: float = 1e-6) -> np.ndarray:
+    """Jacobian of the equations of motion with respect to the states, with the controls held.
+
+    The linearisation of the open-loop dynamics about a point of the phase: its eigenvalues are
+    the modes (phugoid, height mode) the aircraft flies with the collocated controls, a positive
+    real part meaning that a small difference from the path grows as exp(Re(lambda) t).
+
+    Parameters
+    ----------
+    phase : Phase
+        A discretised phase whose aircraft has ``numpy_forces``, controls set.
+    tau : float
+        Normalised time in [0, 1]. The controls are those of the element whose interval
+        (t_k, t_k+1] holds it (element 0 at tau = 0): at a collocation node, the values the ODE
+        saw there.
+    state : ndarray (n_states,), optional
+        State to linearise about (order ``STATE_NAMES``); default the collocated state at
+        ``tau``, which must then be a point of the discretised set.
+    relative_step : float
+        Central-difference step of state i: ``relative_step`` times max(|state_i|, 1).
+
+    Returns
+    -------
+    ndarray (n_states, n_states)
+        J[i, j] = d(d state_i / dt) / d state_j, in SI units per second (angles in rad).
+    """
+    if not 0.0 <= tau <= 1.0:
+        raise ValueError(f"tau = {tau!r} must be in [0, 1] (normalised time of the phase)")
+    if state is None:
+        taus = exact_tau(phase)
+        point = int(np.argmin(np.abs(taus - tau)))
+        if abs(taus[point] - tau) > 1e-9:
+            raise ValueError(f"tau = {tau!r} is no point of {phase.block.name}: give the state "
+                             "to linearise about")
+        state = np.array([phase.values(name)[point] for name in STATE_NAMES])
+    state = np.asarray(state, dtype=float)
+    extra_names, forces = _phase_forces(phase)
+    node_values = np.stack([phase.node_values(name) for name in phase.control_names()])
+    grid = phase.grid
+    element = int(np.clip(np.searchsorted(grid.boundaries, tau, side="left") - 1, 0, grid.nfe - 1))
+    jacobian = np.empty((state.size, state.size))
+    for j in range(state.size):
+        step = relative_step * max(abs(state[j]), 1.0)
+        up, down = state.copy(), state.copy()
+        up[j] += step
+        down[j] -= step
+        jacobian[:, j] = (_element_rates(phase, forces, extra_names, element, node_values[:, element], tau, up)
+                          - _element_rates(phase, forces, extra_names, element, node_values[:, element],
+                                           tau, down)) / (2.0 * step)
+    return jacobian / phase.duration_value()
 
 
 @dataclass
@@ -104,12 +213,35 @@ class ResimulationResult:
     control_bound_excursion: dict
 
 
-def resimulate(phase, rtol: float = 1e-10) -> ResimulationResult:
-    """Re-integrate ``phase`` from its collocated initial state with its collocated controls."""
+def resimulate(phase, rtol: float = 1e-10, per_element: bool = False) -> ResimulationResult:
+    """Re-integrate ``phase`` with its collocated controls and compare with its collocated states.
+
+    Parameters
+    ----------
+    phase : Phase
+        A solved phase whose aircraft has ``numpy_forces``.
+    rtol : float
+        Relative tolerance of the integrator.
+    per_element : bool
+        False (default): one open-loop run over the whole phase from the collocated initial state,
+        the check that the collocated trajectory is what the aircraft flies with these controls.
+        True: every element integrated separately from the collocated state at its start, so
+        the differences at its collocation points and end are the collocation error of that
+        element alone (the standard accuracy check of a transcription). Use it where the path is
+        an open-loop unstable equilibrium (see :func:`state_jacobian`), on which the full run
+        amplifies any small difference without saying more about the collocation.
+
+    Returns
+    -------
+    ResimulationResult
+    """
     collocated = np.column_stack([phase.values(name) for name in STATE_NAMES])
     controls = {name: phase.node_values(name) for name in phase.control_names()}
-    simulated = integrate_phase(phase, collocated[0], controls, rtol)
     taus = exact_tau(phase)
+    starts = None
+    if per_element:
+        starts = collocated[np.searchsorted(taus, phase.grid.boundaries[:-1] - 1e-12)]
+    simulated = integrate_phase(phase, collocated[0], controls, rtol, element_starts=starts)
     table = {"time_s": taus * phase.duration_value()}
     rows = []
     for i, name in enumerate(STATE_NAMES):
