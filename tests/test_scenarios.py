@@ -18,7 +18,8 @@ from pyomo.util.check_units import assert_units_consistent
 
 from uav_pyomo.cli import main
 from uav_pyomo.config import ConfigError, load_config
-from uav_pyomo.dae.simulate import resimulate
+from uav_pyomo.blocks.block_tools import OutOfDomainError
+from uav_pyomo.dae.simulate import exact_tau, resimulate, state_jacobian
 from uav_pyomo.scenarios.airframe import SIZING, AirframeOptions
 from uav_pyomo.scenarios.initialization import load_solution, save_solution
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
@@ -142,12 +143,15 @@ def test_optimal_certified_and_physical(solved, config, problem, objective):
             assert support == pytest.approx(weight, rel=2e-3)
 
 
-UNSTABLE_CRUISE = pytest.mark.xfail(
-    strict=True, reason="open-loop re-simulation of the free-airspeed cruise diverges (altitude "
-    "leaves the ISA range within the 10 minutes): the collocated controls fly an unstable "
-    "equilibrium; known, open in issue 7")
-RESIMULATED = [pytest.param(p, o, marks=UNSTABLE_CRUISE) if (p, o) in (("TP", "max_range"), ("DTP", "max_range"))
-               else (p, o) for p, o in PAIRS]
+#: The free-airspeed cruises: TP and DTP maximum range.
+FREE_AIRSPEED_CRUISES = ("TP", "DTP")
+UNRESOLVED_CRUISE_START = pytest.mark.xfail(
+    strict=True, raises=AssertionError, reason="the first cruise element (30 s for TP, 45 s for DTP) does not resolve the "
+    "phugoid (period about 6 s) that the slowdown from the initial 15 m/s to the best-range airspeed "
+    "excites: the re-simulation misses the airspeed by 3 % (TP) and 13 % (DTP) of its range there, "
+    "the per-element one alike (not an instability: see the two tests below); open in issue 7")
+RESIMULATED = [pytest.param(p, o, marks=UNRESOLVED_CRUISE_START)
+               if o == "max_range" and p in FREE_AIRSPEED_CRUISES else (p, o) for p, o in PAIRS]
 
 
 @pytest.mark.slow
@@ -175,6 +179,50 @@ def test_trajectory_resimulates_within_half_a_percent(solved, problem, objective
     summary = resimulate(phase, rtol=1e-8).summary
     worst = summary["relative_difference"].fillna(0.0)
     assert worst.max() <= 5e-3, summary
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("problem", FREE_AIRSPEED_CRUISES)
+def test_free_airspeed_cruise_is_a_stable_equilibrium(solved, problem):
+    """The open-loop dynamics linearised at mid-cruise (alpha, throttle and tail incidence held):
+    every mode but the distance flown decays, and the oscillatory one is the phugoid of
+    Lanchester's approximation, natural frequency sqrt(2) g / V."""
+    phase = solved(problem, "max_range").phase
+    phase.aircraft.reset_twin()
+    eigenvalues = np.linalg.eigvals(state_jacobian(phase, 0.5))
+    # the distance column of the Jacobian is zero: one eigenvalue is exactly 0
+    modes = np.delete(eigenvalues, np.argmin(np.abs(eigenvalues)))
+    assert (modes.real < 0.0).all(), eigenvalues
+    phugoid = modes[modes.imag != 0.0]
+    assert phugoid.size == 2, eigenvalues
+    airspeed = phase.values("airspeed")[int(np.argmin(np.abs(exact_tau(phase) - 0.5)))]
+    lanchester = math.sqrt(2.0) * 9.80665 / airspeed
+    assert abs(phugoid[0]) == pytest.approx(lanchester, rel=0.05), (eigenvalues, lanchester)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("problem", FREE_AIRSPEED_CRUISES)
+def test_free_airspeed_cruise_errors_do_not_compound(solved, config, problem):
+    """The open-loop run over the whole cruise stays as close to the collocated path as each
+    element integrated alone from its collocated start (the elements' own collocation error):
+    a stable equilibrium does not amplify the differences, and the altitude the cruise holds stays
+    within a metre over the 10 to 15 minutes."""
+    phase = solved(problem, "max_range").phase
+    phase.aircraft.reset_twin()
+    full = resimulate(phase, rtol=1e-8)
+    per_element = resimulate(phase, rtol=1e-8, per_element=True)
+    assert (full.summary["max_abs_difference"] <= 2.0 * per_element.summary["max_abs_difference"]).all(), \
+        (full.summary, per_element.summary)
+    altitude = full.timeseries["altitude_simulated"].to_numpy()
+    assert np.abs(altitude - config.mission.cruise.altitude_m).max() < 1.0
+
+
+@pytest.mark.slow
+def test_airframe_twin_rejects_airspeeds_outside_subsonic_forward_flight(solved):
+    performance = solved("TP", "max_range").phase.aircraft
+    for airspeed in (-3.0, 0.0, 400.0):  # the speed of sound is 340 m/s at 100 m
+        with pytest.raises(OutOfDomainError, match=f"airspeed_m_s = {airspeed}"):
+            performance.numpy_forces(100.0, airspeed, 0.1, 0.5)
 
 
 @pytest.mark.slow

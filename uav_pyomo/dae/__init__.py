@@ -6,13 +6,13 @@ Public API::
     AircraftPerformance, PropulsionModel                                      (performance interface)
     TranscriptionConfig, PathLimits, PhaseConfig, Phase, Trajectory           (building blocks)
     ClimbRequirement, RangeRequirement, build_climb_problem, build_range_problem
-    resimulate, refine_grid, initialize_from_simulation
+    resimulate, state_jacobian, refine_grid, initialize_from_simulation
 """
 
 from uav_pyomo.dae.performance import (AircraftPerformance, ElectricPropulsion, FlightConditions,
                                        PolarAircraft, PropulsionModel, SimplePropulsion)
 from uav_pyomo.dae.phase import PathLimits, Phase, PhaseConfig
-from uav_pyomo.dae.simulate import initialize_from_simulation, refine_grid, resimulate
+from uav_pyomo.dae.simulate import initialize_from_simulation, refine_grid, resimulate, state_jacobian
 from uav_pyomo.dae.trajectory import (ClimbRequirement, RangeRequirement, SolveReport, Trajectory,
                                       TrajectoryProblem, build_climb_problem, build_range_problem)
 from uav_pyomo.dae.transcription import TranscriptionConfig
@@ -21,5 +21,5 @@ __all__ = [
     "AircraftPerformance", "ClimbRequirement", "ElectricPropulsion", "FlightConditions", "PathLimits", "Phase",
     "PhaseConfig", "PolarAircraft", "PropulsionModel", "RangeRequirement", "SimplePropulsion",
     "SolveReport", "Trajectory", "TrajectoryProblem", "TranscriptionConfig", "build_climb_problem",
-    "build_range_problem", "initialize_from_simulation", "refine_grid", "resimulate",
+    "build_range_problem", "initialize_from_simulation", "refine_grid", "resimulate", "state_jacobian",
 ]
