@@ -19,6 +19,7 @@ from pyomo.util.check_units import assert_units_consistent
 from uav_pyomo.cli import main
 from uav_pyomo.config import ConfigError, load_config
 from uav_pyomo.blocks.block_tools import OutOfDomainError
+from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.simulate import exact_tau, resimulate, state_jacobian
 from uav_pyomo.scenarios.airframe import SIZING, AirframeOptions
 from uav_pyomo.scenarios.initialization import load_solution, save_solution
@@ -146,8 +147,9 @@ def test_optimal_certified_and_physical(solved, config, problem, objective):
 #: The free-airspeed cruises: TP and DTP maximum range.
 FREE_AIRSPEED_CRUISES = ("TP", "DTP")
 UNRESOLVED_CRUISE_START = pytest.mark.xfail(
-    strict=True, raises=AssertionError, reason="the first cruise element (30 s for TP, 45 s for DTP) does not resolve the "
-    "phugoid (period about 6 s) that the slowdown from the initial 15 m/s to the best-range airspeed "
+    strict=True, raises=AssertionError,
+    reason="the first cruise element (30 s for TP, 45 s for DTP) does not resolve the phugoid "
+    "(period about 6 s) that the slowdown from the initial 15 m/s to the best-range airspeed "
     "excites: the re-simulation misses the airspeed by 3 % (TP) and 13 % (DTP) of its range there, "
     "the per-element one alike (not an instability: see the two tests below); open in issue 7")
 RESIMULATED = [pytest.param(p, o, marks=UNRESOLVED_CRUISE_START)
@@ -196,7 +198,7 @@ def test_free_airspeed_cruise_is_a_stable_equilibrium(solved, problem):
     phugoid = modes[modes.imag != 0.0]
     assert phugoid.size == 2, eigenvalues
     airspeed = phase.values("airspeed")[int(np.argmin(np.abs(exact_tau(phase) - 0.5)))]
-    lanchester = math.sqrt(2.0) * 9.80665 / airspeed
+    lanchester = math.sqrt(2.0) * STANDARD_GRAVITY_M_PER_S2 / airspeed
     assert abs(phugoid[0]) == pytest.approx(lanchester, rel=0.05), (eigenvalues, lanchester)
 
 

@@ -185,9 +185,9 @@ def state_jacobian(phase, tau: float, state: np.ndarray | None = None,
         up, down = state.copy(), state.copy()
         up[j] += step
         down[j] -= step
-        jacobian[:, j] = (_element_rates(phase, forces, extra_names, element, node_values[:, element], tau, up)
-                          - _element_rates(phase, forces, extra_names, element, node_values[:, element],
-                                           tau, down)) / (2.0 * step)
+        rates_up, rates_down = (_element_rates(phase, forces, extra_names, element,
+                                               node_values[:, element], tau, z) for z in (up, down))
+        jacobian[:, j] = (rates_up - rates_down) / (2.0 * step)
     return jacobian / phase.duration_value()
 
 
