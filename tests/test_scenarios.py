@@ -38,9 +38,8 @@ def config():
     return load_config()
 
 
-#: The range mission of the tests: a 10 Wh budget, about 10 minutes of cruise. The open-loop
-#: re-simulation of the data's 100 Wh (two hours, over a thousand phugoid periods) amplifies any
-#: difference in the controls, and says nothing more about the collocation.
+#: The range mission of the tests: a 10 Wh budget, 10 to 15 minutes of cruise. The data's 100 Wh
+#: would be two hours (over a thousand phugoid periods) to re-integrate, with the same start and end.
 RANGE_TEST_BUDGET = {"mission.cruise.energy_budget_Wh": 10.0}
 
 
