@@ -66,6 +66,12 @@ def child(problem, objective, resolution) -> None:
     print(json.dumps(result))
 
 
+def _last_line(process) -> str:
+    """The last line of a failed child's stderr, or its exit code when it wrote none (killed)."""
+    lines = process.stderr.strip().splitlines()
+    return lines[-1] if lines else f"exit code {process.returncode}, no message"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objectives", nargs="+", default=list(OBJECTIVES), choices=OBJECTIVES)
@@ -91,7 +97,7 @@ def main() -> None:
                 out = subprocess.run(command, capture_output=True, text=True, timeout=args.timeout)
                 result = json.loads(out.stdout.strip().splitlines()[-1]) if out.returncode == 0 else None
                 cells = ([f"{result[c]:.4g}" if isinstance(result[c], float) else str(result[c])
-                          for c in columns] if result else [f"failed: {out.stderr.strip().splitlines()[-1]}"])
+                          for c in columns] if result else [f"failed: {_last_line(out)}"])
             except subprocess.TimeoutExpired:
                 cells = [f"timed out after {args.timeout:.0f} s"]
             print(f"| {args.problem} | {objective} | {resolution} | " + " | ".join(cells) + " |", flush=True)
