@@ -185,8 +185,8 @@ class TemplatingConverter(PyomoToCasadi):
 
     # ------------------------------------------------------------------ bilinear sums
     def _sum(self, node):
-        """A long sum whose terms are mostly ``placeholder * variable`` (influence coefficient
-        times circulation) becomes ``s_q + rest``: the bridge evaluates and differentiates the
+        """A sum with at least :data:`MIN_BILINEAR_TERMS` terms ``placeholder * variable``
+        (influence coefficient times circulation) becomes ``s_q + rest``: the bridge evaluates and differentiates the
         ``s_q`` as sparse numbers, so their ``N^2 K`` products never enter the SX graph."""
         if self._building_arguments or len(node.args) < MIN_BILINEAR_TERMS:
             return super()._sum(node)
@@ -426,7 +426,7 @@ class TemplatedDerivatives:
             n_e, n_u = block.n_entries, block.n_arguments
             n_h = 0
             if exact_hessian:
-                # the structural nonzeros of the lower triangle only: about a third of n_u^2
+                # the structural nonzeros of the lower triangle only (147 of 324 values for a ring entry)
                 hessian = ca.tril(ca.hessian(body, uk)[0])
                 outputs.append(hessian.nz[:])
                 lower_r, lower_c = (np.asarray(i, dtype=np.int64)
