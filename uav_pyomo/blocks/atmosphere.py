@@ -58,7 +58,7 @@ def isa_troposphere(altitude_m) -> AtmosphereState:
     h = np.asarray(altitude_m, dtype=float)
     if np.any(h < -500.0) or np.any(h > TROPOPAUSE_ALTITUDE_M):
         raise OutOfDomainError(f"altitude_m = {altitude_m!r} is outside the ISA troposphere range "
-                         f"[-500, {TROPOPAUSE_ALTITUDE_M}] m")
+                               f"[-500, {TROPOPAUSE_ALTITUDE_M}] m")
     temperature = SEA_LEVEL_TEMPERATURE_K - LAPSE_RATE_K_PER_M * h
     exponent = STANDARD_GRAVITY_M_PER_S2 / (GAS_CONSTANT_J_PER_KG_K * LAPSE_RATE_K_PER_M)
     pressure = SEA_LEVEL_PRESSURE_PA * (temperature / SEA_LEVEL_TEMPERATURE_K) ** exponent

@@ -460,8 +460,9 @@ def build_vlm(block, conditions, config: VLMConfig):
     vortex nodes), so the solver maps one kernel per shape over the entries. The
     body-fixed wake makes them common to every condition; the freestream wake adds per-condition
     leg terms that depend on ``alpha`` (named Expressions
-    ``surface[s].<collocation|force>_wake_influence_from_<source>[n]``, any geometry). A force point lies on its own bound segment, whose
-    (singular, zero) contribution is left out, as OpenAeroStruct does with its 1e-10 cut-off.
+    ``surface[s].<collocation|force>_wake_influence_from_<source>[n]``, any geometry). A force
+    point lies on its own bound segment, whose (singular, zero) contribution is left out, as
+    OpenAeroStruct does with its 1e-10 cut-off.
 
     States: ``freestream[c, k]`` (m/s), ``surface[s].circulation[c, i, j]`` (m^2/s, ring
     circulations, negative for positive lift on the left half),

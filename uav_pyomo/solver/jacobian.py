@@ -126,7 +126,8 @@ def lagrangian_hessian(x: ca.SX, sigma: ca.SX, f: ca.SX, lam: ca.SX, g: ca.SX, r
     row_groups : sequence of numpy.ndarray
         Row indices of ``g``; every row in exactly one group.
     jacobian : casadi.SX, optional
-        ``d g / d x`` if already built (offers the ``J_b' lam_b`` candidate).
+        ``d g / d x`` if already built: offers the ``J_b' lam_b`` candidate, and a group whose
+        Jacobian rows do not depend on ``x`` (affine rows) is skipped before any gradient is built.
 
     Returns
     -------
