@@ -273,7 +273,7 @@ def _trimmed_flight(scenario) -> None:
     m.objective.deactivate()
     m.initialization_objective = pyo.Objective(expr=0.0)
     try:
-        results = solve(m, options={"tol": 1e-8, "max_iter": 200, "bound_push": 1e-8})
+        results = solve(m, options={"tol": 1e-8, "max_iter": 200, "bound_push": 1e-8, "hessian_approximation": "limited-memory"})
     finally:
         m.del_component(m.initialization_objective)
         m.objective.activate()

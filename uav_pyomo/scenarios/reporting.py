@@ -23,19 +23,37 @@ import math
 
 import numpy as np
 import pandas as pd
-import pyomo.environ as pyo
 
-from uav_pyomo.results.plots import (controls_figure, planform_figure, power_energy_figure,
-                                     spanwise_figure, trajectory_figure)
+from uav_pyomo.results.plots import (
+    controls_figure,
+    planform_figure,
+    power_energy_figure,
+    spanwise_figure,
+    trajectory_figure,
+)
 from uav_pyomo.results.tables import design_table
 from uav_pyomo.scenarios.airframe import SIZING
+from uav_pyomo.solver.pyomo_ad import ReverseTape
 
 JOULE_PER_WH = 3600.0
 
 
-def _v(x) -> float:
-    value = pyo.value(x, exception=False)
-    return math.nan if value is None else float(value)
+class _Values:
+    """Values of model quantities at the current point, evaluated on one shared tape.
+
+    The tables read hundreds of named Expressions (forces, coefficients) built on the same
+    sub-expressions; Pyomo's ``value()`` would walk those again for every quantity.
+    A quantity that cannot be evaluated (a variable without a value) is NaN.
+    """
+
+    def __init__(self) -> None:
+        self._tape = ReverseTape([])
+
+    def __call__(self, expr) -> float:
+        try:
+            return float(self._tape.value(expr))
+        except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+            return math.nan
 
 
 def baseline_values(scenario) -> dict:
@@ -56,60 +74,62 @@ def baseline_values(scenario) -> dict:
     return values
 
 
-def trajectory_table(scenario) -> pd.DataFrame:
+def trajectory_table(scenario, values: _Values | None = None) -> pd.DataFrame:
+    value = values or _Values()
     phase = scenario.phase
     b = phase.block
     craft = b.aircraft
     airframe = scenario.airframe
     vlm = airframe.block.aero.vlm
-    capacity = _v(craft.battery_energy_capacity)
+    capacity = value(craft.battery_energy_capacity)
     soc0 = scenario.config.mission.initial_state.state_of_charge
-    weight = _v(airframe.block.mass.weight)
-    duration = _v(b.duration)
+    weight = value(airframe.block.mass.weight)
+    duration = value(b.duration)
     rows = []
     for c, (_, n) in airframe.conditions.items():
-        energy = _v(b.battery_energy_used[n])
-        speed = _v(b.airspeed[n])
-        thrust, power = _v(craft.thrust[n]), _v(craft.battery_power[n])
-        lift, drag = _v(craft.lift[n]), _v(craft.drag[n])
+        energy = value(b.battery_energy_used[n])
+        speed = value(b.airspeed[n])
+        thrust, power = value(craft.thrust[n]), value(craft.battery_power[n])
+        lift, drag = value(craft.lift[n]), value(craft.drag[n])
         rows.append({
-            "node": c, "time_s": n * duration, "distance_m": _v(b.distance[n]),
-            "altitude_m": _v(b.altitude[n]), "airspeed_m_per_s": speed,
-            "flight_path_angle_deg": math.degrees(_v(b.flight_path_angle[n])),
+            "node": c, "time_s": n * duration, "distance_m": value(b.distance[n]),
+            "altitude_m": value(b.altitude[n]), "airspeed_m_per_s": speed,
+            "flight_path_angle_deg": math.degrees(value(b.flight_path_angle[n])),
             "battery_energy_used_W_h": energy / JOULE_PER_WH,
             "state_of_charge": soc0 - energy / capacity,
-            "alpha_deg": math.degrees(_v(b.angle_of_attack[n])), "throttle": _v(b.throttle[n]),
-            "tail_incidence_deg": math.degrees(_v(airframe.block.aero.tail_incidence[c])),
-            "CL": _v(vlm.CL[c]), "CD": _v(vlm.CD[c]), "lift_to_drag": lift / drag,
+            "alpha_deg": math.degrees(value(b.angle_of_attack[n])), "throttle": value(b.throttle[n]),
+            "tail_incidence_deg": math.degrees(value(airframe.block.aero.tail_incidence[c])),
+            "CL": value(vlm.CL[c]), "CD": value(vlm.CD[c]), "lift_to_drag": lift / drag,
             "lift_N": lift, "drag_N": drag, "thrust_N": thrust, "battery_power_W": power,
-            "battery_current_A": _v(craft.battery_current[n]),
+            "battery_current_A": value(craft.battery_current[n]),
             "propulsive_efficiency": thrust * speed / power if power > 0 else math.nan,
             "load_factor": lift / weight,
         })
     return pd.DataFrame(rows)
 
 
-def spanwise_table(scenario) -> pd.DataFrame:
+def spanwise_table(scenario, values: _Values | None = None) -> pd.DataFrame:
+    value = values or _Values()
     aero = scenario.airframe.block.aero
     vlm, spar, wing = aero.vlm, aero.spar, aero.wing
     surface = vlm.surface["wing"]
-    allowable = _v(spar.allowable_stress)
+    allowable = value(spar.allowable_stress)
     strips = list(surface.strips)
     mesh = _mesh(wing)
     y_centre = 0.5 * (mesh[0, :-1, 1] + mesh[0, 1:, 1])
     rows = []
     for c in aero.vlm.conditions:
-        alpha = _v(vlm.alpha[c])
+        alpha = value(vlm.alpha[c])
         for j in strips:
-            lift = sum(-_v(surface.panel_force[c, i, j, 0]) * math.sin(alpha)
-                       + _v(surface.panel_force[c, i, j, 2]) * math.cos(alpha) for i in surface.chordwise_panels)
-            stress = max(_v(spar.von_mises_stress[c, j, end]) for end in spar.ends)
+            lift = sum(-value(surface.panel_force[c, i, j, 0]) * math.sin(alpha)
+                       + value(surface.panel_force[c, i, j, 2]) * math.cos(alpha) for i in surface.chordwise_panels)
+            stress = max(value(spar.von_mises_stress[c, j, end]) for end in spar.ends)
             rows.append({
                 "node": c, "strip": j, "y_m": y_centre[j],
-                "lift_per_span_N_per_m": lift / _v(wing.strip_width[j]),
-                "sectional_cl": _v(surface.sectional_cl[c, j]),
-                "twist_deg": math.degrees(0.5 * (_v(wing.twist[j]) + _v(wing.twist[j + 1]))),
-                "spar_radius_m": _v(spar.radius[j]), "spar_wall_thickness_m": _v(spar.thickness[j]),
+                "lift_per_span_N_per_m": lift / value(wing.strip_width[j]),
+                "sectional_cl": value(surface.sectional_cl[c, j]),
+                "twist_deg": math.degrees(0.5 * (value(wing.twist[j]) + value(wing.twist[j + 1]))),
+                "spar_radius_m": value(spar.radius[j]), "spar_wall_thickness_m": value(spar.thickness[j]),
                 "von_mises_over_allowable": stress / allowable,
             })
     return pd.DataFrame(rows)
@@ -150,17 +170,19 @@ def scenario_tables(scenario) -> dict:
     variables = [var for _, var, _ in airframe.design_variables()]
     if not any(var is airframe.block.mass.battery_mass for var in variables):
         variables.append(airframe.block.mass.battery_mass)
+    values = _Values()
     return {
         "design": design_table(variables, baseline=baseline_values(scenario)),
-        "trajectory": trajectory_table(scenario),
-        "spanwise": spanwise_table(scenario),
+        "trajectory": trajectory_table(scenario, values),
+        "spanwise": spanwise_table(scenario, values),
         "planform": planform_table(scenario),
     }
 
 
 def scenario_figures(scenario) -> dict:
-    trajectory = trajectory_table(scenario)
-    spanwise = spanwise_table(scenario)
+    values = _Values()
+    trajectory = trajectory_table(scenario, values)
+    spanwise = spanwise_table(scenario, values)
     nodes = [trajectory["node"].iloc[0], trajectory["node"].iloc[len(trajectory) // 2], SIZING]
     planform = planform_table(scenario)
     return {
@@ -176,16 +198,17 @@ def scenario_summary(scenario) -> dict:
     airframe = scenario.airframe
     mass = airframe.block.mass
     phase = scenario.phase
-    spanwise = spanwise_table(scenario)
-    trajectory = trajectory_table(scenario)
+    value = _Values()
+    spanwise = spanwise_table(scenario, value)
+    trajectory = trajectory_table(scenario, value)
     return {
         "problem": scenario.problem, "objective_name": scenario.objective,
-        "phase": scenario.phase_name, "duration_s": _v(phase.block.duration),
-        "battery_energy_used_W_h": _v(phase.final("battery_energy_used")) / JOULE_PER_WH,
-        "final_distance_m": _v(phase.final("distance")),
-        "total_mass_kg": _v(mass.total_mass), "spar_mass_kg": _v(mass.spar_mass),
-        "battery_mass_kg": _v(mass.battery_mass), "cg_x_m": _v(mass.cg_x),
-        "wing_span_m": _v(airframe.block.aero.wing.span),
+        "phase": scenario.phase_name, "duration_s": value(phase.block.duration),
+        "battery_energy_used_W_h": value(phase.final("battery_energy_used")) / JOULE_PER_WH,
+        "final_distance_m": value(phase.final("distance")),
+        "total_mass_kg": value(mass.total_mass), "spar_mass_kg": value(mass.spar_mass),
+        "battery_mass_kg": value(mass.battery_mass), "cg_x_m": value(mass.cg_x),
+        "wing_span_m": value(airframe.block.aero.wing.span),
         "max_von_mises_over_allowable": float(spanwise["von_mises_over_allowable"].max()),
         "min_state_of_charge": float(trajectory["state_of_charge"].min()),
         "conditions": len(airframe.block.conditions),

@@ -86,6 +86,15 @@ class ReverseTape:
         self._roots = [self._record(root) for root in roots]
         self.root_values = np.array([self._values[i] for i in self._roots], dtype=float)
 
+    def value(self, expr) -> float:
+        """Value of ``expr`` at the current point, recording it on the tape if it is new.
+
+        Expressions evaluated one after another share the nodes already recorded, so a table
+        of many quantities built on the same named Expressions walks each of them once (Pyomo's
+        ``value()`` walks a named Expression again at every use).
+        """
+        return self._values[self._record(expr)]
+
     # ------------------------------------------------------------------ recording
     def _leaf(self, node, val, variable=None) -> int:
         position = len(self._nodes)
