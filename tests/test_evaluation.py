@@ -1,0 +1,93 @@
+"""The numpy column sweep of SX functions against CasADi's own map."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from uav_pyomo.solver.evaluation import column_evaluator, evaluator
+
+
+def _mapped_by_casadi(function, n, *args):
+    return [out.copy() for out in evaluator(function.map(n))(*args)]
+
+
+def _kernel_of_every_operation():
+    u = ca.SX.sym("u", 3)
+    c = ca.SX.sym("c", 2)
+    a, b, d = ca.vertsplit(u)
+    p, q = ca.vertsplit(c)
+    positive = a * a + 1.0
+    unit = 0.9 * ca.tanh(b)  # in (-0.9, 0.9): asin, acos and atanh stay well conditioned
+    values = [
+        a + b, a - b, a * b, a / positive, -a, ca.sqrt(positive), b ** 2, ca.exp(unit),
+        ca.log(positive), ca.sin(a), ca.cos(b), ca.tan(unit), ca.asin(unit), ca.acos(unit),
+        ca.atan(a), ca.sinh(unit), ca.cosh(unit), ca.asinh(a), ca.acosh(positive + 1.0),
+        ca.atanh(unit), ca.fabs(a), ca.sign(b), ca.floor(a), ca.ceil(b), 1.0 / positive,
+        positive ** d, positive ** 2.5, ca.fmin(a, b), ca.fmax(a, b), ca.atan2(a, b),
+        ca.fmod(a, 0.7), ca.if_else(a < b, p, q), ca.if_else(a <= b, d, 0.0),
+        ca.if_else(a == a, 1.0, q), ca.if_else(a != b, p, 0.0),
+        ca.logic_and(a < b, b < d), ca.logic_or(a < b, b < d), ca.logic_not(a < b),
+        2.0 * a + 3.0 * p * q,
+    ]
+    return ca.Function("every_operation", [u, c], [ca.vertcat(*values), ca.gradient(values[-1], u)])
+
+
+def test_column_sweep_matches_casadi_map_for_every_operation():
+    function = _kernel_of_every_operation()
+    rng = np.random.default_rng(3)
+    n = 1000
+    u = rng.normal(size=3 * n)
+    c = rng.normal(size=2 * n)
+    sweep = column_evaluator(function, n)
+    assert sweep is not None
+    for ours, reference in zip(sweep(u, c), _mapped_by_casadi(function, n, u, c)):
+        assert ours.shape == reference.shape
+        # libm's and numpy's transcendental functions may differ in the last bit
+        np.testing.assert_allclose(ours, reference, rtol=1e-14, atol=1e-300)
+
+
+def test_biot_savart_like_kernel_is_bitwise_equal_in_chunks(monkeypatch):
+    import uav_pyomo.solver.evaluation as evaluation
+
+    # a small work budget forces several sweeps, the last one partial
+    monkeypatch.setattr(evaluation, "_WORK_VALUES", 64 * 40)
+    p = ca.SX.sym("p", 3)
+    a = ca.SX.sym("a", 3)
+    b = ca.SX.sym("b", 3)
+    r1, r2 = p - a, p - b
+    cross = ca.cross(r1, r2)
+    n1, n2 = ca.norm_2(r1), ca.norm_2(r2)
+    velocity = cross * (n1 + n2) / (n1 * n2 * (n1 * n2 + ca.dot(r1, r2)))
+    u = ca.vertcat(p, a, b)
+    value = velocity[2]
+    function = ca.Function("segment", [u], [value, ca.gradient(value, u),
+                                            ca.tril(ca.hessian(value, u)[0]).nz[:]])
+    rng = np.random.default_rng(7)
+    n = 333
+    args = rng.normal(size=9 * n)
+    sweep = column_evaluator(function, n)
+    for ours, reference in zip(sweep(args), _mapped_by_casadi(function, n, args)):
+        # only +, -, *, / and sqrt: IEEE-exact operations in CasADi's order
+        np.testing.assert_array_equal(ours, reference)
+
+
+def test_functions_calling_other_functions_are_left_to_casadi():
+    x = ca.MX.sym("x", 2)
+    inner = ca.Function("inner", [x], [ca.sin(x)])
+    outer = ca.Function("outer", [x], [inner(x) * 2.0])
+    assert column_evaluator(outer, 10) is None
+    y = ca.SX.sym("y")
+    assert column_evaluator(ca.Function("sx", [y], [y * 2.0]), 10) is not None
+
+
+@pytest.mark.parametrize("n", [1, 5])
+def test_few_columns_and_empty_inputs(n):
+    y = ca.SX.sym("y", 2)
+    empty = ca.SX.sym("e", 0)
+    function = ca.Function("f", [y, empty], [y[0] * y[1] + 1.0])
+    args = np.arange(2.0 * n)
+    ours = column_evaluator(function, n)(args, np.zeros(0))
+    reference = _mapped_by_casadi(function, n, args, np.zeros(0))
+    np.testing.assert_array_equal(ours[0], reference[0])
