@@ -27,7 +27,7 @@ def _kernel_of_every_operation():
         ca.atanh(unit), ca.fabs(a), ca.sign(b), ca.floor(a), ca.ceil(b), 1.0 / positive,
         positive ** d, positive ** 2.5, ca.fmin(a, b), ca.fmax(a, b), ca.atan2(a, b),
         ca.fmod(a, 0.7), ca.if_else(a < b, p, q), ca.if_else(a <= b, d, 0.0),
-        ca.if_else(a == a, 1.0, q), ca.if_else(a != b, p, 0.0),
+        ca.if_else(a == b, 1.0, q), ca.if_else(a != b, p, 0.0),
         ca.logic_and(a < b, b < d), ca.logic_or(a < b, b < d), ca.logic_not(a < b),
         2.0 * a + 3.0 * p * q,
     ]
@@ -49,7 +49,7 @@ def test_column_sweep_matches_casadi_map_for_every_operation():
 
 
 def test_biot_savart_like_kernel_is_bitwise_equal_in_chunks(monkeypatch):
-    import uav_pyomo.solver.evaluation as evaluation
+    from uav_pyomo.solver import evaluation
 
     # a small work budget forces several sweeps, the last one partial
     monkeypatch.setattr(evaluation, "_WORK_VALUES", 64 * 40)
