@@ -17,7 +17,7 @@ from uav_pyomo.solver import (
     solve,
 )
 from uav_pyomo.solver.convert import PyomoToCasadi
-from uav_pyomo.solver.nlp import CasadiNLP
+from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem
 
 # Hock & Schittkowski problem 71 optimum (Hock & Schittkowski 1981; the IPOPT documentation).
 HS071_OBJECTIVE = 17.0140173
@@ -439,3 +439,84 @@ def test_long_linear_expressions_convert_exactly():
     assert len(converter.variables) == 11
     values = [v.value for v in converter.variables]
     assert float(function(values)) == pytest.approx(pyo.value(expr), rel=1e-14)
+
+
+def test_a_converted_nlp_is_reused_and_sees_new_bounds():
+    m = hs071()
+    nlp = CasadiNLP(m)
+    results = solve(m, nlp=nlp)
+    assert check_optimal_termination(results)
+    assert results.timing["conversion"] == 0.0 and results.timing["derivatives"] == 0.0
+    assert pyo.value(m.obj) == pytest.approx(HS071_OBJECTIVE, rel=1e-7)
+    assert_kkt(m, results)
+    # a tighter bound on x1 (the NLP reads bounds at every solve): x1 = 1 was active, now 1.2
+    m.x[1].setlb(1.2)
+    results = solve(m, nlp=nlp)
+    assert check_optimal_termination(results)
+    assert m.x[1].value == pytest.approx(1.2, abs=1e-7)
+    assert_kkt(m, results)
+    fresh = hs071()
+    fresh.x[1].setlb(1.2)
+    solve(fresh)
+    assert pyo.value(m.obj) == pytest.approx(pyo.value(fresh.obj), rel=1e-9)
+
+
+@pytest.mark.parametrize("change,reason", [
+    (lambda m: m.x[2].fix(4.0), "variable x[2] has been fixed"),
+    (lambda m: m.y.set_value(1.0), "value of y has changed"),
+    (lambda m: m.y.unfix(), "set of fixed variables has changed"),
+    (lambda m: m.p.set_value(3.0), "value of p has changed"),
+    (lambda m: m.extra.deactivate(), "set of active constraints has changed"),
+    (lambda m: setattr(m.obj, "sense", pyo.maximize), "sense of objective obj has changed"),
+])
+def test_a_stale_nlp_is_refused_with_the_reason(change, reason):
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var([1, 2], initialize=1.0)
+    m.y = pyo.Var(initialize=2.0)
+    m.y.fix()
+    m.p = pyo.Param(initialize=1.0, mutable=True)
+    m.obj = pyo.Objective(expr=(m.x[1] - m.p) ** 2 + (m.x[2] - m.y) ** 2)
+    m.extra = pyo.Constraint(expr=m.x[1] + m.x[2] >= 0.0)
+    nlp = CasadiNLP(m)
+    assert nlp.stale_reason() is None
+    change(m)
+    assert reason in nlp.stale_reason()
+    with pytest.raises(ValueError, match="no longer matches"):
+        solve(m, nlp=nlp)
+
+
+def test_nlp_of_another_model_or_without_hessian_is_refused():
+    m, other = hs071(), hs071()
+    with pytest.raises(ValueError, match="built for model"):
+        solve(m, nlp=CasadiNLP(other))
+    without_hessian = CasadiNLP(m, exact_hessian=False)
+    with pytest.raises(ValueError, match="no exact Hessian"):
+        solve(m, nlp=without_hessian)
+    results = solve(m, nlp=without_hessian, options={"hessian_approximation": "limited-memory"})
+    assert check_optimal_termination(results)
+
+
+def test_feasibility_problem_holds_relaxes_and_leaves_the_model_alone():
+    """Square system x + y = 3, x y = 2 with x held at 2.5 after relaxing its bounds: y = 0.5;
+    the objective, the inequality x <= 1.5 and x's bounds do not apply."""
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(bounds=(0.0, 2.0), initialize=2.5)
+    m.y = pyo.Var(bounds=(1.0, 3.0), initialize=1.2)
+    m.z = pyo.Var(initialize=0.0)
+    m.obj = pyo.Objective(expr=(m.x - 1.0) ** 2 + m.y ** 2 + m.z ** 2)
+    m.total = pyo.Constraint(expr=m.x + m.y + m.z == 3.0)
+    m.relation = pyo.Constraint(expr=m.z == m.x * m.y - 1.25)
+    m.cap = pyo.Constraint(expr=m.x <= 1.5)
+    nlp = CasadiNLP(m)
+    square = FeasibilityProblem(nlp, hold=[m.x], relax=[m.x, m.y])
+    results = solve(m, nlp=square, options={"hessian_approximation": "limited-memory"})
+    assert check_optimal_termination(results)
+    # y + z = 0.5 and z = 2.5 y - 1.25 -> y = 0.5, z = 0 (y below its bound of 1, relaxed)
+    assert (m.x.value, m.y.value, m.z.value) == pytest.approx((2.5, 0.5, 0.0), abs=1e-8)
+    assert m.x.bounds == (0.0, 2.0) and m.y.bounds == (1.0, 3.0) and m.cap.active
+    assert m.obj.active and not m.x.fixed
+    # the same NLP then solves the full problem
+    results = solve(m, nlp=nlp)
+    assert check_optimal_termination(results)
+    assert_kkt(m, results)
+    assert m.x.value <= 1.5 + 1e-7 and m.y.value >= 1.0 - 1e-7  # IPOPT: tol 1e-8, scaled

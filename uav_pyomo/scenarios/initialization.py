@@ -9,10 +9,13 @@
 4. ``propulsion``: the electric chain's operating point at every node (numpy).
 5. ``aerostructure``: the aerostructure at every node and at the sizing point (numpy, the
    block's own initialization), trimmed to the lift the dynamics needs there.
-6. ``trimmed flight``: a square solve of all equality constraints with the design, the airspeed
-   and flight-path-angle histories and the duration held: alpha, throttle and tail incidence at
-   every node and the sizing point follow (inequalities are inactive in this stage only).
-7. ``scaling``: scaling factors of the trajectory's variables and equations.
+6. ``nlp``: the full NLP converted to CasADi with its exact derivatives, once: the next stage
+   and the final solve share it (:class:`uav_pyomo.solver.FeasibilityProblem`).
+7. ``trimmed flight``: a square solve of all equality constraints with the design, the airspeed
+   and flight-path-angle histories and (unless the final altitude fixes it) the duration held:
+   alpha, throttle and tail incidence at every node and the sizing point follow (inequalities
+   are inactive in this stage only).
+8. ``scaling``: scaling factors of the trajectory's variables and equations.
 
 The full NLP then starts from a point that satisfies every equation. :func:`save_solution`
 and :func:`load_solution` store and restore every variable value (a warm start).
@@ -39,8 +42,8 @@ from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.performance import PolarAircraft
 from uav_pyomo.dae.simulate import transfer_solution
 
-STAGES = ("design", "polar", "polar trajectory", "propulsion", "aerostructure", "trimmed flight",
-          "scaling")
+STAGES = ("design", "polar", "polar trajectory", "propulsion", "aerostructure", "nlp",
+          "trimmed flight", "scaling")
 
 
 class InitializationError(RuntimeError):
@@ -229,69 +232,38 @@ def _solve_polar_trajectory(scenario, polar):
 
 
 def _trimmed_flight(scenario) -> None:
-    """Square solve of the equalities with design, V(t), gamma(t) and duration held."""
-    from uav_pyomo.solver import solve
+    """Square solve of the equalities with design, V(t), gamma(t) and the duration held.
 
-    m = scenario.model
-    phase = scenario.phase
-    held = []
-
-    def hold(var):
-        if not var.fixed:
-            var.fix()
-            held.append(var)
-
-    for _, var, _ in scenario.airframe.design_variables():
-        hold(var)
-    for name in ("airspeed", "flight_path_angle"):
-        for t in phase.block.tau:
-            hold(phase.state(name)[t])
+    With V(t) and gamma(t) held, the kinematics fix the altitude history: a fixed final altitude
+    (the climb) then determines the duration, which stays free; otherwise (the cruise) the
+    duration is held too. The solve works on the shared full NLP (``scenario.nlp``) with those
+    variables held and every inequality relaxed; the model itself is not changed.
+    """
     from uav_pyomo.scenarios.airframe import SIZING
+    from uav_pyomo.solver import FeasibilityProblem, constraint_violations, solve
 
-    hold(scenario.airframe.block.aero.vlm.airspeed[SIZING])
-    freed = []
-    if not phase.block.duration.fixed and scenario.problem != "DP":
-        hold(phase.block.duration)
-        final_altitude = phase.final("altitude")
-        if final_altitude.fixed:
-            final_altitude.unfix()
-            freed.append(final_altitude)
+    phase = scenario.phase
+    hold = [var for _, var, _ in scenario.airframe.design_variables()]
+    for name in ("airspeed", "flight_path_angle"):
+        hold.extend(phase.state(name)[t] for t in phase.block.tau)
+    hold.append(scenario.airframe.block.aero.vlm.airspeed[SIZING])
+    if not phase.final("altitude").fixed:
+        hold.append(phase.block.duration)
     # The controls follow the held path whatever it takes; the full NLP brings them back within
     # their bounds (the polar path may need more throttle or alpha than the full aircraft has).
     aero = scenario.airframe.block.aero
     controls = [phase.block.throttle, phase.block.angle_of_attack, aero.tail_incidence, aero.vlm.alpha]
-    bounds = [(var, var.lb, var.ub) for control in controls for var in control.values()]
-    final_energy = phase.final("battery_energy_used")
-    bounds.append((final_energy, final_energy.lb, final_energy.ub))
-    for var, _, _ in bounds:
-        var.setlb(None)
-        var.setub(None)
-    inequalities = [c for c in m.component_data_objects(pyo.Constraint, active=True)
-                    if not c.equality]
-    for con in inequalities:
-        con.deactivate()
-    m.objective.deactivate()
-    m.initialization_objective = pyo.Objective(expr=0.0)
-    try:
-        results = solve(m, options={"tol": 1e-8, "max_iter": 200, "bound_push": 1e-8, "hessian_approximation": "limited-memory"})
-    finally:
-        m.del_component(m.initialization_objective)
-        m.objective.activate()
-        for con in inequalities:
-            con.activate()
-        for var in held:
-            var.unfix()
-        for var in freed:
-            var.fix()
-        for var, lb, ub in bounds:
-            var.setlb(lb)
-            var.setub(ub)
+    relax = [var for control in controls for var in control.values()]
+    relax.append(phase.final("battery_energy_used"))
+    square = FeasibilityProblem(scenario.nlp, hold=hold, relax=relax)
+    results = solve(scenario.model, nlp=square, options={
+        "tol": 1e-8, "max_iter": 200, "bound_push": 1e-8,
+        # Newton's step of a square system does not depend on the Hessian
+        "hessian_approximation": "limited-memory"})
     if not check_optimal_termination(results):
-        from uav_pyomo.solver import constraint_violations
-
         for var, value in results.final_point.items():
             var.set_value(value, skip_validation=True)
-        worst = constraint_violations(m, top=5, tol=1e-6)
+        worst = constraint_violations(scenario.model, top=5, tol=1e-6)
         raise InitializationError("trimmed flight", f"IPOPT ended with {results.solver.termination_condition}; "
                                   f"largest violations:\n{worst[['component', 'violation']].to_string()}")
 
@@ -338,6 +310,9 @@ def initialize_scenario(scenario) -> dict:
         airframe.initialize_aerostructure()
 
     _stage("aerostructure", timings, aerostructure)
+    from uav_pyomo.solver import CasadiNLP
+
+    scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(scenario.model))
     _stage("trimmed flight", timings, lambda: _trimmed_flight(scenario))
     _stage("scaling", timings, lambda: _scale_trajectory(scenario))
     timings["initialization"] = sum(timings.values())

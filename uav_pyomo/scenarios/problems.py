@@ -92,6 +92,10 @@ class Scenario:
     phase : uav_pyomo.dae.phase.Phase
     timings : dict
         Seconds spent in ``build`` and ``initialization`` (and per stage).
+    nlp : uav_pyomo.solver.CasadiNLP or None
+        The full NLP converted by the initialization, shared by its trimmed-flight stage and
+        :meth:`solve` (``nlp.times`` splits its conversion and derivative construction);
+        released by :meth:`solve`.
     """
 
     def __init__(self, config: UavConfig, problem: str, objective: str,
@@ -103,6 +107,7 @@ class Scenario:
         self.config, self.problem, self.objective = config, problem, objective
         self.options = options or ScenarioOptions()
         self.results = None
+        self.nlp = None
         start = time.perf_counter()
         self.model = pyo.ConcreteModel(name=f"{problem}_{objective}")
         self.airframe = Airframe(self.model, config, self.options.airframe)
@@ -198,7 +203,11 @@ class Scenario:
         """Solve with IPOPT (MUMPS) through the project's solver path; returns its results."""
         from uav_pyomo.solver import solve
 
-        self.results = solve(self.model, options={**IPOPT_OPTIONS, **(options or {})}, progress=progress)
+        # The NLP converted during the initialization, unless the model has changed since.
+        nlp = self.nlp if self.nlp is not None and self.nlp.stale_reason() is None else None
+        self.nlp = None  # released: the results hold what is needed
+        self.results = solve(self.model, options={**IPOPT_OPTIONS, **(options or {})},
+                             progress=progress, nlp=nlp)
         return self.results
 
     def objective_value(self) -> float:

@@ -19,12 +19,15 @@ from uav_pyomo.solver.diagnostics import (
     structural_analysis,
 )
 from uav_pyomo.solver.kkt import KKTReport, assert_kkt, kkt_certificate
+from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem
 
 __all__ = [
     "SOLVER_NAME",
+    "CasadiNLP",
     "CyipoptCasadiResults",
     "CyipoptCasadiSolver",
     "KKTReport",
+    "FeasibilityProblem",
     "Multipliers",
     "StructuralReport",
     "UnsupportedExpressionError",

@@ -36,7 +36,7 @@ from pyomo.common.collections import ComponentMap
 from pyomo.core.base.suffix import SuffixFinder
 from pyomo.opt import SolverFactory, SolverResults, SolverStatus, TerminationCondition
 
-from uav_pyomo.solver.nlp import CasadiNLP
+from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem
 
 SOLVER_NAME = "cyipopt_casadi"
 
@@ -235,6 +235,7 @@ def solve(
     warm_start: bool = False,
     templates: bool = True,
     progress: Callable[[dict], None] | None = None,
+    nlp: CasadiNLP | FeasibilityProblem | None = None,
 ) -> CyipoptCasadiResults:
     """Solve the active part of a Pyomo model with IPOPT through CasADi and cyipopt.
 
@@ -262,6 +263,12 @@ def solve(
     progress : callable, optional
         Called after every IPOPT iteration with that iteration's row of ``results.history``
         (a dict keyed by :data:`HISTORY_COLUMNS`), e.g. to print one progress line.
+    nlp : CasadiNLP or FeasibilityProblem, optional
+        The model already converted (for example shared by an initialization solve and the
+        final one): no conversion and no derivative construction, and ``templates`` is
+        ignored. Bounds are re-read from the model; a ``ValueError`` says why when the model
+        has changed in a way the conversion baked in (:meth:`CasadiNLP.stale_reason`), or
+        when the exact Hessian is asked of an NLP built without it.
 
     Returns
     -------
@@ -274,9 +281,15 @@ def solve(
     ipopt_options.update(options or {})
     exact_hessian = ipopt_options.get("hessian_approximation", "exact") == "exact"
 
-    nlp = CasadiNLP(model, exact_hessian=exact_hessian, templates=templates)
+    if nlp is None:
+        nlp = CasadiNLP(model, exact_hessian=exact_hessian, templates=templates)
+        conversion, derivatives = nlp.times.conversion, nlp.times.derivatives
+    else:
+        _check_reusable(nlp, model, exact_hessian)
+        nlp.refresh_bounds()
+        conversion = derivatives = 0.0
     results = CyipoptCasadiResults()
-    results._timing.update(conversion=nlp.times.conversion, derivatives=nlp.times.derivatives)
+    results._timing.update(conversion=conversion, derivatives=derivatives)
     results.problem.number_of_variables = nlp.n
     results.problem.number_of_constraints = nlp.m
     results.problem.sense = pyo.minimize if nlp.sense > 0 else pyo.maximize
@@ -343,6 +356,20 @@ def solve(
     results._timing["total"] = time.perf_counter() - start_total
     results.solver.wallclock_time = results._timing["total"]
     return results
+
+
+def _check_reusable(nlp, model, exact_hessian: bool) -> None:
+    if nlp.model is not model:
+        raise ValueError(f"the NLP given to solve() was built for model {nlp.model.name!r}, "
+                         f"not {model.name!r}")
+    reason = nlp.stale_reason()
+    if reason is not None:
+        raise ValueError(f"the NLP given to solve() no longer matches model {model.name!r}: "
+                         f"{reason} since it was built; build it again (CasadiNLP(model))")
+    if exact_hessian and not nlp.exact_hessian:
+        raise ValueError("the NLP given to solve() has no exact Hessian; build it with "
+                         "exact_hessian=True or solve with "
+                         "hessian_approximation='limited-memory'")
 
 
 def _load(model, nlp: CasadiNLP, x: np.ndarray, multipliers: Multipliers) -> None:

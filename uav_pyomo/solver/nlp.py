@@ -48,6 +48,47 @@ def _numeric_bound(bound, infinite: float) -> float:
 
 
 @dataclass
+class _BakedValues:
+    """The values a conversion turns into numbers: fixed variables and mutable Params."""
+
+    fixed: list[VarData]
+    fixed_values: np.ndarray
+    parameters: list
+    parameter_values: np.ndarray
+
+    @staticmethod
+    def _fixed_and_parameters(model):
+        fixed = [v for v in model.component_data_objects(pyo.Var, descend_into=True) if v.fixed]
+        parameters = [p for component in model.component_objects(pyo.Param, descend_into=True)
+                      if component.mutable for p in component.values()]
+        return fixed, parameters
+
+    @classmethod
+    def of(cls, model) -> "_BakedValues":
+        fixed, parameters = cls._fixed_and_parameters(model)
+        return cls(fixed, _values(fixed), parameters, _values(parameters))
+
+    def difference(self, model) -> str | None:
+        """The first baked-in value that has changed, or ``None``."""
+        fixed, parameters = self._fixed_and_parameters(model)
+        for old, new, kind in ((self.fixed, fixed, "fixed variables"),
+                               (self.parameters, parameters, "mutable Params")):
+            if len(old) != len(new) or any(a is not b for a, b in zip(old, new)):
+                return f"the set of {kind} has changed"
+        for items, before in ((fixed, self.fixed_values), (parameters, self.parameter_values)):
+            now = _values(items)
+            changed = np.flatnonzero(~((now == before) | (np.isnan(now) & np.isnan(before))))
+            if changed.size:
+                return f"the value of {items[changed[0]].name} has changed"
+        return None
+
+
+def _values(items) -> np.ndarray:
+    return np.array([np.nan if item.value is None else float(item.value) for item in items],
+                    dtype=float)
+
+
+@dataclass
 class CasadiNLP:
     """The active part of a Pyomo model as CasADi functions.
 
@@ -78,6 +119,7 @@ class CasadiNLP:
         self.times = ConversionTimes()
         start = time.perf_counter()
         self._reject_unsupported_components()
+        self._baked = _BakedValues.of(self.model)
         converter = (
             TemplatingConverter(self.min_template_size) if self.templates else PyomoToCasadi()
         )
@@ -91,8 +133,6 @@ class CasadiNLP:
 
         self.constraints = []
         bodies = []
-        lower = []
-        upper = []
         for con in self.model.component_data_objects(
             pyo.Constraint, active=True, descend_into=True
         ):
@@ -105,21 +145,13 @@ class CasadiNLP:
                 # Every variable of this constraint is fixed and it holds: not part of the NLP.
                 continue
             bodies.append(body)
-            lower.append(lb)
-            upper.append(ub)
             self.constraints.append(con)
         self.variables = converter.variables
+        self._active_constraints = self._active_constraint_ids()
         self.x_sym = ca.vertcat(*converter.symbols) if converter.symbols else ca.SX(0, 1)
         self.f_sym = ca.SX(objective_sx)
         self.g_sym = ca.vertcat(*[ca.SX(b) for b in bodies]) if bodies else ca.SX(0, 1)
-        self.g_lower = np.asarray(lower, dtype=float)
-        self.g_upper = np.asarray(upper, dtype=float)
-        self.x_lower = np.array(
-            [_numeric_bound(v.lb, -np.inf) for v in self.variables], dtype=float
-        )
-        self.x_upper = np.array(
-            [_numeric_bound(v.ub, np.inf) for v in self.variables], dtype=float
-        )
+        self.refresh_bounds()
         self.template_blocks = getattr(converter, "template_blocks", [])
         self.bilinear_sums = converter.bilinear_sums() if self.templates else None
         self.times.conversion = time.perf_counter() - start
@@ -131,6 +163,45 @@ class CasadiNLP:
         else:
             self._build_functions()
         self.times.derivatives = time.perf_counter() - start
+
+    # ------------------------------------------------------------------ reuse
+    def refresh_bounds(self) -> None:
+        """Read the variable and constraint bounds from the model again (they are not part of
+        the converted functions, so a reused NLP sees bounds changed since it was built)."""
+        self.x_lower = np.array([_numeric_bound(v.lb, -np.inf) for v in self.variables],
+                                dtype=float)
+        self.x_upper = np.array([_numeric_bound(v.ub, np.inf) for v in self.variables],
+                                dtype=float)
+        # one standardisation per constraint (``con.lb`` and ``con.ub`` would each build it)
+        bounds = [con.to_bounded_expression(evaluate_bounds=True) for con in self.constraints]
+        self.g_lower = np.array([_numeric_bound(lb, -np.inf) for lb, _, _ in bounds], dtype=float)
+        self.g_upper = np.array([_numeric_bound(ub, np.inf) for _, _, ub in bounds], dtype=float)
+
+    def stale_reason(self) -> str | None:
+        """Why the converted functions no longer describe the model, or ``None`` if they do.
+
+        A conversion bakes in which variables are fixed and their values, the values of mutable
+        Params, which constraints are active and the active objective; a change of any of these
+        since the NLP was built makes it stale (bounds are re-read: :meth:`refresh_bounds`).
+        """
+        for var in self.variables:
+            if var.fixed:
+                return f"variable {var.name} has been fixed"
+        reason = self._baked.difference(self.model)
+        if reason is not None:
+            return reason
+        objective = self._active_objective()
+        if objective is not self.objective:
+            return "the active objective has changed"
+        if objective is not None and (1.0 if objective.sense == pyo.minimize else -1.0) != self.sense:
+            return f"the sense of objective {objective.name} has changed"
+        if self._active_constraint_ids() != self._active_constraints:
+            return "the set of active constraints has changed"
+        return None
+
+    def _active_constraint_ids(self) -> list[int]:
+        return [id(con) for con in self.model.component_data_objects(
+            pyo.Constraint, active=True, descend_into=True)]
 
     # ------------------------------------------------------------------ structure
     @property
@@ -239,3 +310,78 @@ class CasadiNLP:
         if self._templated is not None:
             return self._templated.hessian_values(x, sigma, np.asarray(lam, dtype=float))
         return self._hess(x, sigma, lam)[0]
+
+
+class FeasibilityProblem:
+    """The constraints of a built :class:`CasadiNLP` as a feasibility problem, sharing its
+    converted functions: no objective, some variables held at their current values, some
+    variable bounds and (optionally) every inequality row relaxed.
+
+    Used to solve a square system of the model's equalities (held variables make it square)
+    without converting the model a second time; the exact Hessian is not offered (for a square
+    system Newton's step does not depend on it: solve with
+    ``hessian_approximation='limited-memory'``).
+
+    Parameters
+    ----------
+    nlp : CasadiNLP
+        The full problem.
+    hold : iterable of VarData
+        Variables kept at their current values (their bounds become that value). Variables the
+        NLP does not contain (fixed, or in no active constraint) are ignored.
+    relax : iterable of VarData
+        Variables whose bounds are removed.
+    relax_inequalities : bool
+        Remove the bounds of every inequality row, leaving the equalities.
+    """
+
+    exact_hessian = False
+    objective = None
+    sense = 1.0
+
+    def __init__(self, nlp: CasadiNLP, hold=(), relax=(), relax_inequalities: bool = True) -> None:
+        self.nlp = nlp
+        self.model = nlp.model
+        self.variables, self.constraints = nlp.variables, nlp.constraints
+        self.jacobian_rows, self.jacobian_cols = nlp.jacobian_rows, nlp.jacobian_cols
+        self.times = ConversionTimes()  # nothing converted for this view
+        position = {id(var): k for k, var in enumerate(nlp.variables)}
+        self._held = np.array([position[id(v)] for v in hold if id(v) in position], dtype=np.int64)
+        self._relaxed = np.array([position[id(v)] for v in relax if id(v) in position],
+                                 dtype=np.int64)
+        self._relax_inequalities = relax_inequalities
+        self._zero_gradient = np.zeros(nlp.n)
+        self.refresh_bounds()
+
+    n = property(lambda self: self.nlp.n)
+    m = property(lambda self: self.nlp.m)
+
+    def refresh_bounds(self) -> None:
+        """The full problem's bounds from the model, then this problem's changes."""
+        nlp = self.nlp
+        nlp.refresh_bounds()
+        self.x_lower, self.x_upper = nlp.x_lower.copy(), nlp.x_upper.copy()
+        self.x_lower[self._relaxed] = -np.inf
+        self.x_upper[self._relaxed] = np.inf
+        x = nlp.initial_point()
+        self.x_lower[self._held] = self.x_upper[self._held] = x[self._held]
+        self.g_lower, self.g_upper = nlp.g_lower.copy(), nlp.g_upper.copy()
+        if self._relax_inequalities:
+            inequality = self.g_lower < self.g_upper
+            self.g_lower[inequality] = -np.inf
+            self.g_upper[inequality] = np.inf
+
+    def stale_reason(self) -> str | None:
+        return self.nlp.stale_reason()
+
+    def initial_point(self) -> np.ndarray:
+        return self.nlp.initial_point()
+
+    def objective_and_constraints(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        return 0.0, self.nlp.objective_and_constraints(x)[1]
+
+    def objective_gradient(self, x: np.ndarray) -> np.ndarray:
+        return self._zero_gradient
+
+    def jacobian_values(self, x: np.ndarray) -> np.ndarray:
+        return self.nlp.jacobian_values(x)
