@@ -2,8 +2,9 @@
 
 Each case runs in its own process (peak memory is the child's maximum resident set size) and
 reports variables, constraints, IPOPT iterations, and wall time split into model build,
-initialization (all stages, including the polar trajectory and the trimmed-flight square solve),
-conversion, derivative construction and IPOPT, and the KKT certificate.
+initialization (all stages, including the polar trajectory, the conversion of the NLP and the
+trimmed-flight square solve on it), conversion and derivative construction (also reported on
+their own), IPOPT and the KKT certificate.
 
 Resolutions: ``default`` (the command line's defaults) and ``published`` (wing 7 x 31 nodes, i.e.
 6 x 30 panels, tail with a third of the panels in each direction, nfe = 20).
@@ -52,8 +53,9 @@ def run_case(problem: str, objective: str, resolution: str) -> dict:
         "objective": scenario.objective_value(),
         "build_s": scenario.timings["build"],
         "initialization_s": scenario.timings["initialization"],
-        "conversion_s": timing.get("conversion", float("nan")),
-        "derivatives_s": timing.get("derivatives", float("nan")),
+        # converted once, during the initialization (its nlp stage), and reused by the solve
+        "conversion_s": scenario.timings["nlp_conversion"] + timing.get("conversion", 0.0),
+        "derivatives_s": scenario.timings["nlp_derivatives"] + timing.get("derivatives", 0.0),
         "ipopt_s": timing.get("ipopt", float("nan")),
         "kkt_s": kkt_time,
         "total_s": time.perf_counter() - start,

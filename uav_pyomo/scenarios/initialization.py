@@ -290,7 +290,9 @@ def _scale_trajectory(scenario) -> None:
 
 
 def initialize_scenario(scenario) -> dict:
-    """Run the stages on a built scenario; returns the seconds per stage."""
+    """Run the stages on a built scenario; returns the seconds per stage, their sum
+    (``initialization``) and the ``nlp`` stage's split (``nlp_conversion``, ``nlp_derivatives``).
+    Leaves the converted NLP in ``scenario.nlp``."""
     timings: dict[str, float] = {}
     airframe = scenario.airframe
     mission = scenario.config.mission
@@ -316,6 +318,9 @@ def initialize_scenario(scenario) -> dict:
     _stage("trimmed flight", timings, lambda: _trimmed_flight(scenario))
     _stage("scaling", timings, lambda: _scale_trajectory(scenario))
     timings["initialization"] = sum(timings.values())
+    # the split of the nlp stage (the final solve reuses that NLP: it reports no conversion)
+    timings["nlp_conversion"] = scenario.nlp.times.conversion
+    timings["nlp_derivatives"] = scenario.nlp.times.derivatives
     return timings
 
 
