@@ -28,23 +28,13 @@ _MAX_GROUPS = 2000
 
 
 def _row_groups(rows: np.ndarray, cols: np.ndarray, n_rows: int, n_cols: int) -> np.ndarray:
-    """Greedy colouring of rows so that rows of one colour share no column."""
-    order = np.argsort(rows, kind="stable")
-    rows, cols = rows[order], cols[order]
-    starts = np.searchsorted(rows, np.arange(n_rows + 1))
-    column_colours: list[set] = [set() for _ in range(n_cols)]
+    """Greedy colouring of rows so that rows of one colour share no column (CasADi's colouring
+    of the transposed pattern's columns, in C++: the Python loop it replaced took 11 s for the
+    34,000 rows of a DTP at wing 4 x 15 nodes)."""
+    transposed = ca.Sparsity.triplet(n_cols, n_rows, cols.tolist(), rows.tolist())
+    members, colours = transposed.uni_coloring().get_triplet()
     colour = np.zeros(n_rows, dtype=np.int64)
-    for row in range(n_rows):
-        columns = cols[starts[row]: starts[row + 1]]
-        used: set = set()
-        for column in columns:
-            used |= column_colours[column]
-        chosen = 0
-        while chosen in used:
-            chosen += 1
-        colour[row] = chosen
-        for column in columns:
-            column_colours[column].add(chosen)
+    colour[np.asarray(members, dtype=np.int64)] = colours
     return colour
 
 
@@ -149,9 +139,18 @@ def lagrangian_hessian(x: ca.SX, sigma: ca.SX, f: ca.SX, lam: ca.SX, g: ca.SX, r
         if block is not None:
             candidates.append(ca.mtimes(block.T, lam_b))
         gradients.append(_smaller_graph(candidates))
-    hessian = ca.SX(n, n)
-    for gradient in gradients:
-        if ca.depends_on(gradient, x):
-            # symmetric Jacobians need a dense expression (structural zeros stay zeros)
-            hessian += ca.tril(ca.jacobian(ca.densify(gradient), x, {"symmetric": True}))
-    return hessian
+    # symmetric Jacobians need a dense expression (structural zeros stay zeros)
+    parts = [ca.tril(ca.jacobian(ca.densify(gradient), x, {"symmetric": True}))
+             for gradient in gradients if ca.depends_on(gradient, x)]
+    return _pairwise_sum(parts, n)
+
+
+def _pairwise_sum(matrices: list, n: int) -> ca.SX:
+    """Sum of sparse matrices by pairs: each addition merges two patterns, so summing one by
+    one would re-merge the growing total once per term."""
+    if not matrices:
+        return ca.SX(n, n)
+    while len(matrices) > 1:
+        matrices = [matrices[k] + matrices[k + 1] if k + 1 < len(matrices) else matrices[k]
+                    for k in range(0, len(matrices), 2)]
+    return matrices[0]
