@@ -13,19 +13,15 @@ def _mapped_by_casadi(function, n, *args):
     return [out.copy() for out in evaluator(function.map(n))(*args)]
 
 
-def _kernel_of_every_operation():
+def _kernel_of_every_exact_operation():
     u = ca.SX.sym("u", 3)
     c = ca.SX.sym("c", 2)
     a, b, d = ca.vertsplit(u)
     p, q = ca.vertsplit(c)
     positive = a * a + 1.0
-    unit = 0.9 * ca.tanh(b)  # in (-0.9, 0.9): asin, acos and atanh stay well conditioned
     values = [
-        a + b, a - b, a * b, a / positive, -a, ca.sqrt(positive), b ** 2, ca.exp(unit),
-        ca.log(positive), ca.sin(a), ca.cos(b), ca.tan(unit), ca.asin(unit), ca.acos(unit),
-        ca.atan(a), ca.sinh(unit), ca.cosh(unit), ca.asinh(a), ca.acosh(positive + 1.0),
-        ca.atanh(unit), ca.fabs(a), ca.sign(b), ca.floor(a), ca.ceil(b), 1.0 / positive,
-        positive ** d, positive ** 2.5, ca.fmin(a, b), ca.fmax(a, b), ca.atan2(a, b),
+        a + b, a - b, a * b, a / positive, -a, ca.sqrt(positive), b ** 2, ca.fabs(a),
+        ca.sign(b), ca.floor(a), ca.ceil(b), 1.0 / positive, ca.fmin(a, b), ca.fmax(a, b),
         ca.fmod(a, 0.7), ca.if_else(a < b, p, q), ca.if_else(a <= b, d, 0.0),
         ca.if_else(a == b, 1.0, q), ca.if_else(a != b, p, 0.0),
         ca.logic_and(a < b, b < d), ca.logic_or(a < b, b < d), ca.logic_not(a < b),
@@ -34,8 +30,8 @@ def _kernel_of_every_operation():
     return ca.Function("every_operation", [u, c], [ca.vertcat(*values), ca.gradient(values[-1], u)])
 
 
-def test_column_sweep_matches_casadi_map_for_every_operation():
-    function = _kernel_of_every_operation()
+def test_column_sweep_equals_casadi_map_bitwise_for_every_exact_operation():
+    function = _kernel_of_every_exact_operation()
     rng = np.random.default_rng(3)
     n = 1000
     u = rng.normal(size=3 * n)
@@ -44,8 +40,15 @@ def test_column_sweep_matches_casadi_map_for_every_operation():
     assert sweep is not None
     for ours, reference in zip(sweep(u, c), _mapped_by_casadi(function, n, u, c)):
         assert ours.shape == reference.shape
-        # libm's and numpy's transcendental functions may differ in the last bit
-        np.testing.assert_allclose(ours, reference, rtol=1e-14, atol=1e-300)
+        np.testing.assert_array_equal(ours, reference)
+
+
+@pytest.mark.parametrize("operation", [ca.sin, ca.cos, ca.exp, ca.log, ca.tanh, ca.atan,
+                                       lambda x: x ** 2.5, lambda x: ca.atan2(x, 2.0)])
+def test_inexactly_rounded_operations_are_left_to_casadi(operation):
+    # numpy's and the C library's versions may differ in the last bit
+    x = ca.SX.sym("x")
+    assert column_evaluator(ca.Function("f", [x], [operation(x * x + 1.0)]), 10) is None
 
 
 def test_biot_savart_like_kernel_is_bitwise_equal_in_chunks(monkeypatch):

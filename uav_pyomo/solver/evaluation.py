@@ -6,7 +6,7 @@
   CasADi's ``Function.map`` runs its virtual machine once per column instead: for the
   Biot-Savart kernels (8,500 instructions of gradient and Hessian per influence coefficient,
   40,000 coefficients at the published mesh) the numpy sweep is 6x faster, with the same
-  IEEE operations in the same order (bitwise equal results on arithmetic and square roots).
+  correctly rounded IEEE operations in the same order: bitwise equal results.
 """
 
 from __future__ import annotations
@@ -66,23 +66,21 @@ def _logical_not(a, out):
     out[:] = a == 0.0
 
 
+# Only operations IEEE 754 rounds exactly (or that are exact): numpy's and the C library's
+# transcendental functions may differ in the last bit, and an NLP solve from a point differing
+# in the last bit can take another path. Kernels using other operations stay with CasADi's map.
 _BINARY = {
     ca.OP_ADD: np.add, ca.OP_SUB: np.subtract, ca.OP_MUL: np.multiply, ca.OP_DIV: np.divide,
-    ca.OP_POW: np.power, ca.OP_CONSTPOW: np.power, ca.OP_FMIN: np.fmin, ca.OP_FMAX: np.fmax,
-    ca.OP_ATAN2: np.arctan2, ca.OP_FMOD: np.fmod, ca.OP_COPYSIGN: np.copysign,
-    ca.OP_HYPOT: np.hypot, ca.OP_IF_ELSE_ZERO: _where_nonzero,
+    ca.OP_FMIN: np.fmin, ca.OP_FMAX: np.fmax, ca.OP_FMOD: np.fmod, ca.OP_COPYSIGN: np.copysign,
+    ca.OP_IF_ELSE_ZERO: _where_nonzero,
     ca.OP_LT: _comparison(np.less), ca.OP_LE: _comparison(np.less_equal),
     ca.OP_EQ: _comparison(np.equal), ca.OP_NE: _comparison(np.not_equal),
     ca.OP_AND: _logical(np.logical_and), ca.OP_OR: _logical(np.logical_or),
 }
 _UNARY = {
-    ca.OP_NEG: np.negative, ca.OP_SQRT: np.sqrt, ca.OP_SQ: np.square, ca.OP_EXP: np.exp,
-    ca.OP_LOG: np.log, ca.OP_SIN: np.sin, ca.OP_COS: np.cos, ca.OP_TAN: np.tan,
-    ca.OP_ASIN: np.arcsin, ca.OP_ACOS: np.arccos, ca.OP_ATAN: np.arctan, ca.OP_SINH: np.sinh,
-    ca.OP_COSH: np.cosh, ca.OP_TANH: np.tanh, ca.OP_ASINH: np.arcsinh, ca.OP_ACOSH: np.arccosh,
-    ca.OP_ATANH: np.arctanh, ca.OP_FABS: np.abs, ca.OP_SIGN: np.sign, ca.OP_FLOOR: np.floor,
-    ca.OP_CEIL: np.ceil, ca.OP_INV: np.reciprocal, ca.OP_LOG1P: np.log1p,
-    ca.OP_EXPM1: np.expm1, ca.OP_NOT: _logical_not,
+    ca.OP_NEG: np.negative, ca.OP_SQRT: np.sqrt, ca.OP_SQ: np.square, ca.OP_FABS: np.abs,
+    ca.OP_SIGN: np.sign, ca.OP_FLOOR: np.floor, ca.OP_CEIL: np.ceil, ca.OP_INV: np.reciprocal,
+    ca.OP_NOT: _logical_not,
 }
 
 
@@ -106,8 +104,9 @@ def column_evaluator(function: ca.Function, n_columns: int):
 
     Same call convention as :func:`evaluator` applied to ``function.map(n_columns)``: every
     argument flat and column-major (input ``i`` is ``nnz_in(i) x n_columns``), every result
-    likewise. ``None`` when the function uses an operation this evaluator does not implement
-    (calls of other functions, for example); then use CasADi's map.
+    likewise, bitwise equal to CasADi's. ``None`` when the function uses an operation whose
+    result is not exactly rounded (transcendental functions, powers) or that this evaluator does
+    not implement (calls of other functions); then use CasADi's map.
     """
     if not isinstance(function, ca.Function) or not function.is_a("SXFunction"):
         return None

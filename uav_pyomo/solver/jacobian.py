@@ -139,18 +139,9 @@ def lagrangian_hessian(x: ca.SX, sigma: ca.SX, f: ca.SX, lam: ca.SX, g: ca.SX, r
         if block is not None:
             candidates.append(ca.mtimes(block.T, lam_b))
         gradients.append(_smaller_graph(candidates))
-    # symmetric Jacobians need a dense expression (structural zeros stay zeros)
-    parts = [ca.tril(ca.jacobian(ca.densify(gradient), x, {"symmetric": True}))
-             for gradient in gradients if ca.depends_on(gradient, x)]
-    return _pairwise_sum(parts, n)
-
-
-def _pairwise_sum(matrices: list, n: int) -> ca.SX:
-    """Sum of sparse matrices by pairs: each addition merges two patterns, so summing one by
-    one would re-merge the growing total once per term."""
-    if not matrices:
-        return ca.SX(n, n)
-    while len(matrices) > 1:
-        matrices = [matrices[k] + matrices[k + 1] if k + 1 < len(matrices) else matrices[k]
-                    for k in range(0, len(matrices), 2)]
-    return matrices[0]
+    hessian = ca.SX(n, n)
+    for gradient in gradients:
+        if ca.depends_on(gradient, x):
+            # symmetric Jacobians need a dense expression (structural zeros stay zeros)
+            hessian += ca.tril(ca.jacobian(ca.densify(gradient), x, {"symmetric": True}))
+    return hessian
