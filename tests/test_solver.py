@@ -520,3 +520,22 @@ def test_feasibility_problem_holds_relaxes_and_leaves_the_model_alone():
     assert check_optimal_termination(results)
     assert_kkt(m, results)
     assert m.x.value <= 1.5 + 1e-7 and m.y.value >= 1.0 - 1e-7  # IPOPT: tol 1e-8, scaled
+
+
+def test_constraint_violated_by_fixed_values_is_infeasible_without_ipopt():
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(initialize=0.3)
+    m.mass = pyo.Var(initialize=4.0)
+    m.mass.fix()
+    m.obj = pyo.Objective(expr=(m.x - 1.0) ** 2)
+    m.mtow = pyo.Constraint(expr=m.mass <= 3.75)
+    m.tiny_violation = pyo.Constraint(expr=m.mass <= 4.0 - 1e-6)  # within constr_viol_tol
+    results = solve(m)
+    assert results.solver.termination_condition == TerminationCondition.infeasible
+    assert results.solver.iterations == 0 and results.timing["ipopt"] == 0.0
+    message = results.solver.message
+    assert "1 constraint(s)" in message and "mtow: 4 outside [None, 3.75]" in message
+    assert not results.solution_loaded and m.x.value == 0.3
+    assert results.final_point[m.x] == 0.3
+    # the tolerance is IPOPT's: loosened past the violation, the row is left to IPOPT
+    assert CasadiNLP(m).violated_constant_rows(1.0) == []

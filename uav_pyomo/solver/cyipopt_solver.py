@@ -41,6 +41,8 @@ from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem
 SOLVER_NAME = "cyipopt_casadi"
 
 DEFAULT_OPTIONS = {"linear_solver": "mumps", "sb": "yes"}
+# IPOPT's default of constr_viol_tol: the largest unscaled violation it accepts at an optimum.
+IPOPT_CONSTRAINT_VIOLATION_TOLERANCE = 1e-4
 
 # IPOPT ApplicationReturnStatus -> (termination condition, solver status, load the point?)
 _STATUS_MAP = {
@@ -270,6 +272,10 @@ def solve(
         has changed in a way the conversion baked in (:meth:`CasadiNLP.stale_reason`), or
         when the exact Hessian is asked of an NLP built without it.
 
+    A constraint whose variables are all fixed and whose value violates its bounds by more than
+    ``constr_viol_tol`` makes the problem infeasible as stated: the results say so at once
+    (termination ``infeasible``, the message naming the constraint) without running IPOPT.
+
     Returns
     -------
     CyipoptCasadiResults
@@ -297,6 +303,11 @@ def solve(
         raise ValueError(
             f"model {model.name!r} has no free variables in its active constraints or objective"
         )
+
+    tolerance = float(ipopt_options.get("constr_viol_tol", IPOPT_CONSTRAINT_VIOLATION_TOLERANCE))
+    violated = nlp.violated_constant_rows(tolerance)
+    if violated:
+        return _infeasible_as_stated(results, nlp, violated, tolerance, start_total)
 
     history: list = []
     callbacks = (_CallbacksWithHessian if exact_hessian else _Callbacks)(nlp, history, progress)
@@ -353,6 +364,25 @@ def solve(
     if load_solutions and loadable:
         _load(model, nlp, x, multipliers)
         results._solution_loaded = True
+    results._timing["total"] = time.perf_counter() - start_total
+    results.solver.wallclock_time = results._timing["total"]
+    return results
+
+
+def _infeasible_as_stated(results, nlp, violated, tolerance: float, start_total: float):
+    """Results of a problem that a constraint without free variables makes infeasible; IPOPT is
+    not run (it would search its restoration phase for a point that cannot exist)."""
+    con, body = violated[0]
+    results.solver.status = SolverStatus.warning
+    results.solver.termination_condition = TerminationCondition.infeasible
+    results.solver.message = (
+        f"{len(violated)} constraint(s) with every variable fixed violate their bounds by more "
+        f"than constr_viol_tol = {tolerance:g}, e.g. {con.name}: {body:.6g} outside "
+        f"[{con.lb}, {con.ub}]; IPOPT was not run")
+    results.solver.iterations = 0
+    for var, val in zip(nlp.variables, nlp.initial_point()):
+        results._final_point[var] = float(val)
+    results._timing["ipopt"] = 0.0
     results._timing["total"] = time.perf_counter() - start_total
     results.solver.wallclock_time = results._timing["total"]
     return results

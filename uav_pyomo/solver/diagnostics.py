@@ -19,6 +19,8 @@ from pyomo.core.base.var import VarData
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
+from uav_pyomo.solver.pyomo_ad import ReverseTape
+
 
 class _VariableFinder:
     """Free variables of expressions, each named Expression walked once.
@@ -169,18 +171,22 @@ def constraint_violations(model, point=None, top: int = 10, tol: float = 0.0) ->
     """
     rows = []
     with _values_at(point):
+        # one tape for all bodies: the named Expressions they share are evaluated once
+        # (pyo.value walks them again in every constraint)
+        tape = ReverseTape([])
         for con in model.component_data_objects(pyo.Constraint, active=True, descend_into=True):
+            lower, body_expr, upper = con.to_bounded_expression(evaluate_bounds=True)
             try:
-                body = pyo.value(con.body)
-            except (ValueError, ZeroDivisionError, OverflowError) as err:
-                rows.append((con.name, "constraint", np.nan, con.lb, con.ub, np.inf, str(err),
-                             _doc(con)))
+                body = tape.value(body_expr)
+            except (ValueError, TypeError, ZeroDivisionError, OverflowError) as err:
+                rows.append((con.name, "constraint", np.nan, lower, upper, np.inf,
+                             str(err) or type(err).__name__, _doc(con)))
                 continue
-            lb = -np.inf if con.lb is None else con.lb
-            ub = np.inf if con.ub is None else con.ub
+            lb = -np.inf if lower is None else lower
+            ub = np.inf if upper is None else upper
             violation = max(lb - body, body - ub, 0.0)
             if violation > tol:
-                rows.append((con.name, "constraint", body, con.lb, con.ub, violation, "",
+                rows.append((con.name, "constraint", body, lower, upper, violation, "",
                              _doc(con)))
         for var in model.component_data_objects(pyo.Var, descend_into=True):
             if var.fixed or var.value is None:

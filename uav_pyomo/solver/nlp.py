@@ -83,6 +83,12 @@ class _BakedValues:
         return None
 
 
+def _violated(rows, values, lower, upper, constraints, tolerance):
+    excess = np.maximum(lower[rows] - values, values - upper[rows])
+    return [(constraints[row], float(value))
+            for row, value, e in zip(rows, values, excess) if e > tolerance]
+
+
 def _values(items) -> np.ndarray:
     return np.array([np.nan if item.value is None else float(item.value) for item in items],
                     dtype=float)
@@ -133,6 +139,7 @@ class CasadiNLP:
 
         self.constraints = []
         bodies = []
+        constant_rows = []  # (row, value): every variable fixed, and the bounds violated
         for con in self.model.component_data_objects(
             pyo.Constraint, active=True, descend_into=True
         ):
@@ -141,12 +148,16 @@ class CasadiNLP:
             body = converter.convert(con.body, con.name)
             lb = _numeric_bound(con.lb, -np.inf)
             ub = _numeric_bound(con.ub, np.inf)
-            if isinstance(body, float) and lb - 1e-9 <= body <= ub + 1e-9:
-                # Every variable of this constraint is fixed and it holds: not part of the NLP.
-                continue
+            if isinstance(body, float):
+                if lb - 1e-9 <= body <= ub + 1e-9:
+                    # Every variable of this constraint is fixed and it holds: not in the NLP.
+                    continue
+                constant_rows.append((len(bodies), body))
             bodies.append(body)
             self.constraints.append(con)
         self.variables = converter.variables
+        self._constant_rows = np.array([row for row, _ in constant_rows], dtype=np.int64)
+        self._constant_values = np.array([value for _, value in constant_rows], dtype=float)
         self._active_constraints = self._active_constraint_ids()
         self.x_sym = ca.vertcat(*converter.symbols) if converter.symbols else ca.SX(0, 1)
         self.f_sym = ca.SX(objective_sx)
@@ -176,6 +187,12 @@ class CasadiNLP:
         bounds = [con.to_bounded_expression(evaluate_bounds=True) for con in self.constraints]
         self.g_lower = np.array([_numeric_bound(lb, -np.inf) for lb, _, _ in bounds], dtype=float)
         self.g_upper = np.array([_numeric_bound(ub, np.inf) for _, _, ub in bounds], dtype=float)
+
+    def violated_constant_rows(self, tolerance: float) -> list[tuple[ConstraintData, float]]:
+        """Constraints whose variables are all fixed and whose bounds their value violates by
+        more than ``tolerance``, with that value: no solver can satisfy them."""
+        return _violated(self._constant_rows, self._constant_values, self.g_lower, self.g_upper,
+                         self.constraints, tolerance)
 
     def stale_reason(self) -> str | None:
         """Why the converted functions no longer describe the model, or ``None`` if they do.
@@ -373,6 +390,12 @@ class FeasibilityProblem:
 
     def stale_reason(self) -> str | None:
         return self.nlp.stale_reason()
+
+    def violated_constant_rows(self, tolerance: float) -> list[tuple[ConstraintData, float]]:
+        """As :meth:`CasadiNLP.violated_constant_rows`, with this problem's row bounds."""
+        nlp = self.nlp
+        return _violated(nlp._constant_rows, nlp._constant_values, self.g_lower, self.g_upper,
+                         nlp.constraints, tolerance)
 
     def initial_point(self) -> np.ndarray:
         return self.nlp.initial_point()
