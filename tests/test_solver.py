@@ -509,7 +509,7 @@ def test_feasibility_problem_holds_relaxes_and_leaves_the_model_alone():
     m.cap = pyo.Constraint(expr=m.x <= 1.5)
     nlp = CasadiNLP(m)
     square = FeasibilityProblem(nlp, hold=[m.x], relax=[m.x, m.y])
-    results = solve(m, nlp=square, options={"hessian_approximation": "limited-memory"})
+    results = solve(m, nlp=square)
     assert check_optimal_termination(results)
     # y + z = 0.5 and z = 2.5 y - 1.25 -> y = 0.5, z = 0 (y below its bound of 1, relaxed)
     assert (m.x.value, m.y.value, m.z.value) == pytest.approx((2.5, 0.5, 0.0), abs=1e-8)

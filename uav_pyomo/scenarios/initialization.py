@@ -256,10 +256,8 @@ def _trimmed_flight(scenario) -> None:
     relax = [var for control in controls for var in control.values()]
     relax.append(phase.final("battery_energy_used"))
     square = FeasibilityProblem(scenario.nlp, hold=hold, relax=relax)
-    results = solve(scenario.model, nlp=square, options={
-        "tol": 1e-8, "max_iter": 200, "bound_push": 1e-8,
-        # Newton's step of a square system does not depend on the Hessian
-        "hessian_approximation": "limited-memory"})
+    results = solve(scenario.model, nlp=square,
+                    options={"tol": 1e-8, "max_iter": 200, "bound_push": 1e-8})
     if not check_optimal_termination(results):
         for var, value in results.final_point.items():
             var.set_value(value, skip_validation=True)

@@ -335,9 +335,8 @@ class FeasibilityProblem:
     variable bounds and (optionally) every inequality row relaxed.
 
     Used to solve a square system of the model's equalities (held variables make it square)
-    without converting the model a second time; the exact Hessian is not offered (for a square
-    system Newton's step does not depend on it: solve with
-    ``hessian_approximation='limited-memory'``).
+    without converting the model a second time. The exact Hessian, where the NLP has one, is
+    that of ``lambda' g`` alone (the objective's factor is zero).
 
     Parameters
     ----------
@@ -352,7 +351,6 @@ class FeasibilityProblem:
         Remove the bounds of every inequality row, leaving the equalities.
     """
 
-    exact_hessian = False
     objective = None
     sense = 1.0
 
@@ -361,6 +359,8 @@ class FeasibilityProblem:
         self.model = nlp.model
         self.variables, self.constraints = nlp.variables, nlp.constraints
         self.jacobian_rows, self.jacobian_cols = nlp.jacobian_rows, nlp.jacobian_cols
+        self.exact_hessian = nlp.exact_hessian
+        self.hessian_rows, self.hessian_cols = nlp.hessian_rows, nlp.hessian_cols
         self.times = ConversionTimes()  # nothing converted for this view
         position = {id(var): k for k, var in enumerate(nlp.variables)}
         self._held = np.array([position[id(v)] for v in hold if id(v) in position], dtype=np.int64)
@@ -408,3 +408,6 @@ class FeasibilityProblem:
 
     def jacobian_values(self, x: np.ndarray) -> np.ndarray:
         return self.nlp.jacobian_values(x)
+
+    def hessian_values(self, x: np.ndarray, sigma: float, lam: np.ndarray) -> np.ndarray:
+        return self.nlp.hessian_values(x, 0.0, lam)
