@@ -1,15 +1,18 @@
 """DP, TP and DTP with the full aircraft at every node: optimality, certificate, physics, files.
 
-Coarse mesh (wing 2 x 7 nodes, tail 2 x 5) keeps each solve to seconds; the grid (10 graded
-Radau elements) is what the re-simulation needs for 0.5 % on every climb (8 give 0.55 % in the
-flight-path angle of DP's prescribed path). Each (problem, objective) pair is solved once per
-session (``solved`` fixture) and the tests read the solution.
+Coarse mesh (wing 2 x 7 nodes, tail 2 x 5) keeps each solve to seconds; the grids are what the
+re-simulation needs for 0.5 % on every pair: 10 graded Radau elements on the climbs (8 give 0.55 %
+in the flight-path angle of DP's prescribed path), the default 30 on the cruises (10 give 2.9 % and
+17 % in TP's and DTP's airspeed: :data:`uav_pyomo.scenarios.problems.GRID_GROWTH`). Each
+(problem, objective) pair is solved once per session (``solved`` fixture) and the tests read the
+solution.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pyomo.environ as pyo
@@ -27,6 +30,7 @@ from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.solver import assert_kkt, degrees_of_freedom
 
 COARSE = ScenarioOptions(nfe=10, airframe=AirframeOptions(wing_mesh=(2, 7)))
+COARSE_CRUISE = replace(COARSE, nfe=None)  # the cruise's default grid
 PAIRS = [("DP", "min_energy"), ("TP", "min_energy"), ("DTP", "min_energy"),
          ("TP", "min_time"), ("DTP", "min_time"),
          ("DP", "max_range"), ("TP", "max_range"), ("DTP", "max_range")]
@@ -49,8 +53,9 @@ def solved(config):
 
     def get(problem, objective):
         if (problem, objective) not in cache:
-            data = config.with_overrides(RANGE_TEST_BUDGET) if objective == "max_range" else config
-            scenario = Scenario(data, problem, objective, COARSE)
+            data, options = ((config.with_overrides(RANGE_TEST_BUDGET), COARSE_CRUISE)
+                             if objective == "max_range" else (config, COARSE))
+            scenario = Scenario(data, problem, objective, options)
             scenario.solve()
             cache[problem, objective] = scenario
         return cache[problem, objective]
@@ -150,18 +155,10 @@ def test_optimal_certified_and_physical(solved, config, problem, objective):
 
 #: The free-airspeed cruises: TP and DTP maximum range.
 FREE_AIRSPEED_CRUISES = ("TP", "DTP")
-UNRESOLVED_CRUISE_START = pytest.mark.xfail(
-    strict=True, raises=AssertionError,
-    reason="the first cruise element (30 s for TP, 45 s for DTP) does not resolve the phugoid "
-    "(period about 6 s) that the slowdown from the initial 15 m/s to the best-range airspeed "
-    "excites: the re-simulation misses the airspeed by 3 % (TP) and 13 % (DTP) of its range there, "
-    "the per-element one alike (not an instability: see the two tests below); open in issue 7")
-RESIMULATED = [pytest.param(p, o, marks=UNRESOLVED_CRUISE_START)
-               if o == "max_range" and p in FREE_AIRSPEED_CRUISES else (p, o) for p, o in PAIRS]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("problem,objective", RESIMULATED)
+@pytest.mark.parametrize("problem,objective", PAIRS)
 def test_trajectory_resimulates_within_half_a_percent(solved, problem, objective):
     """scipy re-integration of the collocated controls (alpha, throttle, tail incidence) with the
     airframe's numpy twin (the same VLM, FEM and transfer equations, iterated to a fixed point)
@@ -173,18 +170,32 @@ def test_trajectory_resimulates_within_half_a_percent(solved, problem, objective
     performance.reset_twin()
     incidence = scenario.airframe.block.aero.tail_incidence
     for c, (_, n) in scenario.airframe.conditions.items():
+        throttle = pyo.value(b.throttle[n])
         forces = performance.numpy_forces(
             pyo.value(b.altitude[n]), pyo.value(b.airspeed[n]), pyo.value(b.angle_of_attack[n]),
-            pyo.value(b.throttle[n]), battery_energy_used_J=pyo.value(b.battery_energy_used[n]),
+            throttle, battery_energy_used_J=pyo.value(b.battery_energy_used[n]),
             controls={"tail_incidence": pyo.value(incidence[c])})
-        for name, value in (("lift", forces.lift_N), ("drag", forces.drag_N), ("thrust", forces.thrust_N),
-                            ("battery_power", forces.battery_power_W)):
+        weight = forces.mass_kg * 9.80665
+        compared = [("lift", forces.lift_N), ("drag", forces.drag_N)]
+        # At zero thrust (the propeller's lower limit, active where DTP's cruise sheds airspeed)
+        # the NLP sits on the limit within IPOPT's bound relaxation (-2e-8 N), where the twin's
+        # chain has no operating point and returns a substitute (the zero-thrust speed): there
+        # is no chain point to compare; the re-simulation below covers its effect.
+        if abs(pyo.value(b.aircraft.thrust[n])) > 1e-8 * weight:
+            compared += [("thrust", forces.thrust_N), ("battery_power", forces.battery_power_W)]
+        for name, value in compared:
             expected = pyo.value(b.aircraft.component(name)[n])
-            scale = forces.mass_kg * 9.80665 if name != "battery_power" else 1.0
-            assert value == pytest.approx(expected, rel=1e-8, abs=1e-10 * scale), (c, name)
-    summary = resimulate(phase, rtol=1e-8).summary
+            scale = weight if name != "battery_power" else 1.0
+            assert value == pytest.approx(expected, rel=1e-8, abs=1e-10 * scale), (c, name, throttle)
+    simulation = resimulate(phase, rtol=1e-8)
+    summary = simulation.summary
     worst = summary["relative_difference"].fillna(0.0)
     assert worst.max() <= 5e-3, summary
+    if objective == "max_range":
+        # the cruise holds its altitude (no range to be relative to): open loop within a metre
+        # over the 10 to 15 minutes
+        altitude = simulation.timeseries["altitude_simulated"].to_numpy()
+        assert np.abs(altitude - scenario.config.mission.cruise.altitude_m).max() < 1.0
 
 
 @pytest.mark.slow
@@ -204,23 +215,6 @@ def test_free_airspeed_cruise_is_a_stable_equilibrium(solved, problem):
     airspeed = phase.values("airspeed")[int(np.argmin(np.abs(exact_tau(phase) - 0.5)))]
     lanchester = math.sqrt(2.0) * STANDARD_GRAVITY_M_PER_S2 / airspeed
     assert abs(phugoid[0]) == pytest.approx(lanchester, rel=0.05), (eigenvalues, lanchester)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("problem", FREE_AIRSPEED_CRUISES)
-def test_free_airspeed_cruise_errors_do_not_compound(solved, config, problem):
-    """The open-loop run over the whole cruise stays as close to the collocated path as each
-    element integrated alone from its collocated start (the elements' own collocation error):
-    a stable equilibrium does not amplify the differences, and the altitude the cruise holds stays
-    within a metre over the 10 to 15 minutes."""
-    phase = solved(problem, "max_range").phase
-    phase.aircraft.reset_twin()
-    full = resimulate(phase, rtol=1e-8)
-    per_element = resimulate(phase, rtol=1e-8, per_element=True)
-    assert (full.summary["max_abs_difference"] <= 2.0 * per_element.summary["max_abs_difference"]).all(), \
-        (full.summary, per_element.summary)
-    altitude = full.timeseries["altitude_simulated"].to_numpy()
-    assert np.abs(altitude - config.mission.cruise.altitude_m).max() < 1.0
 
 
 @pytest.mark.slow

@@ -388,6 +388,26 @@ def test_kkt_certificate_rejects_perturbed_points_and_wrong_multipliers():
     assert report.sign_violation > 0.1
 
 
+def test_kkt_complementarity_is_measured_against_the_objective():
+    """An inactive constraint written with variables on both sides (bound 0, slack 3e4): a
+    multiplier at dual-tolerance level is complementary (its product is negligible against the
+    objective), one whose product is a visible part of the objective is not."""
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(initialize=1.0)
+    m.capacity = pyo.Var(initialize=3.0e4)
+    m.capacity.fix()
+    m.obj = pyo.Objective(expr=(m.x - 2.0) ** 2 + 1.0e4)
+    m.limit = pyo.Constraint(expr=m.x - m.capacity <= 0.0)
+    results = solve(m, options={"tol": 1e-10})
+    assert check_optimal_termination(results)
+    slack = pyo.value(m.capacity - m.x)
+    for multiplier, passes in ((-2e-10, True), (-1e-3, False)):
+        results.multipliers.constraints[m.limit] = multiplier
+        report = kkt_certificate(m, results)
+        assert report.complementarity == pytest.approx(abs(multiplier) * slack / (1.0 + 1.0e4))
+        assert report.passed() is passes, report.summary()
+
+
 def test_pyomo_cyipopt_interface_cross_check():
     from pyomo.contrib.pynumero.asl import AmplInterface
 

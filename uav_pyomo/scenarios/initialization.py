@@ -42,6 +42,12 @@ from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.performance import PolarAircraft
 from uav_pyomo.dae.simulate import transfer_solution
 
+#: Largest constraint violation (unscaled) at which the trimmed flight's solve is accepted when
+#: IPOPT stops on a tiny step before its 1e-8 tolerance: the stage's point is a start, not an
+#: answer. Unscaled, the collocation equations of short elements carry the rounding of their
+#: states times the 1 / element-length factor (3e-8 J/s in the energy equations of the last
+#: element of the range tests' 30-element cruise: 3.6e4 J, an element of 0.13 % of the phase).
+TRIMMED_FLIGHT_TOLERANCE = 1e-6
 STAGES = ("design", "polar", "polar trajectory", "propulsion", "aerostructure", "nlp",
           "trimmed flight", "scaling")
 
@@ -258,12 +264,16 @@ def _trimmed_flight(scenario) -> None:
     square = FeasibilityProblem(scenario.nlp, hold=hold, relax=relax)
     results = solve(scenario.model, nlp=square,
                     options={"tol": 1e-8, "max_iter": 200, "bound_push": 1e-8})
-    if not check_optimal_termination(results):
-        for var, value in results.final_point.items():
-            var.set_value(value, skip_validation=True)
-        worst = constraint_violations(scenario.model, top=5, tol=1e-6)
-        raise InitializationError("trimmed flight", f"IPOPT ended with {results.solver.termination_condition}; "
-                                  f"largest violations:\n{worst[['component', 'violation']].to_string()}")
+    if check_optimal_termination(results):
+        return
+    for var, value in results.final_point.items():
+        var.set_value(value, skip_validation=True)
+    if (results.solver.termination_condition == pyo.TerminationCondition.minStepLength
+            and results.constraint_violation <= TRIMMED_FLIGHT_TOLERANCE):
+        return  # converged to rounding: the tiny steps cannot reduce the residual further
+    worst = constraint_violations(scenario.model, top=5, tol=1e-6)
+    raise InitializationError("trimmed flight", f"IPOPT ended with {results.solver.termination_condition}; "
+                              f"largest violations:\n{worst[['component', 'violation']].to_string()}")
 
 
 def _scale_trajectory(scenario) -> None:

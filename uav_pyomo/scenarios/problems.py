@@ -42,8 +42,27 @@ from uav_pyomo.scenarios.registry import FIXED_TIME_MESSAGE, RunOptions, registe
 
 u = pyo.units
 
-#: Finite elements per phase at the default resolution.
-DEFAULT_NFE = {"climb": 8, "cruise": 10}
+#: Finite elements per phase at the default resolution, graded geometrically from both phase
+#: ends by :data:`GRID_GROWTH` (:meth:`TranscriptionConfig.graded`).
+DEFAULT_NFE = {"climb": 8, "cruise": 30}
+#: Growth of the elements from both phase ends towards the middle.
+#:
+#: The cruise: its optimum has a transient at each end that excites the phugoid (period
+#: 2 pi V / (sqrt(2) g) = 5.4-5.8 s at the best-range airspeeds, lightly damped) when the flight
+#: path angle is integrated freely between the nodes, as the re-simulation does. At the start it
+#: slows from the initial 15 m/s to the best-range airspeed (TP 12.8 m/s; DTP 12.0 m/s, where it
+#: reaches the alpha limit after 13 s); at the end, the final airspeed being free, TP trades its
+#: kinetic energy for distance over the last 15 s and reaches the alpha limit at the final time
+#: (a corner in the last element, whatever its size). Graded from the start only, the end is not
+#: resolved (30 elements at 1.3: TP's re-simulation misses 1.6 % of the airspeed's range and it
+#: flies 7 m less). Measured on the 10 Wh test cruises (TP 655 s, DTP 981 s; largest difference
+#: in percent of the airspeed's range, TP / DTP): 10 elements at 1.4 (first 4.6 % of the cruise,
+#: 30 / 45 s) 2.9 / 17; 20 at 1.6 (1.8 / 2.7 s) 0.68 / 0.77; 30 at 1.45 (0.56 / 0.84 s) 0.08 /
+#: 0.37, DTP's corner at 13 s inside a 5.4 s element; 30 at 1.4 (first and last elements 0.13 %
+#: of the cruise, 0.85 / 1.3 s, a seventh and a quarter of the phugoid period; 1.8-3.5 s up to
+#: 9 s into the cruise) 0.29 / 0.17. The elements scale with the cruise's duration: the default
+#: 100 Wh cruise (two hours) has 9 s end elements, more elements resolve it.
+GRID_GROWTH = {"climb": 1.5, "cruise": 1.4}
 #: IPOPT options of the scenarios. The monotone barrier update converged on every problem and
 #: objective where the adaptive one stalled on some (DP max-range, DTP min-energy at nfe = 4).
 IPOPT_OPTIONS = {"tol": 1e-8, "mu_strategy": "monotone", "max_iter": 1000}
@@ -144,11 +163,9 @@ class Scenario:
             min_state_of_charge=battery.min_state_of_charge,
             max_battery_current_A=None,  # the battery block limits the C-rate itself
             stall_speed_margin=None)
-        nfe = self.options.nfe or DEFAULT_NFE[self.phase_name]
-        if self.phase_name == "cruise":
-            transcription = TranscriptionConfig.graded(nfe, growth=1.4, ncp=self.options.ncp)
-        else:
-            transcription = TranscriptionConfig.graded(nfe, growth=1.5, ncp=self.options.ncp)
+        transcription = TranscriptionConfig.graded(self.options.nfe or DEFAULT_NFE[self.phase_name],
+                                                   growth=GRID_GROWTH[self.phase_name],
+                                                   ncp=self.options.ncp)
         return PhaseConfig(transcription=transcription, limits=limits, duration_max_s=20000.0)
 
     def _boundary_conditions(self) -> None:

@@ -105,6 +105,9 @@ class CyipoptCasadiResults(SolverResults):
         IPOPT's final iterate by variable, also when it was not loaded into the model.
     ipopt_status : int
         IPOPT's ApplicationReturnStatus.
+    constraint_violation : float
+        Largest violation of a constraint's bounds at the final iterate, unscaled, in the
+        constraint's own units (IPOPT's constraints as solved; NaN if IPOPT was not run).
     solution_loaded : bool
         Whether primal values (and multipliers) were written into the model.
     """
@@ -116,6 +119,7 @@ class CyipoptCasadiResults(SolverResults):
         self._multipliers = Multipliers()
         self._final_point = ComponentMap()
         self._ipopt_status = None
+        self._constraint_violation = float("nan")
         self._solution_loaded = False
 
     timing = property(lambda self: self._timing)
@@ -123,6 +127,7 @@ class CyipoptCasadiResults(SolverResults):
     multipliers = property(lambda self: self._multipliers)
     final_point = property(lambda self: self._final_point)
     ipopt_status = property(lambda self: self._ipopt_status)
+    constraint_violation = property(lambda self: self._constraint_violation)
     solution_loaded = property(lambda self: self._solution_loaded)
 
 
@@ -360,6 +365,9 @@ def solve(
         multipliers.lower_bounds[var] = float(s * zl)
         multipliers.upper_bounds[var] = float(-s * zu)
     results.problem.lower_bound = results.problem.upper_bound = s * float(info["obj_val"])
+    g_final = np.asarray(info["g"], dtype=float)
+    results._constraint_violation = float(np.max(
+        np.maximum(nlp.g_lower - g_final, g_final - nlp.g_upper), initial=0.0))
 
     if load_solutions and loadable:
         _load(model, nlp, x, multipliers)

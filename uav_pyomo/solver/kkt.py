@@ -52,11 +52,15 @@ class KKTReport:
         Infinity norm of the gradient of the Lagrangian, each entry divided by
         ``1 + max(|df/dx_j|, |(J' y)_j|, |zL_j|, |zU_j|)``.
     complementarity : float
-        Largest ``|multiplier * slack| / (max(1, |multiplier|) max(1, |bound|))`` over inequality
-        constraints and bounds: the plain product for small multipliers, the slack itself (which
-        must vanish) for large ones, so the measure does not grow with the multiplier's units;
-        relative to the bound's size as the feasibility measure (a 1e-4 J slack on a 3.6e5 J
-        energy budget is complementary).
+        Largest over inequality constraints and bounds of the smaller of
+        ``|multiplier * slack| / (max(1, |multiplier|) max(1, |bound|))`` (the plain product for
+        small multipliers, the slack itself, which must vanish, for large ones, relative to the
+        bound's size as the feasibility measure: a 1e-4 J slack on a 3.6e5 J energy budget is
+        complementary) and ``|multiplier * slack| / (1 + |f|)`` (the product is in the
+        objective's units, whatever the constraint's: the objective's change it stands for,
+        relative to the objective). The second covers constraints written with variables on both
+        sides (bound 0) whose slack is large: a multiplier at IPOPT's dual tolerance, 2e-10 m/J on
+        a 3.4e4 J state-of-charge slack, is 7e-6 m of a 1.2e4 m range.
     sign_violation : float
         Largest magnitude of a multiplier with the wrong sign (or on a missing bound).
     worst : pandas.DataFrame
@@ -134,8 +138,11 @@ def _relative(violation, val, lb, ub, scale) -> float:
     return violation * scale / max(1.0, abs(bound) * scale)
 
 
-def _complementarity(multiplier: float, slack: float, bound: float) -> float:
-    return abs(multiplier * slack) / (max(1.0, abs(multiplier)) * max(1.0, abs(bound)))
+def _complementarity(multiplier: float, slack: float, bound: float, objective_size: float) -> float:
+    """See :attr:`KKTReport.complementarity`."""
+    product = abs(multiplier * slack)
+    return min(product / (max(1.0, abs(multiplier)) * max(1.0, abs(bound))),
+               product / (1.0 + objective_size))
 
 
 def _multiplier_maps(model, results):
@@ -182,6 +189,7 @@ def kkt_certificate(model, results=None, n_worst: int = 10) -> KKTReport:
     tape = ReverseTape(roots)
     variables = tape.variables
     bodies = tape.root_values[1:] if objective is not None else tape.root_values
+    objective_size = abs(float(tape.root_values[0])) if objective is not None else 0.0
     y = np.array([float(duals.get(con, 0.0) or 0.0) for con in constraints])
     offset = 1 if objective is not None else 0
     weights = np.zeros(len(roots))
@@ -207,12 +215,14 @@ def kkt_certificate(model, results=None, n_worst: int = 10) -> KKTReport:
             lower_part, upper_part = max(sense * multiplier, 0.0), max(-sense * multiplier, 0.0)
             if lower_part > 0.0:
                 if np.isfinite(lb):
-                    complementarity.append((con.name, _complementarity(lower_part, body - lb, lb)))
+                    complementarity.append((con.name, _complementarity(
+                        lower_part, body - lb, lb, objective_size)))
                 else:
                     signs.append((con.name, lower_part))
             if upper_part > 0.0:
                 if np.isfinite(ub):
-                    complementarity.append((con.name, _complementarity(upper_part, ub - body, ub)))
+                    complementarity.append((con.name, _complementarity(
+                        upper_part, ub - body, ub, objective_size)))
                 else:
                     signs.append((con.name, upper_part))
 
@@ -239,7 +249,7 @@ def kkt_certificate(model, results=None, n_worst: int = 10) -> KKTReport:
             if bound is None or wrong_sign:
                 signs.append((var.name, abs(z)))
             else:
-                complementarity.append((var.name, _complementarity(z, val - bound, bound)))
+                complementarity.append((var.name, _complementarity(z, val - bound, bound, objective_size)))
 
     stationarity = np.abs(residual)
     stationarity_relative = stationarity / (1.0 + scale)
