@@ -2,7 +2,7 @@
 
 Coarse mesh (wing 2 x 7 nodes, tail 2 x 5) keeps each solve to seconds; the grids are what the
 re-simulation needs for 0.5 % on every pair: 10 graded Radau elements on the climbs (8 give 0.55 %
-in the flight-path angle of DP's prescribed path), the default 30 on the cruises (10 give 2.9 % and
+in the flight-path angle of DP's prescribed path), 30 on the cruises (the default 10 give 2.9 % and
 17 % in TP's and DTP's airspeed: :data:`uav_pyomo.scenarios.problems.GRID_GROWTH`). Each
 (problem, objective) pair is solved once per session (``solved`` fixture) and the tests read the
 solution.
@@ -30,7 +30,7 @@ from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.solver import assert_kkt, degrees_of_freedom
 
 COARSE = ScenarioOptions(nfe=10, airframe=AirframeOptions(wing_mesh=(2, 7)))
-COARSE_CRUISE = replace(COARSE, nfe=None)  # the cruise's default grid
+COARSE_CRUISE = replace(COARSE, nfe=30)  # problems.GRID_GROWTH: what the cruise start needs
 PAIRS = [("DP", "min_energy"), ("TP", "min_energy"), ("DTP", "min_energy"),
          ("TP", "min_time"), ("DTP", "min_time"),
          ("DP", "max_range"), ("TP", "max_range"), ("DTP", "max_range")]

@@ -43,8 +43,11 @@ from uav_pyomo.scenarios.registry import FIXED_TIME_MESSAGE, RunOptions, registe
 u = pyo.units
 
 #: Finite elements per phase at the default resolution, graded geometrically from both phase
-#: ends by :data:`GRID_GROWTH` (:meth:`TranscriptionConfig.graded`).
-DEFAULT_NFE = {"climb": 8, "cruise": 30}
+#: ends by :data:`GRID_GROWTH` (:meth:`TranscriptionConfig.graded`). The cruise's 10 do not
+#: resolve its phugoid transients (below); 30 do on cruises of 10-15 minutes, but the default
+#: two-hour cruise would need more still, and DP's 100 Wh range did not converge on 30 (1,000
+#: iterations, where 10 elements converge): the default stays at 10.
+DEFAULT_NFE = {"climb": 8, "cruise": 10}
 #: Growth of the elements from both phase ends towards the middle.
 #:
 #: The cruise: its optimum has a transient at each end that excites the phugoid (period
