@@ -1,6 +1,8 @@
 """Fast numeric evaluation of CasADi functions from numpy.
 
 - :func:`evaluator`: one call of a CasADi function through zero-copy buffers.
+- :func:`mapped_evaluator`: one function over many argument columns, by the column sweep where
+  it applies, else by CasADi's map.
 - :func:`column_evaluator`: one SX function applied to many argument columns (a template's
   kernel over its entries), run as one numpy operation per instruction over all columns at once.
   CasADi's ``Function.map`` runs its virtual machine once per column instead: for the
@@ -157,3 +159,10 @@ def column_evaluator(function: ca.Function, n_columns: int):
 
     run.keep_alive = function
     return run
+
+
+def mapped_evaluator(function: ca.Function, n_columns: int):
+    """``function`` over ``n_columns`` argument columns (call convention of :func:`evaluator`
+    on ``function.map(n_columns)``): numpy's column sweep where it applies
+    (:func:`column_evaluator`), else CasADi's map."""
+    return column_evaluator(function, n_columns) or evaluator(function.map(n_columns))

@@ -48,7 +48,7 @@ from pyomo.core.base.var import VarData
 from pyomo.core.expr import numeric_expr as ne
 
 from uav_pyomo.solver.convert import PyomoToCasadi
-from uav_pyomo.solver.evaluation import column_evaluator, evaluator
+from uav_pyomo.solver.evaluation import evaluator, mapped_evaluator
 from uav_pyomo.solver.jacobian import lagrangian_hessian, structured_jacobian
 from uav_pyomo.solver.sparse_plan import Pattern, PatternUnion, pattern, plan_product
 
@@ -354,12 +354,6 @@ class TemplatingConverter(PyomoToCasadi):
         )
 
 
-def _mapped(function: ca.Function, n_entries: int):
-    """``function`` over ``n_entries`` argument columns: numpy's column sweep where it applies
-    (:func:`uav_pyomo.solver.evaluation.column_evaluator`), else CasADi's map."""
-    return column_evaluator(function, n_entries) or evaluator(function.map(n_entries))
-
-
 def _sx_pattern(expr: ca.SX) -> Pattern:
     rows, cols = expr.sparsity().get_triplet()
     return pattern(rows, cols, expr.shape)
@@ -447,7 +441,8 @@ class TemplatedDerivatives:
                 h_cols.append(u_offset + (local_c[None, :] + offsets).ravel())
                 h_sources.append(h_offset + (local_source[None, :] + (np.arange(n_e) * n_h)[:, None]).ravel())
             derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
-            self._maps.append((_mapped(kernel, n_e), _mapped(derivative, n_e), n_e, n_u,
+            self._maps.append((mapped_evaluator(kernel, n_e), mapped_evaluator(derivative, n_e),
+                               n_e, n_u,
                                np.asarray(block.constants).ravel(order="F"), n_h))
             d_rows.append(a_offset + np.repeat(np.arange(n_e), n_u))
             d_slots.append(u_offset + np.arange(n_e * n_u))
