@@ -109,12 +109,16 @@ class CasadiNLP:
         kernel each (:mod:`uav_pyomo.solver.templates`); ``False`` converts everything flat.
     min_template_size : int
         Smallest group of same-shaped entries that becomes a kernel.
+    row_templates : bool
+        With templates: differentiate blocks of constraint rows repeated per flight condition
+        once each (:mod:`uav_pyomo.solver.row_templates`).
     """
 
     model: pyo.Block
     exact_hessian: bool = True
     templates: bool = True
     min_template_size: int = DEFAULT_MIN_TEMPLATE_SIZE
+    row_templates: bool = True
     variables: list[VarData] = field(init=False)
     constraints: list[ConstraintData] = field(init=False)
     objective: object = field(init=False)
@@ -259,6 +263,17 @@ class CasadiNLP:
             groups.setdefault(id(con.parent_component()), []).append(row)
         return [np.asarray(rows, dtype=np.int64) for rows in groups.values()]
 
+    def _row_blocks(self) -> list[list[np.ndarray]]:
+        """Per constraint component, its rows split by the first index of their Pyomo index
+        (the flight condition of a per-condition component): candidate row templates."""
+        components: dict[int, dict] = {}
+        for row, con in enumerate(self.constraints):
+            index = con.index()
+            first = index[0] if isinstance(index, tuple) else index
+            components.setdefault(id(con.parent_component()), {}).setdefault(first, []).append(row)
+        return [[np.asarray(rows, dtype=np.int64) for rows in blocks.values()]
+                for blocks in components.values()]
+
     def _build_functions(self) -> None:
         x, f, g = self.x_sym, self.f_sym, self.g_sym
         n, m = self.n, self.m
@@ -290,6 +305,7 @@ class CasadiNLP:
         self._templated = TemplatedDerivatives(
             self.x_sym, self.f_sym, self.g_sym, self.template_blocks, self.exact_hessian,
             self._row_groups(), self.bilinear_sums,
+            self._row_blocks() if self.row_templates else None,
         )
         jacobian, hessian = self._templated.jacobian_pattern, self._templated.hessian_pattern
         self.jacobian_rows, self.jacobian_cols = jacobian.rows, jacobian.cols

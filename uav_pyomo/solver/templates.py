@@ -50,6 +50,7 @@ from pyomo.core.expr import numeric_expr as ne
 from uav_pyomo.solver.convert import PyomoToCasadi
 from uav_pyomo.solver.evaluation import evaluator, mapped_evaluator
 from uav_pyomo.solver.jacobian import lagrangian_hessian, structured_jacobian
+from uav_pyomo.solver.row_templates import AssembledMatrix, RowTemplates
 from uav_pyomo.solver.sparse_plan import Pattern, PatternUnion, pattern, plan_product
 
 DEFAULT_MIN_TEMPLATE_SIZE = 32
@@ -377,10 +378,16 @@ class TemplatedDerivatives:
     row_groups : sequence of numpy.ndarray, optional
         Groups of constraint rows whose part of ``L_xx`` is differentiated separately
         (:func:`uav_pyomo.solver.jacobian.lagrangian_hessian`); all rows together by default.
+    bilinear : BilinearSums, optional
+        Bilinear sums of the outer graph.
+    row_blocks : sequence of sequence of numpy.ndarray, optional
+        Per constraint component, candidate blocks of repeated rows: blocks proven identical
+        are differentiated once as row templates in ``(x, b)``
+        (:mod:`uav_pyomo.solver.row_templates`), every other row symbolically.
     """
 
     def __init__(self, x, f, g, blocks, exact_hessian: bool = True, row_groups=None,
-                 bilinear: BilinearSums | None = None) -> None:
+                 bilinear: BilinearSums | None = None, row_blocks=None) -> None:
         self.n = x.numel()
         self.m = g.numel()
         self.blocks = blocks
@@ -459,9 +466,21 @@ class TemplatedDerivatives:
         self._fg = evaluator(ca.Function("fg_outer", [x, b], [f, g]))
         f_x, f_b = ca.gradient(f, x), ca.gradient(f, b)
         self._grad_fun = evaluator(ca.Function("grad_outer", [x, b], [f_x, f_b]))
-        g_x, g_b = structured_jacobian(g, x), structured_jacobian(g, b)
+        # Repeated row blocks are differentiated as row templates, the rest symbolically.
+        self._row_templates = RowTemplates(g, ca.vertcat(x, b), row_blocks or [], exact_hessian)
+        symbolic_g = g
+        if self._row_templates.rows.size:
+            g_rows = ca.vertsplit(g)
+            for row in self._row_templates.rows:
+                g_rows[row] = ca.SX(1, 1)
+            symbolic_g = ca.vertcat(*g_rows)
+        nb = self.na + self.ns
+        g_x, g_b = structured_jacobian(symbolic_g, x), structured_jacobian(symbolic_g, b)
         self._jac_fun = evaluator(ca.Function("jac_outer", [x, b], [g_x.nz[:], g_b.nz[:]]))
-        g_x_pattern, g_b_pattern = _sx_pattern(g_x), _sx_pattern(g_b)
+        self._g_x = AssembledMatrix(_sx_pattern(g_x), *self._row_templates.jacobian_block(0, self.n))
+        self._g_b_entries = self._row_templates.jacobian_block(self.n, nb)
+        self._g_b = AssembledMatrix(_sx_pattern(g_b), *self._g_b_entries)
+        g_x_pattern, g_b_pattern = self._g_x.pattern, self._g_b.pattern
 
         # B_x = [A_x; S_x] with A_x = (D P) v_x and S_x = s_x + s_a A_x; J = g_x + g_b B_x
         self._a_x_plan = plan_product(self._dp_pattern, self._v_x_pattern)
@@ -489,8 +508,12 @@ class TemplatedDerivatives:
         if exact_hessian:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
-            self._plan_hessian(x, b, v, f, g, g_x, np.concatenate(h_rows), np.concatenate(h_cols),
-                               np.concatenate(h_sources), row_groups)
+            templated = np.zeros(self.m, dtype=bool)
+            templated[self._row_templates.rows] = True
+            symbolic_groups = [rows[~templated[rows]] for rows in row_groups]
+            self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_rows),
+                               np.concatenate(h_cols), np.concatenate(h_sources),
+                               [rows for rows in symbolic_groups if rows.size])
         self._cache_x = None
         self._values_x = None
 
@@ -505,14 +528,21 @@ class TemplatedDerivatives:
         self._lag_fun = evaluator(ca.Function(
             "lagrangian_outer", [x, b, sigma, lam], [l_b, l_xb.nz[:], l_xx.nz[:], l_bb.nz[:]]
         ))
+        templates, n, nb = self._row_templates, self.n, self.na + self.ns
+        # l_xb holds d2L/dx db: in the lower triangle over (x, b) these sit at (b, x)
+        b_rows, x_cols, source = templates.hessian_block(n, nb, 0, n)
+        self._l_xb = AssembledMatrix(_sx_pattern(l_xb), x_cols, b_rows, source)
+        self._l_xx = AssembledMatrix(_sx_pattern(l_xx),
+                                     *templates.hessian_block(0, n, 0, n, lower=True))
+        self._l_bb = AssembledMatrix(_sx_pattern(l_bb), *templates.hessian_block(n, nb, n, nb))
         weights = ca.SX.sym("w", self.nv)
         w_v_hessian = ca.tril(ca.hessian(ca.dot(weights, v), x)[0])
         self._wv_fun = evaluator(
             ca.Function("weighted_arguments_xx", [x, weights], [w_v_hessian.nz[:]]))
 
         b_x = self._b_x_pattern
-        self._c_plan = plan_product(_sx_pattern(l_xb), b_x)
-        self._lbb_bx_plan = plan_product(_sx_pattern(l_bb), b_x)
+        self._c_plan = plan_product(self._l_xb.pattern, b_x)
+        self._lbb_bx_plan = plan_product(self._l_bb.pattern, b_x)
         self._bx_lbb_bx_plan = plan_product(b_x.transpose(), self._lbb_bx_plan.result)
         # P' blockdiag(mu_k H_k) P on the distinct arguments, then v_x' (.) v_x.
         union = PatternUnion((self.nv, self.nv))
@@ -522,7 +552,7 @@ class TemplatedDerivatives:
         self._m_vx_plan = plan_product(self._m_pattern, self._v_x_pattern)
         self._vx_m_vx_plan = plan_product(self._v_x_pattern.transpose(), self._m_vx_plan.result)
         union = PatternUnion((self.n, self.n), lower=True)
-        union.add_term(_sx_pattern(l_xx), "lower")
+        union.add_term(self._l_xx.pattern, "lower")
         union.add_term(self._c_plan.result, "plus_transpose")
         union.add_term(self._bx_lbb_bx_plan.result, "symmetric")
         union.add_term(self._vx_m_vx_plan.result, "symmetric")
@@ -631,6 +661,8 @@ class TemplatedDerivatives:
     def jacobian_values(self, x):
         _, b, _, _, _, _, b_x = self._point(x)
         g_x, g_b = self._jac_fun(x, b)
+        templated = self._row_templates.jacobian_values(np.concatenate([x, b]))
+        g_x, g_b = self._g_x.values(g_x, templated), self._g_b.values(g_b, templated)
         values = np.zeros(self.jacobian_pattern.nnz)
         self._jac_scatter[0].add_into(values, g_x)
         self._jac_scatter[1].add_into(values, self._gb_bx_plan(g_b, b_x))
@@ -639,6 +671,15 @@ class TemplatedDerivatives:
     def hessian_values(self, x, sigma, lam):
         _, b, d, h, v_x, a_x, b_x = self._point(x)
         l_b, l_xb, l_xx, l_bb = self._lag_fun(x, b, sigma, lam)
+        y = np.concatenate([x, b])
+        templated_jacobian = self._row_templates.jacobian_values(y)
+        templated_hessian = self._row_templates.hessian_values(y, lam)
+        g_rows, b_cols, source = self._g_b_entries
+        l_b = l_b + np.bincount(b_cols, weights=templated_jacobian[source] * lam[g_rows],
+                                minlength=l_b.size)
+        l_xb = self._l_xb.values(l_xb, templated_hessian)
+        l_xx = self._l_xx.values(l_xx, templated_hessian)
+        l_bb = self._l_bb.values(l_bb, templated_hessian)
         mu = self._placeholder_weights(x, l_b)
         m_values = np.zeros(self._m_pattern.nnz)
         self._m_scatter.add_into(m_values, h * self._hessian_weights(mu))
