@@ -33,8 +33,9 @@ from uav_pyomo.solver.sparse_plan import Pattern, PatternUnion, pattern
 # Fewer copies than this are cheaper to differentiate symbolically than to map.
 MIN_ROW_TEMPLATE_MEMBERS = 8
 
-# A constant's line in CasADi's instruction listing, for example ``@2 = -2.5;``.
-_CONSTANT_LINE = re.compile(rb"^@\d+ = (?:[-+.\deE]+|-?inf|nan);$", re.MULTILINE)
+# A constant's line in CasADi's instruction listing (``@2 = -2.5;``): the only instructions
+# that read no register and no input, whatever the number's printed form.
+_CONSTANT_LINE = re.compile(rb"^@\d+ = (?!input)[^@\n]*;$", re.MULTILINE)
 
 
 @dataclass
@@ -113,7 +114,8 @@ class RowTemplates:
                 inputs = ca.symvar(expr)
                 if not inputs:
                     continue
-                function = ca.Function("rows", [ca.vertcat(*inputs)], [expr])
+                # one scalar input per symbol: no column of them to build
+                function = ca.Function("rows", inputs, [expr])
                 members.setdefault(_fingerprint(function), []).append(
                     (rows, [position[s.element_hash()] for s in inputs], function))
         self.templates = [self._template(found, exact_hessian)
@@ -136,8 +138,8 @@ class RowTemplates:
         rows = np.array([block for block, _, _ in found], dtype=np.int64)
         inputs = np.array([columns for _, columns, _ in found], dtype=np.int64)
         function = found[0][2]
-        z = ca.SX.sym("z", function.nnz_in(0))
-        expr = function(z)
+        z = ca.SX.sym("z", function.n_in())
+        expr = function(*ca.vertsplit(z))
         jacobian = ca.jacobian(expr, z)
         n_members = len(found)
         jacobian_fun = mapped_evaluator(ca.Function("rows_jacobian", [z], [jacobian.nz[:]]),

@@ -467,18 +467,18 @@ class TemplatedDerivatives:
         f_x, f_b = ca.gradient(f, x), ca.gradient(f, b)
         self._grad_fun = evaluator(ca.Function("grad_outer", [x, b], [f_x, f_b]))
         # Repeated row blocks are differentiated as row templates, the rest symbolically.
-        self._row_templates = RowTemplates(g, ca.vertcat(x, b), row_blocks or [], exact_hessian)
+        self.row_templates = RowTemplates(g, ca.vertcat(x, b), row_blocks or [], exact_hessian)
         symbolic_g = g
-        if self._row_templates.rows.size:
+        if self.row_templates.rows.size:
             g_rows = ca.vertsplit(g)
-            for row in self._row_templates.rows:
+            for row in self.row_templates.rows:
                 g_rows[row] = ca.SX(1, 1)
             symbolic_g = ca.vertcat(*g_rows)
         nb = self.na + self.ns
         g_x, g_b = structured_jacobian(symbolic_g, x), structured_jacobian(symbolic_g, b)
         self._jac_fun = evaluator(ca.Function("jac_outer", [x, b], [g_x.nz[:], g_b.nz[:]]))
-        self._g_x = AssembledMatrix(_sx_pattern(g_x), *self._row_templates.jacobian_block(0, self.n))
-        self._g_b_entries = self._row_templates.jacobian_block(self.n, nb)
+        self._g_x = AssembledMatrix(_sx_pattern(g_x), *self.row_templates.jacobian_block(0, self.n))
+        self._g_b_entries = self.row_templates.jacobian_block(self.n, nb)
         self._g_b = AssembledMatrix(_sx_pattern(g_b), *self._g_b_entries)
         g_x_pattern, g_b_pattern = self._g_x.pattern, self._g_b.pattern
 
@@ -509,7 +509,7 @@ class TemplatedDerivatives:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
             templated = np.zeros(self.m, dtype=bool)
-            templated[self._row_templates.rows] = True
+            templated[self.row_templates.rows] = True
             symbolic_groups = [rows[~templated[rows]] for rows in row_groups]
             self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_rows),
                                np.concatenate(h_cols), np.concatenate(h_sources),
@@ -528,7 +528,7 @@ class TemplatedDerivatives:
         self._lag_fun = evaluator(ca.Function(
             "lagrangian_outer", [x, b, sigma, lam], [l_b, l_xb.nz[:], l_xx.nz[:], l_bb.nz[:]]
         ))
-        templates, n, nb = self._row_templates, self.n, self.na + self.ns
+        templates, n, nb = self.row_templates, self.n, self.na + self.ns
         # l_xb holds d2L/dx db: in the lower triangle over (x, b) these sit at (b, x)
         b_rows, x_cols, source = templates.hessian_block(n, nb, 0, n)
         self._l_xb = AssembledMatrix(_sx_pattern(l_xb), x_cols, b_rows, source)
@@ -661,7 +661,7 @@ class TemplatedDerivatives:
     def jacobian_values(self, x):
         _, b, _, _, _, _, b_x = self._point(x)
         g_x, g_b = self._jac_fun(x, b)
-        templated = self._row_templates.jacobian_values(np.concatenate([x, b]))
+        templated = self.row_templates.jacobian_values(np.concatenate([x, b]))
         g_x, g_b = self._g_x.values(g_x, templated), self._g_b.values(g_b, templated)
         values = np.zeros(self.jacobian_pattern.nnz)
         self._jac_scatter[0].add_into(values, g_x)
@@ -672,8 +672,8 @@ class TemplatedDerivatives:
         _, b, d, h, v_x, a_x, b_x = self._point(x)
         l_b, l_xb, l_xx, l_bb = self._lag_fun(x, b, sigma, lam)
         y = np.concatenate([x, b])
-        templated_jacobian = self._row_templates.jacobian_values(y)
-        templated_hessian = self._row_templates.hessian_values(y, lam)
+        templated_jacobian = self.row_templates.jacobian_values(y)
+        templated_hessian = self.row_templates.hessian_values(y, lam)
         g_rows, b_cols, source = self._g_b_entries
         l_b = l_b + np.bincount(b_cols, weights=templated_jacobian[source] * lam[g_rows],
                                 minlength=l_b.size)

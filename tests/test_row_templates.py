@@ -1,0 +1,121 @@
+"""Row templates: repeated per-condition constraint rows differentiated once, equal to the
+symbolic paths' derivatives, and merged only when proven identical."""
+
+import casadi as ca
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+from pyomo.opt import check_optimal_termination
+
+from test_templates import _compare_at_random_points, _dense, _scaled_difference
+from uav_pyomo.solver import solve
+from uav_pyomo.solver.nlp import CasadiNLP
+from uav_pyomo.solver.row_templates import MIN_ROW_TEMPLATE_MEMBERS, _fingerprint
+
+
+def repeated_conditions_model(n_conditions=16, n_nodes=4):
+    """``n_conditions`` flight conditions sharing the design variables ``span`` and ``chord``,
+    each with the same nonlinear rows in its own variables: a kernel per (condition, node)
+    (a template block, so the rows read placeholders), node rows, one row per condition, and a
+    limit whose constant alternates between two values with the condition's parity (two
+    row templates, never one)."""
+    m = pyo.ConcreteModel()
+    m.k = pyo.RangeSet(0, n_conditions - 1)
+    m.i = pyo.RangeSet(0, n_nodes - 1)
+    m.span = pyo.Var(initialize=1.2, bounds=(0.5, 3.0))
+    m.chord = pyo.Var(initialize=0.3, bounds=(0.1, 1.0))
+    m.alpha = pyo.Var(m.k, initialize=lambda m, k: 0.05 + 0.01 * k, bounds=(-0.3, 0.3))
+    m.u = pyo.Var(m.k, m.i, initialize=lambda m, k, i: 0.2 + 0.05 * i - 0.01 * k)
+    m.influence = pyo.Expression(
+        m.k, m.i,
+        rule=lambda m, k, i: pyo.exp(-m.span * m.alpha[k] * (i + 2)) / (1 + m.chord ** 2 * (i + 1.5))
+        + pyo.sin(m.span * m.chord * (i + 2)) * pyo.sqrt(m.span ** 2 + m.alpha[k] ** 2 + 0.1 * (i + 2))
+        + pyo.atan(m.alpha[k] * m.chord * (i + 3)) * pyo.log(1 + (m.span * (i + 2)) ** 2)
+        / (2 + pyo.tanh(m.alpha[k] - m.chord) ** 2),
+    )
+    m.balance = pyo.Constraint(
+        m.k, m.i, rule=lambda m, k, i: m.influence[k, i] * m.u[k, i]
+        + sum(m.u[k, j] ** 2 for j in m.i) * m.chord / (i + 2) - pyo.sin(m.alpha[k]) == 0.1)
+    m.lift = pyo.Constraint(
+        m.k, rule=lambda m, k: m.span * m.chord * sum(m.u[k, i] for i in m.i)
+        * pyo.cos(m.alpha[k]) >= 0.2)
+    m.limit = pyo.Constraint(
+        m.k, rule=lambda m, k: m.alpha[k] ** 2 * (1.5 + 0.25 * (k % 2)) + m.span * m.alpha[k]
+        <= 2.0)
+    # the variables of every kernel entry come first, so both paths number the variables alike
+    m.obj = pyo.Objective(
+        expr=sum((m.alpha[k] - 0.1) ** 2 for k in m.k) + (m.span - 1.5) ** 2 + m.chord ** 2
+        + sum(m.influence[k, i] * m.u[k, i] ** 2 for k in m.k for i in m.i) / n_conditions)
+    return m
+
+
+def _row_templates(nlp):
+    return nlp._templated.row_templates
+
+
+def _names_of_rows(nlp, rows):
+    return {nlp.constraints[r].parent_component().name for r in rows}
+
+
+def test_row_templates_equal_flat_and_symbolic_templated_paths():
+    model = repeated_conditions_model()
+    flat, templated = _compare_at_random_points(model, n_points=2)
+    found = _row_templates(templated)
+    # every row is in a template: 16 node blocks, 16 lift rows, 2 x 8 limit rows
+    assert found.rows.size == templated.m
+    assert sorted(t.n_members for t in found.templates) == [8, 8, 16, 16]
+    symbolic = CasadiNLP(model, row_templates=False)
+    assert _row_templates(symbolic).templates == []
+    assert set(zip(symbolic.jacobian_rows, symbolic.jacobian_cols)) == set(
+        zip(templated.jacobian_rows, templated.jacobian_cols))
+    assert set(zip(symbolic.hessian_rows, symbolic.hessian_cols)) == set(
+        zip(templated.hessian_rows, templated.hessian_cols))
+    rng = np.random.default_rng(11)
+    x = symbolic.initial_point() * (1 + 0.05 * rng.standard_normal(symbolic.n))
+    lam = rng.standard_normal(symbolic.m)
+    jacobians = [_dense(nlp.jacobian_rows, nlp.jacobian_cols, nlp.jacobian_values(x),
+                        (nlp.m, nlp.n)) for nlp in (symbolic, templated)]
+    assert _scaled_difference(jacobians[1], jacobians[0]) <= 1e-12
+    hessians = [_dense(nlp.hessian_rows, nlp.hessian_cols, nlp.hessian_values(x, 0.8, lam),
+                       (nlp.n, nlp.n)) for nlp in (symbolic, templated)]
+    assert _scaled_difference(hessians[1], hessians[0], lower_triangle=True) <= 1e-12
+
+
+def test_rows_differing_in_a_constant_are_not_merged():
+    templated = CasadiNLP(repeated_conditions_model())
+    limit_templates = [t for t in _row_templates(templated).templates
+                       if _names_of_rows(templated, t.rows.ravel()) == {"limit"}]
+    assert len(limit_templates) == 2
+    parities = [{templated.constraints[r].index() % 2 for r in t.rows.ravel()}
+                for t in limit_templates]
+    assert sorted(map(tuple, parities)) == [(0,), (1,)]
+
+
+def test_fingerprint_sees_constants_beyond_the_printed_digits():
+    z = ca.SX.sym("z")
+    third = ca.Function("rows", [z], [z / 3.0 + 1.0 / 3.0])
+    nearly_third = ca.Function("rows", [z], [z / 3.0 + (1.0 / 3.0 + 1e-12)])
+    assert _fingerprint(third)[0] == _fingerprint(nearly_third)[0]  # rounded listings alike
+    assert _fingerprint(third) != _fingerprint(nearly_third)
+    # the same program in other symbols is the same template
+    w = ca.SX.sym("w")
+    assert _fingerprint(ca.Function("rows", [w], [w / 3.0 + 1.0 / 3.0])) == _fingerprint(third)
+
+
+def test_too_few_conditions_keep_the_symbolic_path():
+    nlp = CasadiNLP(repeated_conditions_model(n_conditions=MIN_ROW_TEMPLATE_MEMBERS - 1),
+                    min_template_size=8)
+    assert nlp.template_blocks
+    # the limit rows' 4 + 3 copies are too few; 7 node blocks and lift rows too
+    assert _row_templates(nlp).templates == []
+
+
+def test_row_templates_same_iterations_as_flat():
+    results = []
+    for templates in (False, True):
+        model = repeated_conditions_model()
+        result = solve(model, options={"tol": 1e-9}, templates=templates)
+        assert check_optimal_termination(result)
+        results.append((result.solver.iterations, pyo.value(model.obj)))
+    assert results[1][0] == results[0][0]
+    assert results[1][1] == pytest.approx(results[0][1], rel=1e-10)
