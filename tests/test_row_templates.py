@@ -6,8 +6,8 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 from pyomo.opt import check_optimal_termination
-
 from test_templates import _compare_at_random_points, _dense, _scaled_difference
+
 from uav_pyomo.solver import solve
 from uav_pyomo.solver.nlp import CasadiNLP
 from uav_pyomo.solver.row_templates import MIN_ROW_TEMPLATE_MEMBERS, _fingerprint
@@ -28,8 +28,10 @@ def repeated_conditions_model(n_conditions=16, n_nodes=4):
     m.u = pyo.Var(m.k, m.i, initialize=lambda m, k, i: 0.2 + 0.05 * i - 0.01 * k)
     m.influence = pyo.Expression(
         m.k, m.i,
-        rule=lambda m, k, i: pyo.exp(-m.span * m.alpha[k] * (i + 2)) / (1 + m.chord ** 2 * (i + 1.5))
-        + pyo.sin(m.span * m.chord * (i + 2)) * pyo.sqrt(m.span ** 2 + m.alpha[k] ** 2 + 0.1 * (i + 2))
+        rule=lambda m, k, i: pyo.exp(-m.span * m.alpha[k] * (i + 2))
+        / (1 + m.chord ** 2 * (i + 1.5))
+        + pyo.sin(m.span * m.chord * (i + 2))
+        * pyo.sqrt(m.span ** 2 + m.alpha[k] ** 2 + 0.1 * (i + 2))
         + pyo.atan(m.alpha[k] * m.chord * (i + 3)) * pyo.log(1 + (m.span * (i + 2)) ** 2)
         / (2 + pyo.tanh(m.alpha[k] - m.chord) ** 2),
     )
@@ -59,7 +61,7 @@ def _names_of_rows(nlp, rows):
 
 def test_row_templates_equal_flat_and_symbolic_templated_paths():
     model = repeated_conditions_model()
-    flat, templated = _compare_at_random_points(model, n_points=2)
+    _, templated = _compare_at_random_points(model, n_points=2)
     found = _row_templates(templated)
     # every row is in a template: 16 node blocks, 16 lift rows, 2 x 8 limit rows
     assert found.rows.size == templated.m

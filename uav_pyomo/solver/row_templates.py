@@ -72,7 +72,8 @@ class RowTemplate:
 
 
 def _fingerprint(function: ca.Function) -> tuple[bytes, bytes]:
-    """The instruction listing of ``function`` and its constants, exact (see module docstring)."""
+    """The instruction listing of ``function`` (with its signature) and its constants, exact
+    (see module docstring)."""
     listing = function.str(True).encode()
     body = listing.index(b"\n", listing.index(b"Algorithm:")) + 1
     line_starts = np.concatenate(([0], np.flatnonzero(
@@ -80,7 +81,7 @@ def _fingerprint(function: ca.Function) -> tuple[bytes, bytes]:
     constant_lines = np.searchsorted(
         line_starts, [m.start() - body for m in _CONSTANT_LINE.finditer(listing, body)])
     constants = np.array([function.instruction_constant(int(k)) for k in constant_lines])
-    return listing[body:], constants.tobytes()
+    return listing, constants.tobytes()
 
 
 class RowTemplates:
@@ -112,7 +113,7 @@ class RowTemplates:
             for rows in blocks:
                 expr = ca.vertcat(*[g_rows[i] for i in rows])
                 inputs = ca.symvar(expr)
-                if not inputs:
+                if not inputs or expr.nnz() != expr.numel():
                     continue
                 # one scalar input per symbol: no column of them to build
                 function = ca.Function("rows", inputs, [expr])

@@ -32,6 +32,11 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    ``E + E'``, ``E = sum_t mu_s,q(t) e_v(t) A_x[p(t), :]``. The cost of a circulation system
    is then ``N^2 K`` numbers per evaluation, not ``N^2 K`` graph nodes to differentiate.
 
+5. **Row templates.** Blocks of constraint rows repeated per flight condition are
+   differentiated once in ``(x, b)`` and evaluated over all their copies
+   (:mod:`uav_pyomo.solver.row_templates`): ``g_x``, ``g_b``, ``l_b``, ``L_xx``, ``L_xb`` and
+   ``L_bb`` are the symbolic rows' part plus the mapped template values.
+
 Results equal the flat path's to rounding (tested); templates are used when found, and the flat
 path is the fallback for everything else.
 """
