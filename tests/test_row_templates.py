@@ -112,12 +112,40 @@ def test_too_few_conditions_keep_the_symbolic_path():
     assert _row_templates(nlp).templates == []
 
 
-def test_row_templates_same_iterations_as_flat():
+@pytest.mark.parametrize("min_template_size", [32, 10 ** 6], ids=["kernels", "no kernels"])
+def test_row_templates_same_iterations_as_flat(min_template_size):
     results = []
     for templates in (False, True):
         model = repeated_conditions_model()
-        result = solve(model, options={"tol": 1e-9}, templates=templates)
+        nlp = CasadiNLP(model, templates=templates, min_template_size=min_template_size)
+        assert (_row_templates(nlp) if nlp._templated else nlp._row_templates).rows.size == (
+            nlp.m if templates else 0)
+        result = solve(model, options={"tol": 1e-9}, nlp=nlp)
         assert check_optimal_termination(result)
         results.append((result.solver.iterations, pyo.value(model.obj)))
     assert results[1][0] == results[0][0]
     assert results[1][1] == pytest.approx(results[0][1], rel=1e-10)
+
+
+def test_row_templates_without_kernels_equal_flat():
+    """No kernel in the model (the flat derivative path), the rows still repeat per condition."""
+    model = repeated_conditions_model()
+    flat = CasadiNLP(model, templates=False)
+    rows_only = CasadiNLP(model, min_template_size=10 ** 6)
+    assert rows_only.template_blocks == [] and rows_only._templated is None
+    assert rows_only._row_templates.rows.size == rows_only.m
+    assert flat._row_templates.templates == []
+    assert set(zip(flat.jacobian_rows, flat.jacobian_cols)) == set(
+        zip(rows_only.jacobian_rows, rows_only.jacobian_cols))
+    assert set(zip(flat.hessian_rows, flat.hessian_cols)) == set(
+        zip(rows_only.hessian_rows, rows_only.hessian_cols))
+    rng = np.random.default_rng(5)
+    for _ in range(2):
+        x = flat.initial_point() * (1 + 0.05 * rng.standard_normal(flat.n))
+        lam = rng.standard_normal(flat.m)
+        jacobians = [_dense(nlp.jacobian_rows, nlp.jacobian_cols, nlp.jacobian_values(x),
+                            (nlp.m, nlp.n)) for nlp in (flat, rows_only)]
+        assert _scaled_difference(jacobians[1], jacobians[0]) <= 1e-12
+        hessians = [_dense(nlp.hessian_rows, nlp.hessian_cols, nlp.hessian_values(x, 1.3, lam),
+                           (nlp.n, nlp.n)) for nlp in (flat, rows_only)]
+        assert _scaled_difference(hessians[1], hessians[0], lower_triangle=True) <= 1e-12

@@ -28,6 +28,8 @@ from pyomo.core.base.var import VarData
 from uav_pyomo.solver.convert import PyomoToCasadi, UnsupportedExpressionError
 from uav_pyomo.solver.evaluation import evaluator
 from uav_pyomo.solver.jacobian import lagrangian_hessian, structured_jacobian
+from uav_pyomo.solver.row_templates import AssembledMatrix, RowTemplates
+from uav_pyomo.solver.sparse_plan import sparsity_pattern
 from uav_pyomo.solver.templates import (
     DEFAULT_MIN_TEMPLATE_SIZE,
     TemplatedDerivatives,
@@ -111,7 +113,7 @@ class CasadiNLP:
         Smallest group of same-shaped entries that becomes a kernel.
     row_templates : bool
         With templates: differentiate blocks of constraint rows repeated per flight condition
-        once each (:mod:`uav_pyomo.solver.row_templates`).
+        once each (:mod:`uav_pyomo.solver.row_templates`), with or without template kernels.
     """
 
     model: pyo.Block
@@ -282,10 +284,14 @@ class CasadiNLP:
         gradient = ca.gradient(f, x)
         self._grad = evaluator(ca.Function("grad_f", [x], [gradient]), [n])
 
-        jac = structured_jacobian(g, x)
-        self.jacobian_rows, self.jacobian_cols = (
-            np.asarray(a, dtype=np.int64) for a in jac.sparsity().get_triplet()
-        )
+        row_blocks = self._row_blocks() if self.templates and self.row_templates else []
+        self._row_templates = RowTemplates(g, x, row_blocks, self.exact_hessian)
+        symbolic_g = self._row_templates.symbolic_rows(g)
+        jac = structured_jacobian(symbolic_g, x)
+        self._jacobian = AssembledMatrix(sparsity_pattern(jac),
+                                         *self._row_templates.jacobian_block(0, n))
+        self.jacobian_rows = self._jacobian.pattern.rows
+        self.jacobian_cols = self._jacobian.pattern.cols
         self._jac = evaluator(ca.Function("jac_g", [x], [jac.nz[:]]), [jac.nnz()])
 
         self.hessian_rows = self.hessian_cols = np.zeros(0, dtype=np.int64)
@@ -293,10 +299,13 @@ class CasadiNLP:
         if self.exact_hessian:
             sigma = ca.SX.sym("sigma")
             lam = ca.SX.sym("lambda", m)
-            hessian = lagrangian_hessian(x, sigma, f, lam, g, self._row_groups(), jac)
-            rows, cols = hessian.sparsity().get_triplet()
-            self.hessian_rows = np.asarray(rows, dtype=np.int64)
-            self.hessian_cols = np.asarray(cols, dtype=np.int64)
+            templates = self._row_templates
+            hessian = lagrangian_hessian(x, sigma, f, lam, symbolic_g,
+                                         templates.symbolic_groups(self._row_groups()), jac)
+            self._hessian = AssembledMatrix(sparsity_pattern(hessian),
+                                            *templates.hessian_block(0, n, 0, n, lower=True))
+            self.hessian_rows = self._hessian.pattern.rows
+            self.hessian_cols = self._hessian.pattern.cols
             self._hess = evaluator(
                 ca.Function("hess_lag", [x, sigma, lam], [hessian.nz[:]]), [hessian.nnz()]
             )
@@ -336,13 +345,15 @@ class CasadiNLP:
         """Jacobian nonzeros in the order of ``(jacobian_rows, jacobian_cols)``."""
         if self._templated is not None:
             return self._templated.jacobian_values(x)
-        return self._jac(x)[0]
+        return self._jacobian.values(self._jac(x)[0], self._row_templates.jacobian_values(x))
 
     def hessian_values(self, x: np.ndarray, sigma: float, lam: np.ndarray) -> np.ndarray:
         """Lower-triangle Hessian nonzeros of ``sigma sense f + lam' g``."""
+        lam = np.asarray(lam, dtype=float)
         if self._templated is not None:
-            return self._templated.hessian_values(x, sigma, np.asarray(lam, dtype=float))
-        return self._hess(x, sigma, lam)[0]
+            return self._templated.hessian_values(x, sigma, lam)
+        return self._hessian.values(self._hess(x, sigma, lam)[0],
+                                    self._row_templates.hessian_values(x, lam))
 
 
 class FeasibilityProblem:

@@ -165,6 +165,22 @@ class RowTemplates:
             return pattern([], [], shape)
         return pattern(np.concatenate(rows), np.concatenate(cols), shape)
 
+    def symbolic_rows(self, g: ca.SX) -> ca.SX:
+        """``g`` with the templated rows made structural zeros: what stays symbolic."""
+        if not self.rows.size:
+            return g
+        g_rows = ca.vertsplit(g)
+        for row in self.rows:
+            g_rows[row] = ca.SX(1, 1)
+        return ca.vertcat(*g_rows)
+
+    def symbolic_groups(self, row_groups) -> list[np.ndarray]:
+        """``row_groups`` without the templated rows; groups left empty are dropped."""
+        templated = np.zeros(self.shape[0], dtype=bool)
+        templated[self.rows] = True
+        remaining = [rows[~templated[rows]] for rows in row_groups]
+        return [rows for rows in remaining if rows.size]
+
     def jacobian_values(self, y: np.ndarray) -> np.ndarray:
         """Templated rows' ``dg/dy`` in the order of :attr:`jacobian_pattern` (cached per y)."""
         if self._jacobian_at is not None and np.array_equal(y, self._jacobian_at):

@@ -38,6 +38,13 @@ def pattern(rows, cols, shape) -> Pattern:
                    (int(shape[0]), int(shape[1])))
 
 
+def sparsity_pattern(matrix) -> Pattern:
+    """The :class:`Pattern` of a CasADi matrix's structural nonzeros, in the order of its
+    ``nz``."""
+    rows, cols = matrix.sparsity().get_triplet()
+    return pattern(rows, cols, matrix.shape)
+
+
 @dataclass(frozen=True)
 class ProductPlan:
     """Plan of ``R = P Q``: ``R.values = bincount(out, P.values[p] * Q.values[q])``."""

@@ -56,7 +56,12 @@ from uav_pyomo.solver.convert import PyomoToCasadi
 from uav_pyomo.solver.evaluation import evaluator, mapped_evaluator
 from uav_pyomo.solver.jacobian import lagrangian_hessian, structured_jacobian
 from uav_pyomo.solver.row_templates import AssembledMatrix, RowTemplates
-from uav_pyomo.solver.sparse_plan import Pattern, PatternUnion, pattern, plan_product
+from uav_pyomo.solver.sparse_plan import (
+    PatternUnion,
+    pattern,
+    plan_product,
+    sparsity_pattern,
+)
 
 DEFAULT_MIN_TEMPLATE_SIZE = 32
 # A kernel smaller than this (CasADi instructions) is cheaper to differentiate flat than to map:
@@ -360,11 +365,6 @@ class TemplatingConverter(PyomoToCasadi):
         )
 
 
-def _sx_pattern(expr: ca.SX) -> Pattern:
-    rows, cols = expr.sparsity().get_triplet()
-    return pattern(rows, cols, expr.shape)
-
-
 class TemplatedDerivatives:
     """Evaluation and bridge-assembled derivatives of an NLP with template blocks.
 
@@ -421,7 +421,7 @@ class TemplatedDerivatives:
         v = ca.vertcat(*distinct_arguments) if distinct_arguments else ca.SX(0, 1)
         self._v_fun = evaluator(ca.Function("arguments", [x], [v]))
         v_x = ca.jacobian(v, x)
-        self._v_x_pattern = _sx_pattern(v_x)
+        self._v_x_pattern = sparsity_pattern(v_x)
         self._v_x_fun = evaluator(ca.Function("arguments_x", [x], [v_x.nz[:]]))
 
         # Mapped kernels: values, gradients and Hessians of every entry.
@@ -473,18 +473,14 @@ class TemplatedDerivatives:
         self._grad_fun = evaluator(ca.Function("grad_outer", [x, b], [f_x, f_b]))
         # Repeated row blocks are differentiated as row templates, the rest symbolically.
         self.row_templates = RowTemplates(g, ca.vertcat(x, b), row_blocks or [], exact_hessian)
-        symbolic_g = g
-        if self.row_templates.rows.size:
-            g_rows = ca.vertsplit(g)
-            for row in self.row_templates.rows:
-                g_rows[row] = ca.SX(1, 1)
-            symbolic_g = ca.vertcat(*g_rows)
+        symbolic_g = self.row_templates.symbolic_rows(g)
         nb = self.na + self.ns
         g_x, g_b = structured_jacobian(symbolic_g, x), structured_jacobian(symbolic_g, b)
         self._jac_fun = evaluator(ca.Function("jac_outer", [x, b], [g_x.nz[:], g_b.nz[:]]))
-        self._g_x = AssembledMatrix(_sx_pattern(g_x), *self.row_templates.jacobian_block(0, self.n))
+        self._g_x = AssembledMatrix(sparsity_pattern(g_x),
+                                    *self.row_templates.jacobian_block(0, self.n))
         self._g_b_entries = self.row_templates.jacobian_block(self.n, nb)
-        self._g_b = AssembledMatrix(_sx_pattern(g_b), *self._g_b_entries)
+        self._g_b = AssembledMatrix(sparsity_pattern(g_b), *self._g_b_entries)
         g_x_pattern, g_b_pattern = self._g_x.pattern, self._g_b.pattern
 
         # B_x = [A_x; S_x] with A_x = (D P) v_x and S_x = s_x + s_a A_x; J = g_x + g_b B_x
@@ -513,12 +509,9 @@ class TemplatedDerivatives:
         if exact_hessian:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
-            templated = np.zeros(self.m, dtype=bool)
-            templated[self.row_templates.rows] = True
-            symbolic_groups = [rows[~templated[rows]] for rows in row_groups]
             self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_rows),
                                np.concatenate(h_cols), np.concatenate(h_sources),
-                               [rows for rows in symbolic_groups if rows.size])
+                               self.row_templates.symbolic_groups(row_groups))
         self._cache_x = None
         self._values_x = None
 
@@ -536,10 +529,10 @@ class TemplatedDerivatives:
         templates, n, nb = self.row_templates, self.n, self.na + self.ns
         # l_xb holds d2L/dx db: in the lower triangle over (x, b) these sit at (b, x)
         b_rows, x_cols, source = templates.hessian_block(n, nb, 0, n)
-        self._l_xb = AssembledMatrix(_sx_pattern(l_xb), x_cols, b_rows, source)
-        self._l_xx = AssembledMatrix(_sx_pattern(l_xx),
+        self._l_xb = AssembledMatrix(sparsity_pattern(l_xb), x_cols, b_rows, source)
+        self._l_xx = AssembledMatrix(sparsity_pattern(l_xx),
                                      *templates.hessian_block(0, n, 0, n, lower=True))
-        self._l_bb = AssembledMatrix(_sx_pattern(l_bb), *templates.hessian_block(n, nb, n, nb))
+        self._l_bb = AssembledMatrix(sparsity_pattern(l_bb), *templates.hessian_block(n, nb, n, nb))
         weights = ca.SX.sym("w", self.nv)
         w_v_hessian = ca.tril(ca.hessian(ca.dot(weights, v), x)[0])
         self._wv_fun = evaluator(
@@ -561,7 +554,7 @@ class TemplatedDerivatives:
         union.add_term(self._c_plan.result, "plus_transpose")
         union.add_term(self._bx_lbb_bx_plan.result, "symmetric")
         union.add_term(self._vx_m_vx_plan.result, "symmetric")
-        union.add_term(_sx_pattern(w_v_hessian), "lower")
+        union.add_term(sparsity_pattern(w_v_hessian), "lower")
         if self.bilinear:
             # sum_q mu_q d2 s_q / dx2 beyond the placeholders' own second derivatives:
             # E + E' with E = sum_t mu_q(t) e_v(t) A_x[p(t), :]
