@@ -104,6 +104,22 @@ def test_fingerprint_sees_constants_beyond_the_printed_digits():
     assert _fingerprint(ca.Function("rows", [w], [w / 3.0 + 1.0 / 3.0])) == _fingerprint(third)
 
 
+def test_every_operation_has_its_own_listing():
+    """The proof of identity rests on the listing naming every operation unambiguously."""
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    programs = {}
+    for op in range(200):
+        for build in (lambda: ca.SX.binary(op, x, y), lambda: ca.SX.unary(op, x)):
+            try:
+                function = ca.Function("rows", [x, y], [build()])
+            except Exception:  # not an operation of this arity
+                continue
+            operations = tuple(function.instruction_id(k) for k in range(function.n_instructions()))
+            listing = _fingerprint(function)[0]
+            assert programs.setdefault(listing, operations) == operations, listing.decode()
+    assert len(programs) > 50
+
+
 def test_too_few_conditions_keep_the_symbolic_path():
     nlp = CasadiNLP(repeated_conditions_model(n_conditions=MIN_ROW_TEMPLATE_MEMBERS - 1),
                     min_template_size=8)

@@ -30,7 +30,8 @@ import numpy as np
 from uav_pyomo.solver.evaluation import mapped_evaluator
 from uav_pyomo.solver.sparse_plan import Pattern, PatternUnion, pattern
 
-# Fewer copies than this are cheaper to differentiate symbolically than to map.
+# Fewer copies than this stay symbolic, so small models keep the symbolic path (a choice,
+# not a measured break-even).
 MIN_ROW_TEMPLATE_MEMBERS = 8
 
 # A constant's line in CasADi's instruction listing (``@2 = -2.5;``): the only instructions
