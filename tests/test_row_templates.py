@@ -108,12 +108,9 @@ def test_every_operation_has_its_own_listing():
     """The proof of identity rests on the listing naming every operation unambiguously."""
     x, y = ca.SX.sym("x"), ca.SX.sym("y")
     programs = {}
-    for op in range(200):
-        for build in (lambda: ca.SX.binary(op, x, y), lambda: ca.SX.unary(op, x)):
-            try:
-                function = ca.Function("rows", [x, y], [build()])
-            except Exception:  # not an operation of this arity
-                continue
+    for op in range(max(getattr(ca, name) for name in dir(ca) if name.startswith("OP_")) + 1):
+        for expr in (ca.SX.binary(op, x, y), ca.SX.unary(op, x)):
+            function = ca.Function("rows", [x, y], [expr])
             operations = tuple(function.instruction_id(k) for k in range(function.n_instructions()))
             listing = _fingerprint(function)[0]
             assert programs.setdefault(listing, operations) == operations, listing.decode()
