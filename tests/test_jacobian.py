@@ -51,3 +51,19 @@ def test_lagrangian_hessian_by_groups_equals_the_whole_hessian():
     evaluate = [ca.Function("h", [x, sigma, lam], [h]) for h in (ours, reference)]
     ours_value, reference_value = (np.array(h(*point)) for h in evaluate)
     np.testing.assert_allclose(ours_value, reference_value, rtol=1e-12, atol=1e-12)
+
+
+def test_structured_jacobian_with_unused_columns_and_empty_rows():
+    """Rows made structural zeros (templated elsewhere) and variables no row reads."""
+    x, g = _circulation_like_system()
+    rows = ca.vertsplit(g)
+    for empty in (5, 40, 100):
+        rows[empty] = ca.SX(1, 1)
+    g = ca.vertcat(*rows)
+    unused = ca.SX.sym("unused", 3)
+    x = ca.vertcat(unused[0], x, unused[1:])
+    values = np.random.default_rng(4).normal(size=x.numel())
+    ours, reference = structured_jacobian(g, x), ca.jacobian(g, x)
+    assert ours.sparsity() == reference.sparsity()
+    np.testing.assert_allclose(_dense(ours, x, values), _dense(reference, x, values),
+                               rtol=1e-13, atol=1e-13)

@@ -60,8 +60,11 @@ def structured_jacobian(expr: ca.SX, wrt: ca.SX) -> ca.SX:
         return ca.jacobian(expr, wrt)
 
     wrt_entries = ca.vertsplit(wrt)
-    sparse_columns = np.flatnonzero(~dense)
+    # Each group is differentiated with respect to the columns in use only: a sweep's set-up
+    # costs the number of columns, and with most rows templated (row templates) few are in use.
+    sparse_columns = np.flatnonzero(~dense & (degree > 0))
     dense_columns = np.flatnonzero(dense)
+    unused_columns = np.flatnonzero(degree == 0)
     sparse_wrt = ca.vertcat(*[wrt_entries[j] for j in sparse_columns])
     expr_rows = ca.vertsplit(expr)
     order = np.concatenate([np.flatnonzero(groups == g) for g in range(n_groups)])
@@ -73,14 +76,16 @@ def structured_jacobian(expr: ca.SX, wrt: ca.SX) -> ca.SX:
     inverse = np.empty_like(order)
     inverse[order] = np.arange(order.size)
     sparse_part = stacked[inverse.tolist(), :]
-    if not dense_columns.size:
+    if not dense_columns.size and not unused_columns.size:
         return sparse_part
-    # Put the sparse columns back among the dense ones by one column permutation (slicing
-    # column by column costs the whole matrix per column).
-    dense_part = ca.jacobian(expr, ca.vertcat(*[wrt_entries[j] for j in dense_columns]))
+    # Put the sparse columns back among the dense and unused ones by one column permutation
+    # (slicing column by column costs the whole matrix per column).
+    dense_part = (ca.jacobian(expr, ca.vertcat(*[wrt_entries[j] for j in dense_columns]))
+                  if dense_columns.size else ca.SX(n_rows, 0))
     position = np.empty(n_cols, dtype=np.int64)
-    position[np.concatenate([sparse_columns, dense_columns])] = np.arange(n_cols)
-    return ca.horzcat(sparse_part, dense_part)[:, position.tolist()]
+    position[np.concatenate([sparse_columns, dense_columns, unused_columns])] = np.arange(n_cols)
+    return ca.horzcat(sparse_part, dense_part,
+                      ca.SX(n_rows, unused_columns.size))[:, position.tolist()]
 
 
 def _smaller_graph(candidates) -> ca.SX:
