@@ -32,6 +32,11 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    ``E + E'``, ``E = sum_t mu_s,q(t) e_v(t) A_x[p(t), :]``. The cost of a circulation system
    is then ``N^2 K`` numbers per evaluation, not ``N^2 K`` graph nodes to differentiate.
 
+5. **Row templates.** Blocks of constraint rows repeated per flight condition are
+   differentiated once in ``(x, b)`` and evaluated over all their copies
+   (:mod:`uav_pyomo.solver.row_templates`): ``g_x``, ``g_b``, ``l_b``, ``L_xx``, ``L_xb`` and
+   ``L_bb`` are the symbolic rows' part plus the mapped template values.
+
 Results equal the flat path's to rounding (tested); templates are used when found, and the flat
 path is the fallback for everything else.
 """
@@ -48,9 +53,15 @@ from pyomo.core.base.var import VarData
 from pyomo.core.expr import numeric_expr as ne
 
 from uav_pyomo.solver.convert import PyomoToCasadi
-from uav_pyomo.solver.evaluation import column_evaluator, evaluator
+from uav_pyomo.solver.evaluation import evaluator, mapped_evaluator
 from uav_pyomo.solver.jacobian import lagrangian_hessian, structured_jacobian
-from uav_pyomo.solver.sparse_plan import Pattern, PatternUnion, pattern, plan_product
+from uav_pyomo.solver.row_templates import AssembledMatrix, RowTemplates
+from uav_pyomo.solver.sparse_plan import (
+    PatternUnion,
+    pattern,
+    plan_product,
+    sparsity_pattern,
+)
 
 DEFAULT_MIN_TEMPLATE_SIZE = 32
 # A kernel smaller than this (CasADi instructions) is cheaper to differentiate flat than to map:
@@ -354,17 +365,6 @@ class TemplatingConverter(PyomoToCasadi):
         )
 
 
-def _mapped(function: ca.Function, n_entries: int):
-    """``function`` over ``n_entries`` argument columns: numpy's column sweep where it applies
-    (:func:`uav_pyomo.solver.evaluation.column_evaluator`), else CasADi's map."""
-    return column_evaluator(function, n_entries) or evaluator(function.map(n_entries))
-
-
-def _sx_pattern(expr: ca.SX) -> Pattern:
-    rows, cols = expr.sparsity().get_triplet()
-    return pattern(rows, cols, expr.shape)
-
-
 class TemplatedDerivatives:
     """Evaluation and bridge-assembled derivatives of an NLP with template blocks.
 
@@ -383,10 +383,16 @@ class TemplatedDerivatives:
     row_groups : sequence of numpy.ndarray, optional
         Groups of constraint rows whose part of ``L_xx`` is differentiated separately
         (:func:`uav_pyomo.solver.jacobian.lagrangian_hessian`); all rows together by default.
+    bilinear : BilinearSums, optional
+        Bilinear sums of the outer graph.
+    row_blocks : sequence of sequence of numpy.ndarray, optional
+        Per constraint component, candidate blocks of repeated rows: blocks proven identical
+        are differentiated once as row templates in ``(x, b)``
+        (:mod:`uav_pyomo.solver.row_templates`), every other row symbolically.
     """
 
     def __init__(self, x, f, g, blocks, exact_hessian: bool = True, row_groups=None,
-                 bilinear: BilinearSums | None = None) -> None:
+                 bilinear: BilinearSums | None = None, row_blocks=None) -> None:
         self.n = x.numel()
         self.m = g.numel()
         self.blocks = blocks
@@ -415,7 +421,7 @@ class TemplatedDerivatives:
         v = ca.vertcat(*distinct_arguments) if distinct_arguments else ca.SX(0, 1)
         self._v_fun = evaluator(ca.Function("arguments", [x], [v]))
         v_x = ca.jacobian(v, x)
-        self._v_x_pattern = _sx_pattern(v_x)
+        self._v_x_pattern = sparsity_pattern(v_x)
         self._v_x_fun = evaluator(ca.Function("arguments_x", [x], [v_x.nz[:]]))
 
         # Mapped kernels: values, gradients and Hessians of every entry.
@@ -447,7 +453,8 @@ class TemplatedDerivatives:
                 h_cols.append(u_offset + (local_c[None, :] + offsets).ravel())
                 h_sources.append(h_offset + (local_source[None, :] + (np.arange(n_e) * n_h)[:, None]).ravel())
             derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
-            self._maps.append((_mapped(kernel, n_e), _mapped(derivative, n_e), n_e, n_u,
+            self._maps.append((mapped_evaluator(kernel, n_e), mapped_evaluator(derivative, n_e),
+                               n_e, n_u,
                                np.asarray(block.constants).ravel(order="F"), n_h))
             d_rows.append(a_offset + np.repeat(np.arange(n_e), n_u))
             d_slots.append(u_offset + np.arange(n_e * n_u))
@@ -464,9 +471,17 @@ class TemplatedDerivatives:
         self._fg = evaluator(ca.Function("fg_outer", [x, b], [f, g]))
         f_x, f_b = ca.gradient(f, x), ca.gradient(f, b)
         self._grad_fun = evaluator(ca.Function("grad_outer", [x, b], [f_x, f_b]))
-        g_x, g_b = structured_jacobian(g, x), structured_jacobian(g, b)
+        # Repeated row blocks are differentiated as row templates, the rest symbolically.
+        self.row_templates = RowTemplates(g, ca.vertcat(x, b), row_blocks or [], exact_hessian)
+        symbolic_g = self.row_templates.symbolic_rows(g)
+        nb = self.na + self.ns
+        g_x, g_b = structured_jacobian(symbolic_g, x), structured_jacobian(symbolic_g, b)
         self._jac_fun = evaluator(ca.Function("jac_outer", [x, b], [g_x.nz[:], g_b.nz[:]]))
-        g_x_pattern, g_b_pattern = _sx_pattern(g_x), _sx_pattern(g_b)
+        self._g_x = AssembledMatrix(sparsity_pattern(g_x),
+                                    *self.row_templates.jacobian_block(0, self.n))
+        self._g_b_entries = self.row_templates.jacobian_block(self.n, nb)
+        self._g_b = AssembledMatrix(sparsity_pattern(g_b), *self._g_b_entries)
+        g_x_pattern, g_b_pattern = self._g_x.pattern, self._g_b.pattern
 
         # B_x = [A_x; S_x] with A_x = (D P) v_x and S_x = s_x + s_a A_x; J = g_x + g_b B_x
         self._a_x_plan = plan_product(self._dp_pattern, self._v_x_pattern)
@@ -494,8 +509,9 @@ class TemplatedDerivatives:
         if exact_hessian:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
-            self._plan_hessian(x, b, v, f, g, g_x, np.concatenate(h_rows), np.concatenate(h_cols),
-                               np.concatenate(h_sources), row_groups)
+            self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_rows),
+                               np.concatenate(h_cols), np.concatenate(h_sources),
+                               self.row_templates.symbolic_groups(row_groups))
         self._cache_x = None
         self._values_x = None
 
@@ -510,14 +526,21 @@ class TemplatedDerivatives:
         self._lag_fun = evaluator(ca.Function(
             "lagrangian_outer", [x, b, sigma, lam], [l_b, l_xb.nz[:], l_xx.nz[:], l_bb.nz[:]]
         ))
+        templates, n, nb = self.row_templates, self.n, self.na + self.ns
+        # l_xb holds d2L/dx db: in the lower triangle over (x, b) these sit at (b, x)
+        b_rows, x_cols, source = templates.hessian_block(n, nb, 0, n)
+        self._l_xb = AssembledMatrix(sparsity_pattern(l_xb), x_cols, b_rows, source)
+        self._l_xx = AssembledMatrix(sparsity_pattern(l_xx),
+                                     *templates.hessian_block(0, n, 0, n, lower=True))
+        self._l_bb = AssembledMatrix(sparsity_pattern(l_bb), *templates.hessian_block(n, nb, n, nb))
         weights = ca.SX.sym("w", self.nv)
         w_v_hessian = ca.tril(ca.hessian(ca.dot(weights, v), x)[0])
         self._wv_fun = evaluator(
             ca.Function("weighted_arguments_xx", [x, weights], [w_v_hessian.nz[:]]))
 
         b_x = self._b_x_pattern
-        self._c_plan = plan_product(_sx_pattern(l_xb), b_x)
-        self._lbb_bx_plan = plan_product(_sx_pattern(l_bb), b_x)
+        self._c_plan = plan_product(self._l_xb.pattern, b_x)
+        self._lbb_bx_plan = plan_product(self._l_bb.pattern, b_x)
         self._bx_lbb_bx_plan = plan_product(b_x.transpose(), self._lbb_bx_plan.result)
         # P' blockdiag(mu_k H_k) P on the distinct arguments, then v_x' (.) v_x.
         union = PatternUnion((self.nv, self.nv))
@@ -527,11 +550,11 @@ class TemplatedDerivatives:
         self._m_vx_plan = plan_product(self._m_pattern, self._v_x_pattern)
         self._vx_m_vx_plan = plan_product(self._v_x_pattern.transpose(), self._m_vx_plan.result)
         union = PatternUnion((self.n, self.n), lower=True)
-        union.add_term(_sx_pattern(l_xx), "lower")
+        union.add_term(self._l_xx.pattern, "lower")
         union.add_term(self._c_plan.result, "plus_transpose")
         union.add_term(self._bx_lbb_bx_plan.result, "symmetric")
         union.add_term(self._vx_m_vx_plan.result, "symmetric")
-        union.add_term(_sx_pattern(w_v_hessian), "lower")
+        union.add_term(sparsity_pattern(w_v_hessian), "lower")
         if self.bilinear:
             # sum_q mu_q d2 s_q / dx2 beyond the placeholders' own second derivatives:
             # E + E' with E = sum_t mu_q(t) e_v(t) A_x[p(t), :]
@@ -636,6 +659,8 @@ class TemplatedDerivatives:
     def jacobian_values(self, x):
         _, b, _, _, _, _, b_x = self._point(x)
         g_x, g_b = self._jac_fun(x, b)
+        templated = self.row_templates.jacobian_values(np.concatenate([x, b]))
+        g_x, g_b = self._g_x.values(g_x, templated), self._g_b.values(g_b, templated)
         values = np.zeros(self.jacobian_pattern.nnz)
         self._jac_scatter[0].add_into(values, g_x)
         self._jac_scatter[1].add_into(values, self._gb_bx_plan(g_b, b_x))
@@ -644,6 +669,15 @@ class TemplatedDerivatives:
     def hessian_values(self, x, sigma, lam):
         _, b, d, h, v_x, a_x, b_x = self._point(x)
         l_b, l_xb, l_xx, l_bb = self._lag_fun(x, b, sigma, lam)
+        y = np.concatenate([x, b])
+        templated_jacobian = self.row_templates.jacobian_values(y)
+        templated_hessian = self.row_templates.hessian_values(y, lam)
+        g_rows, b_cols, source = self._g_b_entries
+        l_b = l_b + np.bincount(b_cols, weights=templated_jacobian[source] * lam[g_rows],
+                                minlength=l_b.size)
+        l_xb = self._l_xb.values(l_xb, templated_hessian)
+        l_xx = self._l_xx.values(l_xx, templated_hessian)
+        l_bb = self._l_bb.values(l_bb, templated_hessian)
         mu = self._placeholder_weights(x, l_b)
         m_values = np.zeros(self._m_pattern.nnz)
         self._m_scatter.add_into(m_values, h * self._hessian_weights(mu))
