@@ -101,6 +101,13 @@ _UNARY[ca.OP_ASSIGN] = _assign
 _WORK_VALUES = 1 << 22
 
 
+#: Fewest columns for which the column sweep beats CasADi's map: the sweep pays one numpy call
+#: per instruction (about a microsecond), the map a few nanoseconds per instruction and column.
+#: Row templates over the 25 flight conditions of the default DTP ran their Jacobian and Hessian
+#: 2-4x slower swept than mapped; the Biot-Savart kernels' 40,000 columns run 6x faster swept.
+MIN_SWEEP_COLUMNS = 256
+
+
 def column_evaluator(function: ca.Function, n_columns: int):
     """Evaluator of ``function`` on ``n_columns`` argument columns at once, or ``None``.
 
@@ -164,5 +171,7 @@ def column_evaluator(function: ca.Function, n_columns: int):
 def mapped_evaluator(function: ca.Function, n_columns: int):
     """``function`` over ``n_columns`` argument columns (call convention of :func:`evaluator`
     on ``function.map(n_columns)``): numpy's column sweep where it applies
-    (:func:`column_evaluator`), else CasADi's map."""
-    return column_evaluator(function, n_columns) or evaluator(function.map(n_columns))
+    (:func:`column_evaluator`) and there are at least :data:`MIN_SWEEP_COLUMNS` columns, else
+    CasADi's map."""
+    sweep = column_evaluator(function, n_columns) if n_columns >= MIN_SWEEP_COLUMNS else None
+    return sweep or evaluator(function.map(n_columns))
