@@ -59,6 +59,16 @@ def _names_of_rows(nlp, rows):
     return {nlp.constraints[r].parent_component().name for r in rows}
 
 
+def _assert_same_derivatives(reference, other, x, sigma, lam):
+    """Jacobian and Hessian values of two NLPs of one model equal to rounding at ``x``."""
+    jacobians = [_dense(nlp.jacobian_rows, nlp.jacobian_cols, nlp.jacobian_values(x),
+                        (nlp.m, nlp.n)) for nlp in (reference, other)]
+    assert _scaled_difference(jacobians[1], jacobians[0]) <= 1e-12
+    hessians = [_dense(nlp.hessian_rows, nlp.hessian_cols, nlp.hessian_values(x, sigma, lam),
+                       (nlp.n, nlp.n)) for nlp in (reference, other)]
+    assert _scaled_difference(hessians[1], hessians[0], lower_triangle=True) <= 1e-12
+
+
 def test_row_templates_equal_flat_and_symbolic_templated_paths():
     model = repeated_conditions_model()
     _, templated = _compare_at_random_points(model, n_points=2)
@@ -75,12 +85,7 @@ def test_row_templates_equal_flat_and_symbolic_templated_paths():
     rng = np.random.default_rng(11)
     x = symbolic.initial_point() * (1 + 0.05 * rng.standard_normal(symbolic.n))
     lam = rng.standard_normal(symbolic.m)
-    jacobians = [_dense(nlp.jacobian_rows, nlp.jacobian_cols, nlp.jacobian_values(x),
-                        (nlp.m, nlp.n)) for nlp in (symbolic, templated)]
-    assert _scaled_difference(jacobians[1], jacobians[0]) <= 1e-12
-    hessians = [_dense(nlp.hessian_rows, nlp.hessian_cols, nlp.hessian_values(x, 0.8, lam),
-                       (nlp.n, nlp.n)) for nlp in (symbolic, templated)]
-    assert _scaled_difference(hessians[1], hessians[0], lower_triangle=True) <= 1e-12
+    _assert_same_derivatives(symbolic, templated, x, 0.8, lam)
 
 
 def test_rows_differing_in_a_constant_are_not_merged():
@@ -156,9 +161,4 @@ def test_row_templates_without_kernels_equal_flat():
     for _ in range(2):
         x = flat.initial_point() * (1 + 0.05 * rng.standard_normal(flat.n))
         lam = rng.standard_normal(flat.m)
-        jacobians = [_dense(nlp.jacobian_rows, nlp.jacobian_cols, nlp.jacobian_values(x),
-                            (nlp.m, nlp.n)) for nlp in (flat, rows_only)]
-        assert _scaled_difference(jacobians[1], jacobians[0]) <= 1e-12
-        hessians = [_dense(nlp.hessian_rows, nlp.hessian_cols, nlp.hessian_values(x, 1.3, lam),
-                           (nlp.n, nlp.n)) for nlp in (flat, rows_only)]
-        assert _scaled_difference(hessians[1], hessians[0], lower_triangle=True) <= 1e-12
+        _assert_same_derivatives(flat, rows_only, x, 1.3, lam)
