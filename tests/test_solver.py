@@ -400,6 +400,7 @@ def test_kkt_complementarity_is_measured_against_the_objective():
     m.limit = pyo.Constraint(expr=m.x - m.capacity <= 0.0)
     results = solve(m, options={"tol": 1e-10})
     assert check_optimal_termination(results)
+    assert results.constraint_violation == 0.0  # the only row is inactive (slack 3e4)
     slack = pyo.value(m.capacity - m.x)
     for multiplier, passes in ((-2e-10, True), (-1e-3, False)):
         results.multipliers.constraints[m.limit] = multiplier
