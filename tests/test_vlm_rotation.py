@@ -12,9 +12,11 @@ from uav_pyomo.blocks.vlm import (
     VLMConfig,
     VLMSurface,
     build_vlm,
+    influence_matrices,
     initialize_vlm,
     rotate_panel_vectors,
     solve_vlm_numpy,
+    wake_leg_direction,
 )
 from uav_pyomo.solver import assert_kkt, degrees_of_freedom, solve
 
@@ -223,6 +225,30 @@ def test_body_fixed_wake_at_the_angle_of_attack_is_the_freestream_wake():
         sb.t_over_c.fix(0.12)
     solve_cold(m)
     assert pyo.value(m.aero.CL[1]) == pytest.approx(free["CL"], rel=1e-10)
+
+
+def test_shared_influence_matrices_give_the_same_numbers_at_every_condition():
+    """Conditions of a body-fixed wake share one influence computation (the initialization's
+    and the numpy twin's): the result equals the one that computes its own, to the bit."""
+    shared = influence_matrices([WING, TAIL], wake_leg_direction("body_fixed", 0.0, 0.05))
+    tail = panel_geometry(TAIL)
+    for alpha, incidence in ((0.0, 0.0), (0.07, -0.04), (-0.03, 0.02)):
+        vectors = {key: [None, rotate_panel_vectors(tail[key], incidence=incidence)]
+                   for key in ("normals", "bound_vectors")}
+        own, reused = (solve_vlm_numpy([WING, TAIL], alpha, SPEED, DENSITY, wake="body_fixed", wake_angle=0.05,
+                                       moment_reference=(0.3, 0, 0), influence=influence, **vectors)
+                       for influence in (None, shared))
+        for key in ("lift", "drag", "CM"):
+            assert reused[key] == own[key]
+        for key in ("gamma", "induced_velocity", "forces"):
+            for a, b in zip(own[key], reused[key]):
+                np.testing.assert_array_equal(a, b)
+
+
+def test_influence_matrices_of_other_meshes_are_rejected():
+    wrong = influence_matrices([WING], wake_leg_direction("body_fixed", 0.0))
+    with pytest.raises(ValueError, match="influence: matrices must have shape"):
+        solve_vlm_numpy([WING, TAIL], 0.05, SPEED, DENSITY, wake="body_fixed", influence=wrong)
 
 
 @pytest.mark.parametrize("field", ["panel_rotation", "incidence"])

@@ -161,8 +161,31 @@ def rotate_panel_vectors(vectors, rotation=None, incidence=None):
     return out
 
 
+def wake_leg_direction(wake, alpha, wake_angle=0.0):
+    """Unit direction of the semi-infinite wake legs in body axes (see :func:`solve_vlm_numpy`)."""
+    angle = alpha if wake == "freestream" else wake_angle
+    return np.array([np.cos(angle), 0.0, np.sin(angle)])
+
+
+def influence_matrices(meshes, wake_direction):
+    """Ring influence of all surfaces at every collocation and force point, numbers.
+
+    Returns a dict with 'collocation' and 'force': ``[P, N, 3]`` (1/m), the points and rings of
+    all surfaces in order. They depend on the meshes and the wake direction only, so the
+    conditions of a body-fixed wake share one computation (:func:`solve_vlm_numpy` ``influence``).
+    """
+    geoms = [panel_geometry(m) for m in meshes]
+    vms = [mirrored_vortex_mesh(m) for m in meshes]
+    out = {}
+    for kind, key in (("collocation", "collocation_points"), ("force", "force_points")):
+        points = np.concatenate([g[key].reshape(-1, 3) for g in geoms])
+        out[kind] = np.concatenate(
+            [influence_matrix(points, vm, wake_direction).reshape(len(points), -1, 3) for vm in vms], axis=1)
+    return out
+
+
 def solve_vlm_numpy(meshes, alpha, airspeed, density, wake="freestream", moment_reference=(0, 0, 0),
-                    s_ref_type="wetted", normals=None, bound_vectors=None, wake_angle=0.0):
+                    s_ref_type="wetted", normals=None, bound_vectors=None, wake_angle=0.0, influence=None):
     """Reference numpy VLM analysis of half meshes at one condition (angles in radians).
 
     ``wake``: 'freestream' (legs along the freestream) or 'body_fixed' (legs along
@@ -172,6 +195,9 @@ def solve_vlm_numpy(meshes, alpha, airspeed, density, wake="freestream", moment_
     replace the mesh's own panel normals (in the circulation equations) and bound vectors (in the
     Kutta-Joukowski forces), e.g. by :func:`rotate_panel_vectors` of them: the rotated-normal
     (linear aeroelastic and control-incidence) model, influence coefficients on the given mesh.
+
+    ``influence``: :func:`influence_matrices` of these meshes and this wake, computed beforehand
+    (conditions of a body-fixed wake share them); computed here when None.
 
     Returns a dict: per surface lists ``gamma[nx-1, ny-1]`` (ring circulations),
     ``induced_velocity[nx-1, ny-1, 3]`` (at the force points), ``collocation_velocity[nx-1, ny-1,
@@ -186,24 +212,17 @@ def solve_vlm_numpy(meshes, alpha, airspeed, density, wake="freestream", moment_
     surface_bounds = [g["bound_vectors"] if b is None else np.asarray(b, dtype=float)
                       for g, b in zip(geoms, bound_vectors or [None] * len(meshes))]
     ca, sa = np.cos(alpha), np.sin(alpha)
-    wake_direction = (np.array([ca, 0.0, sa]) if wake == "freestream"
-                      else np.array([np.cos(wake_angle), 0.0, np.sin(wake_angle)]))
     v_inf = airspeed * np.array([ca, 0.0, sa])
-    colloc = np.concatenate([g["collocation_points"].reshape(-1, 3) for g in geoms])
-    force = np.concatenate([g["force_points"].reshape(-1, 3) for g in geoms])
     normals = np.concatenate([n.reshape(-1, 3) for n in surface_normals])
-    vms = [mirrored_vortex_mesh(m) for m in meshes]
-
-    def matrix(points):
-        return np.concatenate(
-            [influence_matrix(points, vm, wake_direction).reshape(len(points), -1, 3) for vm in vms],
-            axis=1,
-        )
-
-    collocation_matrix = matrix(colloc)
+    if influence is None:
+        influence = influence_matrices(meshes, wake_leg_direction(wake, alpha, wake_angle))
+    n_panels = sum((m.shape[0] - 1) * (m.shape[1] - 1) for m in meshes)
+    if any(influence[kind].shape != (n_panels, n_panels, 3) for kind in ("collocation", "force")):
+        raise ValueError(f"influence: matrices must have shape {(n_panels, n_panels, 3)} for these meshes")
+    collocation_matrix = influence["collocation"]
     aic = np.einsum("pkc,pc->pk", collocation_matrix, normals)
     gamma = np.linalg.solve(aic, -normals @ v_inf)
-    w = np.einsum("pkc,k->pc", matrix(force), gamma)
+    w = np.einsum("pkc,k->pc", influence["force"], gamma)
     w_colloc = np.einsum("pkc,k->pc", collocation_matrix, gamma)
     out = {"gamma": [], "induced_velocity": [], "collocation_velocity": [], "forces": [], "geometry": geoms}
     start = 0
@@ -839,12 +858,14 @@ def initialize_vlm(block):
         block.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
     sf = block.scaling_factor
     geometries = [panel_geometry(mesh, config.s_ref_type) for mesh in meshes]
+    shared = (influence_matrices(meshes, wake_leg_direction(block.wake, 0.0, config.wake_angle))
+              if block.wake == "body_fixed" else None)
     for c in block.conditions:
         alpha, speed, rho = (pyo.value(block.alpha[c]), pyo.value(block.airspeed[c]), pyo.value(block.density[c]))
         normals, bounds = zip(*(rotated_panel_vectors(block, spec, geometry, c)
                                 for spec, geometry in zip(config.surfaces, geometries)))
         result = solve_vlm_numpy(meshes, alpha, speed, rho, block.wake, mref, config.s_ref_type, normals, bounds,
-                                 config.wake_angle)
+                                 config.wake_angle, shared)
         for k, component in enumerate((np.cos(alpha), 0.0, np.sin(alpha))):
             block.freestream[c, k].set_value(speed * component)
             sf[block.freestream[c, k]] = 1.0 / speed

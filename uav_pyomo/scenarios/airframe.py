@@ -44,7 +44,7 @@ from uav_pyomo.blocks.mass_balance import build_mass_balance, initialize_mass_ba
 from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig, solve_clamped_spar, spar_arrays
 from uav_pyomo.blocks.transfer import load_transfer
 from uav_pyomo.blocks.viscous import viscous_drag_coefficient
-from uav_pyomo.blocks.vlm import rotate_panel_vectors, solve_vlm_numpy
+from uav_pyomo.blocks.vlm import influence_matrices, rotate_panel_vectors, solve_vlm_numpy, wake_leg_direction
 from uav_pyomo.config import ConfigError, UavConfig
 from uav_pyomo.dae.performance import ElectricPropulsion, FlightConditions, Forces
 
@@ -436,6 +436,7 @@ class AirframeTwin:
         aero = airframe.block.aero
         self.meshes = [mesh_values(aero.wing), mesh_values(aero.tail)]
         self.geometries = [panel_geometry(m) for m in self.meshes]
+        self.influence = influence_matrices(self.meshes, wake_leg_direction("body_fixed", 0.0))
         self.spar_nodes = np.array([[pyo.value(aero.wing.spar_node[j, k]) for k in range(3)]
                                     for j in aero.wing.spanwise_nodes])
         _, self.radius, self.thickness = spar_arrays(aero.spar)
@@ -470,7 +471,7 @@ class AirframeTwin:
             strip = np.broadcast_to(0.5 * (rotation[:-1] + rotation[1:]), (panels,) + rotation[1:].shape)
             result = solve_vlm_numpy(
                 self.meshes, alpha_rad, airspeed_m_s, rho, wake="body_fixed",
-                moment_reference=self.moment_reference,
+                moment_reference=self.moment_reference, influence=self.influence,
                 normals=[rotate_panel_vectors(wing["normals"], rotation=strip), tail_vectors[0]],
                 bound_vectors=[rotate_panel_vectors(wing["bound_vectors"], rotation=strip), tail_vectors[1]])
             nodal_forces, nodal_moments = load_transfer(self.meshes[0], self.spar_nodes, result["forces"][0],

@@ -37,7 +37,7 @@ from uav_pyomo.blocks.atmosphere import isa_troposphere
 from uav_pyomo.blocks.geometry import mesh_values, panel_geometry
 from uav_pyomo.blocks.polar import PolarConfig
 from uav_pyomo.blocks.viscous import viscous_drag_coefficient
-from uav_pyomo.blocks.vlm import solve_vlm_numpy
+from uav_pyomo.blocks.vlm import influence_matrices, solve_vlm_numpy, wake_leg_direction
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.performance import PolarAircraft
 from uav_pyomo.dae.simulate import transfer_solution
@@ -77,9 +77,11 @@ def fit_polar(airframe, altitude_m: float, airspeed_m_s: float) -> PolarConfig:
     state = isa_troposphere(altitude_m)
     rho = float(state.density_kg_m3)
     cg = (pyo.value(airframe.block.mass.cg_x), 0.0, 0.0)
+    influence = influence_matrices(meshes, wake_leg_direction("body_fixed", 0.0))
 
     def solve(alpha, incidence):
         return solve_vlm_numpy(meshes, alpha, airspeed_m_s, rho, wake="body_fixed", moment_reference=cg,
+                               influence=influence,
                                normals=[None, rotate_panel_vectors(tail["normals"], incidence=incidence)],
                                bound_vectors=[None, rotate_panel_vectors(tail["bound_vectors"],
                                                                          incidence=incidence)])
