@@ -42,6 +42,20 @@ def require_in_range(field: str, value: float, low: float = -math.inf, high: flo
         raise ValueError(f"{field} = {value!r} is outside the allowed range {left}{low}, {high}{right}")
 
 
+def entries(component) -> dict:
+    """The data objects of an indexed component by index, in one pass (see :func:`current_values`)."""
+    return dict(component.items())
+
+
+def current_values(component) -> dict:
+    """Current values of every entry of an indexed component: ``{index: value}``.
+
+    One pass over the component. Indexing a ``Reference`` entry by entry builds a slice per
+    lookup (tens of microseconds), which initializations reading thousands of entries multiply.
+    """
+    return {index: pyo.value(data) for index, data in component.items()}
+
+
 def require_ordered(low_field: str, low: float, high_field: str, high: float) -> None:
     """Raise ``ValueError`` when a lower limit is not below its upper limit (inverted bounds)."""
     if not float(low) < float(high):

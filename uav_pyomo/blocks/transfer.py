@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import require_in_range
+from uav_pyomo.blocks.block_tools import current_values, entries, require_in_range
 from uav_pyomo.blocks.structures import declare_var_or_reference
 
 u = pyo.units
@@ -264,16 +264,19 @@ def initialize_transfer(block: pyo.Block) -> None:
     """
     config: TransferConfig = block.config
     nx, ny = config.num_chordwise_nodes, config.num_spanwise_nodes
-    mesh = np.array([[[pyo.value(block.mesh_node[i, j, k]) for k in AXES] for j in range(ny)]
-                     for i in range(nx)])
-    spar = np.array([[pyo.value(block.spar_node[j, k]) for k in AXES] for j in range(ny)])
+    mesh_values, spar_values = current_values(block.mesh_node), current_values(block.spar_node)
+    mesh = np.array([[[mesh_values[i, j, k] for k in AXES] for j in range(ny)] for i in range(nx)])
+    spar = np.array([[spar_values[j, k] for k in AXES] for j in range(ny)])
+    displacements, rotations = current_values(block.spar_displacement), current_values(block.spar_rotation)
+    panel_forces = current_values(block.panel_force)
+    nodal_forces, nodal_moments = entries(block.nodal_force), entries(block.nodal_moment)
     conditions = list(dict.fromkeys(index[0] for index in block.nodal_force))
     force_ref = 0.0
     for c in conditions:
-        disp = np.array([[pyo.value(block.spar_displacement[c, j, k]) for k in AXES] for j in range(ny)])
-        rot = np.array([[pyo.value(block.spar_rotation[c, j, k]) for k in AXES] for j in range(ny)])
-        forces = np.array([[[pyo.value(block.panel_force[c, i, j, k]) for k in AXES]
-                            for j in range(ny - 1)] for i in range(nx - 1)])
+        disp = np.array([[displacements[c, j, k] for k in AXES] for j in range(ny)])
+        rot = np.array([[rotations[c, j, k] for k in AXES] for j in range(ny)])
+        forces = np.array([[[panel_forces[c, i, j, k] for k in AXES] for j in range(ny - 1)]
+                           for i in range(nx - 1)])
         deformed = displacement_transfer(mesh, spar, disp, rot)
         if config.moment_arms == "deformed":
             nodal_f, nodal_m = load_transfer(deformed, spar + disp, forces, config.moment_arm_points)
@@ -283,8 +286,8 @@ def initialize_transfer(block: pyo.Block) -> None:
         for index, value in np.ndenumerate(deformed):
             block.deformed_mesh_node[(c,) + index].set_value(float(value))
         for (j, k), value in np.ndenumerate(nodal_f):
-            block.nodal_force[c, j, k].set_value(float(value))
-            block.nodal_moment[c, j, k].set_value(float(nodal_m[j, k]))
+            nodal_forces[c, j, k].set_value(float(value))
+            nodal_moments[c, j, k].set_value(float(nodal_m[j, k]))
 
     extent = float(np.ptp(mesh.reshape(-1, 3), axis=0).max()) or 1.0
     force_ref = force_ref if force_ref > 0.0 else 1.0

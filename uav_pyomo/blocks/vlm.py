@@ -16,6 +16,7 @@ import numpy as np
 import pyomo.environ as pyo
 from pyomo.core.base.indexed_component import IndexedComponent
 
+from uav_pyomo.blocks.block_tools import current_values
 from uav_pyomo.blocks.geometry import cos, cross, dot, norm, panel_geometry, sin
 from uav_pyomo.blocks.viscous import viscous_drag_coefficient
 
@@ -419,18 +420,20 @@ def _named_array(block, name, array, units_doc):
     return np.array([expression[n] for n in range(len(flat))], dtype=object).reshape(array.shape)
 
 
-def _rotation_inputs(surface_block, spec, c, numeric=False):
+def _rotation_inputs(spec, c, numeric=False):
     """Panel rotation vectors ``[P, 3]`` and incidence of a rotated surface at condition c.
 
     Pyomo components (``numeric=False``) or their current values; ``None`` for a missing input.
+    Read from the given components, not through the block's ``Reference`` to them: every
+    lookup through a Reference builds a slice, about 50 us, which the per-panel reads multiply.
     """
     get = pyo.value if numeric else (lambda x: x)
     rotation = None
     if spec.panel_rotation is not None:
-        rotation = np.array([[get(surface_block.panel_rotation[c, i, j, k]) for k in range(3)]
+        rotation = np.array([[get(spec.panel_rotation[c, i, j, k]) for k in range(3)]
                              for i in range(spec.num_x - 1) for j in range(spec.ny - 1)],
                             dtype=float if numeric else object)
-    incidence = None if spec.incidence is None else get(surface_block.incidence[c])
+    incidence = None if spec.incidence is None else get(spec.incidence[c])
     return rotation, incidence
 
 
@@ -442,7 +445,7 @@ def rotated_panel_vectors(block, spec, geometry, c):
     """
     if not spec.rotated:
         return None, None
-    rotation, incidence = _rotation_inputs(block.surface[spec.name], spec, c, numeric=True)
+    rotation, incidence = _rotation_inputs(spec, c, numeric=True)
     return tuple(rotate_panel_vectors(geometry[key].reshape(-1, 3), rotation, incidence).reshape(geometry[key].shape)
                  for key in ("normals", "bound_vectors"))
 
@@ -651,7 +654,7 @@ def build_vlm(block, conditions, config: VLMConfig):
         if not spec.rotated:
             return base
         if (spec.name, key, c) not in rotated_vectors:
-            rotation, incidence = _rotation_inputs(block.surface[spec.name], spec, c)
+            rotation, incidence = _rotation_inputs(spec, c)
             rotated_vectors[spec.name, key, c] = rotate_panel_vectors(base, rotation, incidence)
         return rotated_vectors[spec.name, key, c]
 
@@ -838,8 +841,8 @@ def vlm_mesh_values(block):
         if spec.fixed:
             meshes.append(np.asarray(spec.mesh, dtype=float))
             continue
-        var = block.surface[spec.name].mesh
-        meshes.append(np.array([[[pyo.value(var[i, j, k]) for k in range(3)] for j in range(spec.ny)]
+        values = current_values(block.surface[spec.name].mesh)
+        meshes.append(np.array([[[values[i, j, k] for k in range(3)] for j in range(spec.ny)]
                                 for i in range(spec.num_x)]))
     return meshes
 
