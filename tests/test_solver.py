@@ -446,6 +446,28 @@ def test_reverse_tape_matches_finite_differences():
             assert derivative == pytest.approx((upper - lower) / (2 * h), rel=1e-6, abs=1e-7)
 
 
+def test_reverse_tape_on_a_deep_shared_graph_matches_the_analytic_gradient():
+    """A chain of 300 named Expressions, each used by the next and by a root of its own: every
+    node's adjoint must be complete before it passes to its children (level order)."""
+    from uav_pyomo.solver.pyomo_ad import ReverseTape
+
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(initialize=1.3)
+    m.y = pyo.Var(initialize=0.4)
+    m.levels = pyo.RangeSet(0, 299)
+    m.chain = pyo.Expression(m.levels, rule=lambda b, k: m.x if k == 0 else b.chain[k - 1] * (1 + 0.01 * m.y))
+    roots = [m.chain[k] + m.y for k in m.levels]
+    weights = np.linspace(-1.0, 2.0, len(roots))
+    tape = ReverseTape(roots)
+    assert [id(v) for v in tape.variables] == [id(m.x), id(m.y)]
+    k = np.arange(300)
+    growth = 1 + 0.01 * m.y.value
+    d_x = np.sum(weights * growth**k)
+    d_y = np.sum(weights * (1.0 + m.x.value * k * 0.01 * growth ** np.maximum(k - 1, 0)))
+    np.testing.assert_allclose(tape.gradient(weights), [d_x, d_y], rtol=1e-13)
+    assert tape.root_values == pytest.approx([pyo.value(r) for r in roots], rel=1e-14)
+
+
 def test_long_linear_expressions_convert_exactly():
     m = pyo.ConcreteModel()
     m.i = pyo.RangeSet(0, 11)
