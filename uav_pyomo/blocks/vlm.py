@@ -125,6 +125,46 @@ def structural_keep_mask(n_points, vortex_mesh_shape, own_bound_segments=None):
     return mask
 
 
+def ring_template_declaration(points, vortex_nodes, keep_mask):
+    """Shape label and arguments of every entry of symbolic :func:`ring_influence`.
+
+    For ``ring_influence(points, mirror_image(vortex_nodes), keep_mask)`` with named-Expression
+    ``points[P, 3]`` and ``vortex_nodes[nx, ny, 3]``: the template declaration the solver reads
+    (:mod:`uav_pyomo.solver.templates`, item 6). The shape of entry (point p, ring (i, j), axis k)
+    follows from k, from whether the ring is in the last row (a horseshoe of three finite
+    segments), whether it borders the plane of symmetry (its chordwise segment on the centreline
+    is its mirror image's too) and which of the eight finite segments of the ring and its mirror
+    image ``keep_mask`` leaves out; the label encodes these. The arguments are the point's three
+    coordinates and the nodes (i, j), (i, j + 1), (i + 1, j), (i + 1, j + 1) of the ring, which
+    are the mirror image's nodes too.
+
+    Returns
+    -------
+    labels : numpy.ndarray
+        ``[P, nx-1, ny-1, 3]`` integers.
+    arguments : numpy.ndarray
+        ``[P, nx-1, ny-1, 3, 15]`` objects, the roles in the order above.
+    """
+    n_points = len(points)
+    nx, ny = vortex_nodes.shape[:2]
+    rows = np.arange(nx - 1)[:, None]
+    strips = np.arange(ny - 1)[None, :]
+    mirror = 2 * ny - 3 - strips  # the mirror image's ring in the full span
+    spanwise, chordwise = keep_mask["spanwise"], keep_mask["chordwise"]
+    kept = (spanwise[:, rows, strips], spanwise[:, rows, mirror], spanwise[:, rows + 1, strips],
+            spanwise[:, rows + 1, mirror], chordwise[:, rows, strips], chordwise[:, rows, strips + 1],
+            chordwise[:, rows, mirror], chordwise[:, rows, mirror + 1])
+    left_out = sum((~segment).astype(np.int64) << bit for bit, segment in enumerate(kept))
+    shape = (left_out | (rows == nx - 2).astype(np.int64) << len(kept)
+             | (strips == ny - 2).astype(np.int64) << (len(kept) + 1))
+    labels = 3 * shape[..., None] + np.arange(3)
+    corners = np.concatenate([vortex_nodes[rows, strips], vortex_nodes[rows, strips + 1],
+                              vortex_nodes[rows + 1, strips], vortex_nodes[rows + 1, strips + 1]], axis=-1)
+    arguments = np.concatenate([np.broadcast_to(points[:, None, None, :], (n_points,) + corners.shape[:2] + (3,)),
+                                np.broadcast_to(corners, (n_points,) + corners.shape)], axis=-1)
+    return labels, np.broadcast_to(arguments[..., None, :], labels.shape + arguments.shape[-1:])
+
+
 def wake_influence(points, vortex_mesh, wake_direction):
     """Velocity ``[P, ny-1, 3]`` of the two semi-infinite legs of each trailing-edge horseshoe."""
     ny = (vortex_mesh.shape[1] + 1) // 2
@@ -132,6 +172,38 @@ def wake_influence(points, vortex_mesh, wake_direction):
     legs = _semi_infinite(np.asarray(wake_direction), r)  # [P, 2ny-1, 3]
     pair = legs[:, :-1] - legs[:, 1:]
     return pair[:, : ny - 1] + pair[:, ny - 1 :][:, ::-1]
+
+
+def wake_template_declaration(points, vortex_nodes, alphas):
+    """Shape label and arguments of every entry of symbolic freestream-wake legs.
+
+    For :func:`wake_influence` of ``points[P, 3]`` and ``mirror_image(vortex_nodes)`` along
+    ``(cos a_c, 0, sin a_c)``, stacked over the conditions of the angles of attack ``alphas``
+    (Vars): the template declaration the solver reads (:mod:`uav_pyomo.solver.templates`, item
+    6). The shape of entry (condition c, point p, strip j, axis k) follows from k and from whether
+    the strip borders the plane of symmetry (its leg on the centreline is its mirror image's too).
+    The arguments are ``alphas[c]``, the point's coordinates and the trailing-edge nodes j and
+    j + 1.
+
+    Returns
+    -------
+    labels : numpy.ndarray
+        ``[K, P, ny-1, 3]`` integers.
+    arguments : numpy.ndarray
+        ``[K, P, ny-1, 3, 10]`` objects, the roles in the order above.
+    """
+    n_conditions, n_points, n_strips = len(alphas), len(points), vortex_nodes.shape[1] - 1
+    shape = (n_conditions, n_points, n_strips, 3)
+    labels = 3 * (np.arange(n_strips) == n_strips - 1).astype(np.int64)[:, None] + np.arange(3)
+    trailing_edge = vortex_nodes[-1]
+    geometry = np.concatenate([np.broadcast_to(points[:, None, :], (n_points, n_strips, 3)),
+                               np.broadcast_to(np.concatenate([trailing_edge[:-1], trailing_edge[1:]], axis=-1),
+                                               (n_points, n_strips, 6))], axis=-1)
+    angles = np.empty(n_conditions, dtype=object)
+    angles[:] = list(alphas)
+    arguments = np.concatenate([np.broadcast_to(angles[:, None, None, None, None], shape + (1,)),
+                                np.broadcast_to(geometry[None, :, :, None, :], shape + geometry.shape[-1:])], axis=-1)
+    return np.broadcast_to(labels, shape), arguments
 
 
 def influence_matrix(points, vortex_mesh, wake_direction):
@@ -409,13 +481,22 @@ class VLMConfig:
         return "freestream" if n_conditions == 1 else "body_fixed"
 
 
-def _named_array(block, name, array, units_doc):
-    """Declare ``array`` (object array of expressions) as a named Expression; return its data."""
+def _named_array(block, name, array, units_doc, template=None):
+    """Declare ``array`` (object array of expressions) as a named Expression; return its data.
+
+    ``template``: ``(labels, arguments)`` of the entries (:func:`ring_template_declaration`),
+    ``labels`` shaped like ``array``, ``arguments`` with one more axis, set as the Expression's
+    template declaration (plain data the solver reads: :mod:`uav_pyomo.solver.templates`, item 6).
+    """
     flat = array.ravel()
     index = pyo.RangeSet(0, max(len(flat) - 1, 0))
     block.add_component(name + "_index", index)
     expression = pyo.Expression(index, rule=lambda b, n: flat[n], doc=units_doc)
     block.add_component(name, expression)
+    if template is not None:
+        labels, arguments = template
+        expression.template_declaration = {"groups": labels.ravel().tolist(),
+                                           "arguments": arguments.reshape(len(flat), -1).tolist()}
     return np.array([expression[n] for n in range(len(flat))], dtype=object).reshape(array.shape)
 
 
@@ -522,7 +603,7 @@ def build_vlm(block, conditions, config: VLMConfig):
     names = [s.name for s in config.surfaces]
     block.surface = pyo.Block(names)
     length = u.m if fixed else 1.0  # numeric geometry carries no Pyomo units
-    geom, vortex_meshes, force_pts, colloc_pts = {}, {}, {}, {}
+    geom, vortex_nodes, vortex_meshes, force_pts, colloc_pts = {}, {}, {}, {}, {}
     for spec in config.surfaces:
         sb = block.surface[spec.name]
         sb.chordwise_panels = pyo.RangeSet(0, spec.num_x - 2)
@@ -548,29 +629,29 @@ def build_vlm(block, conditions, config: VLMConfig):
                 g[key] = _named_array(sb, key, g[key], key.replace("_", " "))
             for key in ("s_ref", "mac"):
                 g[key] = _named_array(sb, key, np.array([g[key]], dtype=object), key)[0]
-            vm = mirror_image(_named_array(sb, "vortex_mesh", vortex_ring_nodes(mesh),
-                                           "vortex-ring nodes of the half surface (m)"))
+            vortex_nodes[spec.name] = _named_array(sb, "vortex_mesh", vortex_ring_nodes(mesh),
+                                                   "vortex-ring nodes of the half surface (m)")
+            vm = mirror_image(vortex_nodes[spec.name])
         geom[spec.name] = g
         vortex_meshes[spec.name] = vm
         force_pts[spec.name] = g["force_points"].reshape(-1, 3)
         colloc_pts[spec.name] = g["collocation_points"].reshape(-1, 3)
 
-    def influence(target, source, kind):
-        """Ring influence of ``source`` rings at ``target`` points, [P, N_source, 3]."""
-        points = force_pts[target] if kind == "force" else colloc_pts[target]
-        vm = vortex_meshes[source]
+    def points_of(target, kind):
+        return force_pts[target] if kind == "force" else colloc_pts[target]
+
+    def keep_mask(target, source, kind):
+        """Non-singular segments of symbolic ``source`` rings at ``target`` points (None for numbers)."""
         if fixed:
-            return ring_influence(points, vm).reshape(len(points), -1, 3)
+            return None
         own = []
         if kind == "force" and target == source:
             spec = next(s for s in config.surfaces if s.name == target)
             own = [(i * (spec.ny - 1) + j, i, j) for i in range(spec.num_x - 1) for j in range(spec.ny - 1)]
-        mask = structural_keep_mask(len(points), vm.shape, own)
-        return ring_influence(points, vm, mask).reshape(len(points), -1, 3)
+        return structural_keep_mask(len(points_of(target, kind)), vortex_meshes[source].shape, own)
 
     def wake_terms(target, source, kind, direction):
-        points = force_pts[target] if kind == "force" else colloc_pts[target]
-        return wake_influence(points, vortex_meshes[source], direction)
+        return wake_influence(points_of(target, kind), vortex_meshes[source], direction)
 
     te_columns = {}  # global column of each trailing-edge ring, per source surface
     offsets, start = {}, 0
@@ -583,17 +664,27 @@ def build_vlm(block, conditions, config: VLMConfig):
 
     body_axis = np.array([np.cos(config.wake_angle), 0.0, np.sin(config.wake_angle)])
     coefficients = {}  # (target, kind) -> [P, N, 3] shared part (rings, + wake for body-fixed)
+    templates = {}  # (target, kind) -> template labels [P, N, 3] and arguments [P, N, 3, roles], symbolic
     for target in names:
         for kind in ("collocation", "force"):
-            blocks = []
+            points = points_of(target, kind)
+            blocks, labels, arguments = [], [], []
             for source in names:
-                part = influence(target, source, kind)
+                mask = keep_mask(target, source, kind)
+                part = ring_influence(points, vortex_meshes[source], mask).reshape(len(points), -1, 3)
                 if wake == "body_fixed":
+                    # the legs start at the last row's trailing-edge nodes: its label covers them
                     part = part.copy()
                     cols = te_columns[source] - offsets[source]
                     part[:, cols] = part[:, cols] + wake_terms(target, source, kind, body_axis)
                 blocks.append(part)
+                if not fixed:
+                    source_labels, source_arguments = ring_template_declaration(points, vortex_nodes[source], mask)
+                    labels.append(source_labels.reshape(part.shape))
+                    arguments.append(source_arguments.reshape(part.shape + source_arguments.shape[-1:]))
             coefficients[target, kind] = np.concatenate(blocks, axis=1)
+            if not fixed:
+                templates[target, kind] = np.concatenate(labels, axis=1), np.concatenate(arguments, axis=1)
 
     # circulation-balance coefficients: AIC . n of the jig normals, or the AIC vectors of a surface
     # whose normals turn per condition (named Expressions for free geometry)
@@ -604,17 +695,22 @@ def build_vlm(block, conditions, config: VLMConfig):
             if not fixed:
                 coefficients[target, "collocation"] = _named_array(
                     block.surface[target], "collocation_influence", coefficients[target, "collocation"],
-                    "velocity at collocation points per unit ring circulation (1/m)")
+                    "velocity at collocation points per unit ring circulation (1/m)", templates[target, "collocation"])
         else:
             normals = geom[target]["normals"].reshape(-1, 3)
             a = dot(coefficients[target, "collocation"], normals[:, None, :])
             if not fixed:
-                a = _named_array(block.surface[target], "aic", a, "influence coefficient AIC . n (1/m)")
+                # one entry per axis-0 label, its arguments followed by the point's normal
+                labels, arguments = templates[target, "collocation"]
+                arguments = np.concatenate(
+                    [arguments[:, :, 0], np.broadcast_to(normals[:, None, :], a.shape + (3,))], axis=-1)
+                a = _named_array(block.surface[target], "aic", a, "influence coefficient AIC . n (1/m)",
+                                 (labels[:, :, 0], arguments))
             aic[target] = a
         if not fixed:
             coefficients[target, "force"] = _named_array(
                 block.surface[target], "force_influence", coefficients[target, "force"],
-                "velocity at force points per unit ring circulation (1/m)")
+                "velocity at force points per unit ring circulation (1/m)", templates[target, "force"])
 
     def wake_direction(c):
         return np.array([pyo.cos(block.alpha[c]), 0.0, pyo.sin(block.alpha[c])], dtype=object)
@@ -672,9 +768,11 @@ def build_vlm(block, conditions, config: VLMConfig):
             for kind in ("collocation", "force"):
                 for source in names:
                     legs = np.stack([wake_terms(target, source, kind, wake_direction(c)) for c in conds])
+                    template = None if fixed else wake_template_declaration(
+                        points_of(target, kind), vortex_nodes[source], [block.alpha[c] for c in conds])
                     legs = _named_array(block.surface[target], f"{kind}_wake_influence_from_{source}", legs,
                                         "velocity of the trailing-edge wake legs per unit circulation (1/m), "
-                                        "per condition")
+                                        "per condition", template)
                     for position, c in enumerate(conds):
                         per_condition_wake.setdefault((c, target, kind), []).append(
                             (te_columns[source], legs[position]))

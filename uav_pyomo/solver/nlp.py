@@ -114,6 +114,14 @@ class CasadiNLP:
     row_templates : bool
         With templates: differentiate blocks of constraint rows repeated per flight condition
         once each (:mod:`uav_pyomo.solver.row_templates`), with or without template kernels.
+
+    Attributes
+    ----------
+    template_blocks : list of TemplateBlock
+        The kernels found (empty on the flat path).
+    declaration_fallbacks : list of (str, str)
+        Component name and reason of every template declaration that did not match its
+        entries and was replaced by the automatic detection.
     """
 
     model: pyo.Block
@@ -170,6 +178,7 @@ class CasadiNLP:
         self.g_sym = ca.vertcat(*[ca.SX(b) for b in bodies]) if bodies else ca.SX(0, 1)
         self.refresh_bounds()
         self.template_blocks = getattr(converter, "template_blocks", [])
+        self.declaration_fallbacks = getattr(converter, "declaration_fallbacks", [])
         self.bilinear_sums = converter.bilinear_sums() if self.templates else None
         self.times.conversion = time.perf_counter() - start
 

@@ -37,12 +37,34 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    (:mod:`uav_pyomo.solver.row_templates`): ``g_x``, ``g_b``, ``l_b``, ``L_xx``, ``L_xb`` and
    ``L_bb`` are the symbolic rows' part plus the mapped template values.
 
+6. **Declared templates.** The signature walk of item 1 visits every node of every entry. A
+   block that knows which entries of an indexed Expression it built share a shape can say so
+   with plain data on the component, so that it needs nothing from this package::
+
+       component.template_declaration = {"groups": labels, "arguments": arguments}
+
+   ``labels[k]`` (any hashable) is the group of the component's k-th entry (in the order of
+   ``component.values()``): entries of one group have one shape, every number in them included
+   (Params and fixed Vars count as numbers). ``arguments[k]`` are the free Vars and named
+   Expressions entry ``k`` is built from, each once, in one role order within its group. Per
+   group the kernel is converted from the first entry, its inputs matched to the declared roles
+   by identity; the argument table is the declared arguments, mapped the same way, and no other
+   entry is walked. :data:`DECLARATION_SAMPLES` entries besides the first and the last are
+   drawn per group and walked to verify the declaration (same signature, same numbers, the
+   declared arguments in the same roles); every entry's root operator and arity are compared
+   and every declared Var must be free. A mismatch leaves the component to the automatic walk,
+   with a :class:`TemplateDeclarationWarning`; malformed data raise ``ValueError`` naming the
+   field. The verification samples: a declaration wrong only on entries it does not draw goes
+   unnoticed, so labels should come from the code that builds the entries.
+
 Results equal the flat path's to rounding (tested); templates are used when found, and the flat
 path is the fallback for everything else.
 """
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -73,7 +95,20 @@ MIN_KERNEL_INSTRUCTIONS = 40
 # leaves the outer graph as one bilinear-sum symbol (module docstring, item 4).
 MIN_BILINEAR_TERMS = 8
 
+#: Attribute of an indexed Expression under which its block declares templates (item 6).
+DECLARATION_ATTRIBUTE = "template_declaration"
+#: Entries of a declared group walked to verify it, besides its first and its last (item 6).
+DECLARATION_SAMPLES = 6
+
 _CONSTANT = "c"
+
+
+class TemplateDeclarationWarning(UserWarning):
+    """A template declaration does not match its entries; the automatic detection replaced it."""
+
+
+class _DeclarationMismatch(Exception):
+    """A template declaration disagrees with its entries; the message says where."""
 
 
 @dataclass
@@ -165,6 +200,58 @@ class _KernelBuilder(PyomoToCasadi):
         return result
 
 
+def _declared_groups(component, declaration) -> dict:
+    """Entries of ``component`` by declared group: ``{label: [(entry, arguments), ...]}``.
+
+    Entries without an expression are left out. Raises ``ValueError`` naming the field of
+    malformed declaration data, :class:`_DeclarationMismatch` for a declared Var that is fixed
+    (the conversion reads it as a number).
+    """
+    field = f"{component.name}.{DECLARATION_ATTRIBUTE}"
+    if not isinstance(declaration, Mapping) or set(declaration) != {"groups", "arguments"}:
+        raise ValueError(f"{field}: must be a mapping with the keys 'groups' and 'arguments' "
+                         f"(module docstring of {__name__}), got {type(declaration).__name__}")
+    entries = list(component.values())
+    for key in ("groups", "arguments"):
+        if not hasattr(declaration[key], "__len__") or len(declaration[key]) != len(entries):
+            raise ValueError(f"{field}['{key}']: must be a sequence with one item per entry of "
+                             f"the component ({len(entries)})")
+    accepted: dict[type, bool] = {}  # argument type -> is it a Var
+    groups: dict = {}
+    for k, (entry, label, arguments) in enumerate(
+            zip(entries, declaration["groups"], declaration["arguments"])):
+        try:
+            members = groups.setdefault(label, [])
+        except TypeError:
+            raise ValueError(f"{field}['groups'][{k}]: label {label!r} is not hashable") from None
+        if not hasattr(arguments, "__len__"):
+            raise ValueError(f"{field}['arguments'][{k}]: must be a sequence of Vars and named "
+                             "Expressions")
+        if members and len(arguments) != len(members[0][1]):
+            raise ValueError(f"{field}['arguments'][{k}]: {len(arguments)} arguments, the first "
+                             f"entry of group {label!r} has {len(members[0][1])}")
+        for r, argument in enumerate(arguments):
+            is_var = accepted.get(type(argument))
+            if is_var is None:
+                is_var = isinstance(argument, VarData)
+                if not (is_var or getattr(argument, "is_named_expression_type", bool)()):
+                    raise ValueError(f"{field}['arguments'][{k}][{r}]: {argument!r} is neither "
+                                     "a Var nor a named Expression")
+                accepted[type(argument)] = is_var
+            if is_var and argument.fixed:
+                raise _DeclarationMismatch(f"declared argument {argument.name} is fixed")
+        if entry.expr is not None:
+            members.append((entry, arguments))
+    return groups
+
+
+def _sample_positions(size: int) -> list[int]:
+    """Positions of the entries of a declared group that are walked: the first, the last and
+    :data:`DECLARATION_SAMPLES` others drawn at random (seeded: conversions are repeatable)."""
+    inner = np.random.default_rng(size).permutation(np.arange(1, size - 1))[:DECLARATION_SAMPLES]
+    return sorted({0, size - 1, *inner.tolist()})
+
+
 class TemplatingConverter(PyomoToCasadi):
     """:class:`PyomoToCasadi` that turns large groups of same-shaped named Expressions into
     :class:`TemplateBlock` kernels.
@@ -179,6 +266,8 @@ class TemplatingConverter(PyomoToCasadi):
         super().__init__()
         self.min_size = min_size
         self.template_blocks: list[TemplateBlock] = []
+        # (component name, reason) of every template declaration replaced by the automatic walk
+        self.declaration_fallbacks: list[tuple[str, str]] = []
         self._visited_components: set[int] = set()
         self._placeholder_symbols: list[ca.SX] = []
         self._entry_position: dict[int, int] = {}  # id of a templated entry -> its placeholder
@@ -313,6 +402,22 @@ class TemplatingConverter(PyomoToCasadi):
         return (tuple(tokens), kinds), (arguments, constants)
 
     def _templatize(self, component) -> None:
+        declaration = getattr(component, DECLARATION_ATTRIBUTE, None)
+        if declaration is not None:
+            try:
+                verified = [self._verified_group(members)
+                            for members in _declared_groups(component, declaration).values()
+                            if len(members) >= self.min_size]
+            except _DeclarationMismatch as mismatch:
+                self.declaration_fallbacks.append((component.name, str(mismatch)))
+                warnings.warn(f"{component.name}: template declaration not used, {mismatch}; "
+                              "the entries are walked instead", TemplateDeclarationWarning,
+                              stacklevel=2)
+            else:
+                for kinds, members in verified:
+                    if any(kind != _CONSTANT for kind in kinds):
+                        self._build_block(component.name, kinds, members)
+                return
         groups: dict = {}
         for entry in component.values():
             if entry.expr is None:
@@ -326,6 +431,46 @@ class TemplatingConverter(PyomoToCasadi):
             has_arguments = any(kind != _CONSTANT for kind in kinds)
             if len(members) >= self.min_size and has_arguments:
                 self._build_block(component.name, kinds, members)
+
+    def _verified_group(self, members):
+        """``(kinds, members)`` of a declared group as :meth:`_build_block` takes them.
+
+        The first entry's signature walk gives the kernel's shape, its numbers and the order in
+        which the kernel reads its arguments; the declared roles are matched to that order by
+        identity, and every entry's argument list is its declared arguments in that order.
+        Raises :class:`_DeclarationMismatch` where a verified entry (module docstring, item 6)
+        disagrees.
+        """
+        first, first_arguments = members[0]
+        found = self._signature(first.expr)
+        if found is None:
+            raise _DeclarationMismatch(f"{first.name} has an operator the converter does not know")
+        signature, (walked, constants) = found
+        role = {id(argument): r for r, argument in enumerate(first_arguments)}
+        order = [role.get(id(argument)) for argument in walked]
+        if len(walked) != len(first_arguments) or len(role) != len(walked) or None in order:
+            raise _DeclarationMismatch(
+                f"the arguments declared for {first.name} are not the variables and named "
+                "Expressions it is built from, each once")
+        root = self._root_shape(first.expr)
+        for entry, _ in members:
+            if self._root_shape(entry.expr) != root:
+                raise _DeclarationMismatch(f"{entry.name} and {first.name} are declared alike "
+                                           "but their root operators differ")
+        for position in _sample_positions(len(members))[1:]:
+            entry, arguments = members[position]
+            found = self._signature(entry.expr)
+            if (found is None or found[0] != signature or found[1][1] != constants
+                    or len(found[1][0]) != len(walked)
+                    or any(a is not arguments[r] for a, r in zip(found[1][0], order))):
+                raise _DeclarationMismatch(f"{entry.name} is declared like {first.name} but its "
+                                           "shape, numbers or arguments differ")
+        return signature[1], [(entry, ([arguments[r] for r in order], constants))
+                              for entry, arguments in members]
+
+    def _root_shape(self, expr):
+        """Type and arity of an entry's root node (arity ``None`` for a leaf)."""
+        return type(expr), (expr.nargs() if type(expr) in self._dispatch else None)
 
     def _build_block(self, name, kinds, members) -> None:
         n_u = len(members[0][1][0])
