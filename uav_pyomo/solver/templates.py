@@ -53,8 +53,9 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    drawn per group and walked to verify the declaration (same signature, same numbers, the
    declared arguments in the same roles); every entry's root operator and arity are compared
    and every declared Var must be free. A mismatch leaves the component to the automatic walk,
-   with a :class:`TemplateDeclarationWarning`; malformed data raise ``ValueError`` naming the
-   field. The verification samples: a declaration wrong only on entries it does not draw goes
+   with a :class:`TemplateDeclarationWarning`; so does a fixed declared Var (its value is a
+   number of the shape, and may differ between entries), without a warning. Malformed data
+   raise ``ValueError`` naming the field. The verification samples: a declaration wrong only on entries it does not draw goes
    unnoticed, so labels should come from the code that builds the entries.
 
 Results equal the flat path's to rounding (tested); templates are used when found, and the flat
@@ -109,6 +110,11 @@ class TemplateDeclarationWarning(UserWarning):
 
 class _DeclarationMismatch(Exception):
     """A template declaration disagrees with its entries; the message says where."""
+
+
+class _FixedArgument(_DeclarationMismatch):
+    """A declared Var is fixed: the conversion reads it as a number, which may differ between
+    the entries of a group, so the declaration cannot be used (the model is not at fault)."""
 
 
 @dataclass
@@ -204,8 +210,7 @@ def _declared_groups(component, declaration) -> dict:
     """Entries of ``component`` by declared group: ``{label: [(entry, arguments), ...]}``.
 
     Entries without an expression are left out. Raises ``ValueError`` naming the field of
-    malformed declaration data, :class:`_DeclarationMismatch` for a declared Var that is fixed
-    (the conversion reads it as a number).
+    malformed declaration data, :class:`_FixedArgument` for a declared Var that is fixed.
     """
     field = f"{component.name}.{DECLARATION_ATTRIBUTE}"
     if not isinstance(declaration, Mapping) or set(declaration) != {"groups", "arguments"}:
@@ -239,7 +244,7 @@ def _declared_groups(component, declaration) -> dict:
                                      "a Var nor a named Expression")
                 accepted[type(argument)] = is_var
             if is_var and argument.fixed:
-                raise _DeclarationMismatch(f"declared argument {argument.name} is fixed")
+                raise _FixedArgument(f"declared argument {argument.name} is fixed")
         if entry.expr is not None:
             members.append((entry, arguments))
     return groups
@@ -410,9 +415,10 @@ class TemplatingConverter(PyomoToCasadi):
                             if len(members) >= self.min_size]
             except _DeclarationMismatch as mismatch:
                 self.declaration_fallbacks.append((component.name, str(mismatch)))
-                warnings.warn(f"{component.name}: template declaration not used, {mismatch}; "
-                              "the entries are walked instead", TemplateDeclarationWarning,
-                              stacklevel=2)
+                if not isinstance(mismatch, _FixedArgument):
+                    warnings.warn(f"{component.name}: template declaration not used, "
+                                  f"{mismatch}; the entries are walked instead",
+                                  TemplateDeclarationWarning, stacklevel=2)
             else:
                 for kinds, members in verified:
                     if any(kind != _CONSTANT for kind in kinds):

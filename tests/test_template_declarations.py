@@ -1,0 +1,274 @@
+"""Declared templates (solver.templates, item 6): the same kernels and results as the automatic
+walk and the flat path without walking every entry; wrong declarations fall back, malformed ones
+are rejected with the field named."""
+
+import collections
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+from pyomo.opt import check_optimal_termination
+
+import uav_pyomo  # noqa: F401
+from uav_pyomo.solver import solve
+from uav_pyomo.solver.nlp import CasadiNLP
+from uav_pyomo.solver.templates import (
+    DECLARATION_ATTRIBUTE,
+    DECLARATION_SAMPLES,
+    TemplateDeclarationWarning,
+    TemplatingConverter,
+    _sample_positions,
+)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from bench_aero import build_model as wing_and_tail  # noqa: E402
+from bench_aerostruct import build_model as spar_mass_problem  # noqa: E402
+from test_templates import _compare_at_random_points  # noqa: E402
+
+N_ENTRIES = 80  # two groups of 40, above the default kernel size
+
+
+def two_shape_model(n=N_ENTRIES, declare=True):
+    """Entries of two shapes (even and odd index) built from named Expressions and two Vars, with
+    the same numbers in every entry of a shape; declared with the parity as group label and the
+    arguments in an order unlike the walk's."""
+    m = pyo.ConcreteModel()
+    m.i = pyo.RangeSet(0, n - 1)
+    m.p = pyo.Var(initialize=0.8, bounds=(0.2, 3.0))
+    m.q = pyo.Var(initialize=1.3, bounds=(0.2, 3.0))
+    m.y = pyo.Var(m.i, initialize=lambda m, i: 0.1 * (i % 7) - 0.2)
+    m.node = pyo.Expression(m.i, rule=lambda m, i: m.p * pyo.cos(0.1 * i) + m.q**2 * i / n)
+    m.weight = pyo.Expression(m.i, rule=lambda m, i: 0.5 + 0.01 * i * m.p)
+    m.kernel = pyo.Expression(m.i, rule=kernel)
+    m.balance = pyo.Constraint(
+        m.i, rule=lambda m, i: m.kernel[i] * m.y[i] + m.y[i] ** 3 == 0.01 * (i - n / 2),
+        doc="kernel-weighted balance")
+    m.obj = pyo.Objective(expr=sum(m.kernel[i] ** 2 + (m.y[i] - 0.1) ** 2 for i in m.i) / n
+                          + (m.p - 1.1) ** 2 + (m.q - 0.9) ** 2)
+    if declare:
+        setattr(m.kernel, DECLARATION_ATTRIBUTE, {
+            "groups": [i % 2 for i in m.i],
+            "arguments": [[m.q, m.weight[i], m.node[(i + 1) % n], m.p, m.node[i]] for i in m.i]})
+    return m
+
+
+def kernel(m, i, offset=0.1):
+    """Entry ``i`` of :func:`two_shape_model`; ``offset`` is one of its numbers."""
+    here, there = m.node[i], m.node[(i + 1) % len(m.i)]
+    damping = pyo.exp(-here * m.q) if i % 2 == 0 else pyo.exp(-here * m.q * m.p)
+    return (damping / (1 + there**2) + pyo.sin(m.p * here) * m.weight[i]
+            + pyo.atan(here * there) * pyo.sqrt(m.p**2 + m.q**2 + offset)
+            + pyo.cos(m.q * there) / (2 + pyo.tanh(here - m.p) ** 2)
+            + pyo.log(1 + here**2) * pyo.exp(-0.01 * m.q * m.weight[i]))
+
+
+def declaration(component):
+    return getattr(component, DECLARATION_ATTRIBUTE)
+
+
+def without_declarations(model):
+    """The model with every template declaration removed: the automatic walk's input."""
+    for component in model.component_objects(pyo.Expression, descend_into=True):
+        if hasattr(component, DECLARATION_ATTRIBUTE):
+            delattr(component, DECLARATION_ATTRIBUTE)
+    return model
+
+
+def kernels(nlp):
+    """What identifies the template blocks: component, entries, arguments, kernel size."""
+    return sorted((b.name, b.n_entries, b.n_arguments, b.kernel.n_instructions())
+                  for b in nlp.template_blocks)
+
+
+@pytest.fixture
+def walks(monkeypatch):
+    """Signature walks per Expression component during conversions."""
+    counts = collections.Counter()
+    components = []
+    templatize, signature = TemplatingConverter._templatize, TemplatingConverter._signature
+
+    def counting_templatize(self, component):
+        components.append(component.name)
+        try:
+            templatize(self, component)
+        finally:
+            components.pop()
+
+    def counting_signature(self, expr):
+        counts[components[-1]] += 1
+        return signature(self, expr)
+
+    monkeypatch.setattr(TemplatingConverter, "_templatize", counting_templatize)
+    monkeypatch.setattr(TemplatingConverter, "_signature", counting_signature)
+    return counts
+
+
+def test_declared_groups_equal_flat_with_a_sample_walked(walks):
+    _, declared = _compare_at_random_points(two_shape_model())
+    assert declared.declaration_fallbacks == []
+    assert [(b.name, b.n_entries) for b in declared.template_blocks] == [("kernel", N_ENTRIES // 2)] * 2
+    assert walks["kernel"] == 2 * (DECLARATION_SAMPLES + 2)
+
+
+def test_declared_groups_give_the_automatic_kernels_and_iterations():
+    declared = CasadiNLP(two_shape_model())
+    automatic = CasadiNLP(two_shape_model(declare=False))
+    assert kernels(declared) == kernels(automatic)
+    iterations = []
+    for model, templates in ((two_shape_model(), True), (two_shape_model(declare=False), True),
+                             (two_shape_model(), False)):
+        results = solve(model, options={"tol": 1e-9}, templates=templates)
+        assert check_optimal_termination(results)
+        iterations.append(results.solver.iterations)
+    assert iterations[0] == iterations[1] == iterations[2]
+
+
+def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked(walks):
+    """The free-planform wing and tail: the declared aic and force influence give the automatic
+    walk's kernels, flat-equal values and patterns, and only samples are walked."""
+    _, declared = _compare_at_random_points(wing_and_tail(3, 11, 2, "free"), n_points=2)
+    declared_walks = walks.copy()
+    assert declared.declaration_fallbacks == []
+    assert kernels(declared) == kernels(CasadiNLP(without_declarations(wing_and_tail(3, 11, 2, "free"))))
+    for name in ("aero.surface[wing].aic", "aero.surface[wing].force_influence"):
+        n_kernels = sum(b.name == name for b in declared.template_blocks)
+        assert 0 < declared_walks[name] <= n_kernels * (DECLARATION_SAMPLES + 2) < walks[name]
+
+
+def test_vlm_declared_solve_takes_the_automatic_iterations():
+    iterations = []
+    for model in (wing_and_tail(3, 11, 2, "free"), without_declarations(wing_and_tail(3, 11, 2, "free"))):
+        results = solve(model, options={"tol": 1e-8})
+        assert check_optimal_termination(results)
+        iterations.append(results.solver.iterations)
+    assert iterations[0] == iterations[1]
+
+
+@pytest.mark.parametrize("coupling, declared", [
+    # the deformed wing with OpenAeroStruct's freestream wake: per-condition leg Expressions,
+    # the angles of attack among their arguments
+    ("nonlinear", ("aic", "force_influence", "collocation_wake_influence_from_wing",
+                   "force_wake_influence_from_wing")),
+    # panel rotations on the jig: vector collocation influence
+    ("linear", ("collocation_influence", "force_influence"))])
+def test_aerostructure_influence_is_declared(walks, coupling, declared):
+    nlp = CasadiNLP(spar_mass_problem(3, 11, coupling))
+    assert nlp.declaration_fallbacks == []
+    for name in (f"aero.vlm.surface[wing].{local}" for local in declared):
+        n_kernels = sum(b.name == name for b in nlp.template_blocks)
+        assert 0 < walks[name] <= n_kernels * (DECLARATION_SAMPLES + 2)
+
+
+def _one_group(model):
+    declaration(model.kernel)["groups"] = [0] * N_ENTRIES
+
+
+def _swap_roles_of_last(model):
+    arguments = declaration(model.kernel)["arguments"][-1]
+    arguments[0], arguments[3] = arguments[3], arguments[0]
+
+
+def _drop_argument(model):
+    for arguments in declaration(model.kernel)["arguments"]:
+        arguments.pop(1)
+
+
+def _foreign_argument(model):
+    declaration(model.kernel)["arguments"][0][1] = model.weight[1]
+
+
+def _numbers_differ(model):
+    """The last entry (always walked) has a number its group's first entry lacks."""
+    model.kernel[N_ENTRIES - 1].set_value(kernel(model, N_ENTRIES - 1, offset=0.2))
+
+
+def _root_differs_where_not_walked(model):
+    """One even entry the verification does not walk gains a term at its root."""
+    even = list(range(0, N_ENTRIES, 2))
+    walked = {even[k] for k in _sample_positions(len(even))}
+    k = next(i for i in even if i not in walked)
+    model.kernel[k].set_value(model.kernel[k].expr + model.p * model.q)
+
+
+@pytest.mark.parametrize("corrupt", [_one_group, _swap_roles_of_last, _drop_argument, _foreign_argument,
+                                     _numbers_differ, _root_differs_where_not_walked])
+def test_wrong_declaration_falls_back_to_the_walk(corrupt):
+    model = two_shape_model()
+    corrupt(model)
+    with pytest.warns(TemplateDeclarationWarning, match="kernel: template declaration not used"):
+        _, templated = _compare_at_random_points(model, n_points=2)
+    assert [name for name, _ in templated.declaration_fallbacks] == ["kernel"]
+    automatic = CasadiNLP(without_declarations(model))
+    assert kernels(templated) == kernels(automatic)
+
+
+def test_fixed_declared_variable_falls_back_quietly():
+    """A fixed Var is a number of the shape (an analysis at a fixed angle of attack): the walk
+    decides, and the model is not at fault, so nothing is reported but the fallback."""
+    model = two_shape_model()
+    model.q.fix()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TemplateDeclarationWarning)
+        _, templated = _compare_at_random_points(model, n_points=2)
+    assert templated.declaration_fallbacks == [("kernel", "declared argument q is fixed")]
+
+
+def test_wrong_vlm_declaration_falls_back():
+    """All force-influence entries declared alike: the sample walk sees the shapes differ."""
+    model = wing_and_tail(3, 11, 2, "free")
+    force = model.aero.surface["wing"].force_influence
+    declaration(force)["groups"] = [0] * len(force)
+    with pytest.warns(TemplateDeclarationWarning):
+        _, templated = _compare_at_random_points(model, n_points=1)
+    assert [name for name, _ in templated.declaration_fallbacks] == ["aero.surface[wing].force_influence"]
+
+
+def _not_a_mapping(model):
+    setattr(model.kernel, DECLARATION_ATTRIBUTE, [[0] * N_ENTRIES, []])
+
+
+def _missing_key(model):
+    del declaration(model.kernel)["arguments"]
+
+
+def _short_groups(model):
+    declaration(model.kernel)["groups"].pop()
+
+
+def _unhashable_label(model):
+    declaration(model.kernel)["groups"][3] = [1]
+
+
+def _uneven_arguments(model):
+    declaration(model.kernel)["arguments"][4].append(model.p)
+
+
+def _number_argument(model):
+    declaration(model.kernel)["arguments"][5][2] = 0.5
+
+
+@pytest.mark.parametrize("corrupt, field", [
+    (_not_a_mapping, r"kernel\.template_declaration: must be a mapping"),
+    (_missing_key, r"kernel\.template_declaration: must be a mapping with the keys"),
+    (_short_groups, r"template_declaration\['groups'\]: must be a sequence with one item per entry"),
+    (_unhashable_label, r"template_declaration\['groups'\]\[3\]: label \[1\] is not hashable"),
+    (_uneven_arguments, r"template_declaration\['arguments'\]\[4\]: 6 arguments, the first entry of group 0 has 5"),
+    (_number_argument, r"template_declaration\['arguments'\]\[5\]\[2\]: 0.5 is neither a Var nor"),
+])
+def test_malformed_declaration_names_the_field(corrupt, field):
+    model = two_shape_model()
+    corrupt(model)
+    with pytest.raises(ValueError, match=field):
+        CasadiNLP(model)
+
+
+def test_sample_positions_hold_first_last_and_drawn_entries():
+    positions = _sample_positions(100)
+    assert positions[0] == 0 and positions[-1] == 99
+    assert len(positions) == DECLARATION_SAMPLES + 2 and positions == sorted(set(positions))
+    assert _sample_positions(1) == [0] and _sample_positions(3) == [0, 1, 2]
+    assert np.array_equal(_sample_positions(100), positions)  # repeatable
