@@ -275,6 +275,7 @@ class TemplatingConverter(PyomoToCasadi):
         self.declaration_fallbacks: list[tuple[str, str]] = []
         self._visited_components: set[int] = set()
         self._placeholder_symbols: list[ca.SX] = []
+        self._placeholder_hashes: set[int] = set()  # element hashes of the placeholder symbols
         self._entry_position: dict[int, int] = {}  # id of a templated entry -> its placeholder
         self._building_arguments = False
         self._sum_symbols: list[ca.SX] = []
@@ -326,8 +327,18 @@ class TemplatingConverter(PyomoToCasadi):
             coefficient, var = second, first
         else:
             return None
-        if var.fixed or not getattr(coefficient, "is_named_expression_type", lambda: False)():
+        if var.fixed:
             return None
+        position = self._entry_position.get(id(coefficient))
+        if position is not None:
+            # a placeholder holds no variables: numbering the variable where it stands in the
+            # product numbers the variables as on the flat path
+            if id(var) not in self._var_symbol:
+                self._variable(var)
+            return position, var
+        if not getattr(coefficient, "is_named_expression_type", lambda: False)():
+            return None
+        # possibly the first entry met of its component, which converting it templatizes;
         # converted in the product's own order, so variables are numbered as on the flat path
         self._node(first)
         self._node(second)
@@ -494,20 +505,27 @@ class TemplatingConverter(PyomoToCasadi):
 
         arguments = []
         constants = np.zeros((n_c, len(members)))
+        converted: dict[int, ca.SX] = {}  # id of an argument object -> its SX (entries share them)
         self._building_arguments = True
         try:
             for k, (_, (variable_arguments, constant_values)) in enumerate(members):
-                arguments.append([self._sx(self._node(obj)) for obj in variable_arguments])
+                column = []
+                for obj in variable_arguments:
+                    argument = converted.get(id(obj))
+                    if argument is None:
+                        argument = converted[id(obj)] = self._sx(self._node(obj))
+                    column.append(argument)
+                arguments.append(column)
                 constants[:, k] = constant_values
         finally:
             self._building_arguments = False
-        if self._placeholder_symbols:
-            flat = ca.vertcat(*[arg for column in arguments for arg in column])
-            if ca.depends_on(flat, ca.vertcat(*self._placeholder_symbols)):
-                return  # arguments built from another template's entries: stay flat
+        symbols = ca.symvar(ca.vertcat(*converted.values()))
+        if any(symbol.element_hash() in self._placeholder_hashes for symbol in symbols):
+            return  # arguments built from another template's entries: stay flat
         offset = len(self._placeholder_symbols)
         placeholders = [ca.SX.sym(f"a{offset + k}") for k in range(len(members))]
         self._placeholder_symbols.extend(placeholders)
+        self._placeholder_hashes.update(symbol.element_hash() for symbol in placeholders)
         for k, ((entry, _), symbol) in enumerate(zip(members, placeholders)):
             self._named[id(entry)] = (entry, symbol)
             self._entry_position[id(entry)] = offset + k
