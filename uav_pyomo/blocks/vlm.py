@@ -10,10 +10,12 @@ implementation gives the numeric reference (:func:`solve_vlm_numpy`, used by
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 import pyomo.environ as pyo
+from pyomo.common.gc_manager import PauseGC
 from pyomo.core.base.indexed_component import IndexedComponent
 
 from uav_pyomo.blocks.geometry import cos, cross, dot, norm, panel_geometry, sin
@@ -528,6 +530,21 @@ def rotated_panel_vectors(block, spec, geometry, c):
                  for key in ("normals", "bound_vectors"))
 
 
+def _cyclic_gc_paused(build):
+    """Run ``build`` with Python's cyclic garbage collector paused.
+
+    A symbolic VLM block creates millions of expression nodes, all of which stay alive; every
+    full collection on the way walks all of them (measured on the wing (7, 31) + tail with the
+    planform free and 20 conditions: 17 full collections, 6.4 s of a 9.8 s model build).
+    """
+    @functools.wraps(build)
+    def paused(*args, **kwargs):
+        with PauseGC():
+            return build(*args, **kwargs)
+    return paused
+
+
+@_cyclic_gc_paused
 def build_vlm(block, conditions, config: VLMConfig):
     """Populate ``block`` with a vortex-lattice model of several lifting surfaces.
 
