@@ -5,6 +5,11 @@ products and sums drop entries that happen to be zero, which changes the pattern
 derivatives of :mod:`uav_pyomo.solver.templates` use plans instead: for ``R = P Q`` the plan
 stores, for every pair of nonzeros that meet, the output slot and the two input slots, and
 evaluates ``R`` with one ``numpy.bincount``.
+
+Planning numbers the distinct ``(row, column)`` keys of millions of entries. Where the keys fall
+in a range at most :data:`DENSE_KEY_FACTOR` times their count (products into the few design
+variables the template arguments depend on, the argument-space Hessian), a table over the range
+numbers them without sorting; elsewhere they are sorted.
 """
 
 from __future__ import annotations
@@ -12,6 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+#: Keys are numbered by a table over their range where it is at most this many times their count.
+DENSE_KEY_FACTOR = 4
 
 
 @dataclass(frozen=True)
@@ -73,22 +81,31 @@ def plan_product(left: Pattern, right: Pattern) -> ProductPlan:
     first = np.repeat(np.cumsum(repeats) - repeats, repeats)
     local = np.arange(total, dtype=np.int64) - first
     q_index = order[np.repeat(starts[left.cols], repeats) + local]
-    rows = left.rows[p_index]
-    cols = right.cols[q_index]
-    keys = rows * right.shape[1] + cols
-    unique_keys, out = np.unique(keys, return_inverse=True)
-    result = Pattern(unique_keys // right.shape[1], unique_keys % right.shape[1],
+    # the result's columns numbered among the right factor's distinct columns (often a few)
+    columns, column_codes = np.unique(right.cols, return_inverse=True)
+    keys = left.rows[p_index] * columns.size + column_codes.ravel()[q_index]
+    unique_keys, out = _number_keys(keys, left.shape[0] * columns.size)
+    result = Pattern(unique_keys // columns.size, columns[unique_keys % columns.size],
                      (left.shape[0], right.shape[1]))
-    return ProductPlan(result, out.astype(np.int64), p_index, q_index)
+    return ProductPlan(result, out, p_index, q_index)
 
 
-def _sorted_unique(keys: np.ndarray) -> np.ndarray:
-    """Sorted distinct values; by sorting, which for integer keys in the millions is some 50x
-    faster than the hash table ``numpy.unique`` uses (numpy 2.4)."""
-    keys = np.sort(keys)
-    distinct = np.ones(keys.size, dtype=bool)
-    np.not_equal(keys[1:], keys[:-1], out=distinct[1:])
-    return keys[distinct]
+def _number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted distinct values of non-negative integer ``keys`` below ``key_range``, and the
+    position of every key among them (module docstring)."""
+    if key_range <= DENSE_KEY_FACTOR * keys.size:
+        present = np.zeros(key_range, dtype=bool)
+        present[keys] = True
+        return np.flatnonzero(present), (np.cumsum(present) - 1)[keys]
+    # sorting: for integer keys in the millions some 50x faster than the hash table
+    # numpy.unique uses (numpy 2.4)
+    order = np.argsort(keys)
+    sorted_keys = keys[order]
+    first = np.ones(keys.size, dtype=bool)
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=first[1:])
+    positions = np.empty(keys.size, dtype=np.int64)
+    positions[order] = np.cumsum(first) - 1
+    return sorted_keys[first], positions
 
 
 @dataclass(frozen=True)
@@ -152,10 +169,10 @@ class PatternUnion:
     def finalize(self) -> tuple[Pattern, list[Scatter]]:
         """Return the union pattern (sorted column-major) and one scatter per term."""
         all_keys = [cols * self.shape[0] + rows for rows, cols, _, _ in self._terms]
-        keys = _sorted_unique(np.concatenate(all_keys)) if all_keys else np.zeros(0, np.int64)
+        keys, slots = _number_keys(np.concatenate(all_keys) if all_keys else np.zeros(0, np.int64),
+                                   self.shape[0] * self.shape[1])
         union = Pattern(keys % self.shape[0], keys // self.shape[0], self.shape)
-        scatters = []
-        for (rows, cols, source, weights), term_keys in zip(self._terms, all_keys):
-            slots = np.searchsorted(keys, term_keys)
-            scatters.append(Scatter(slots, weights, source))
+        ends = np.cumsum([term_keys.size for term_keys in all_keys])
+        scatters = [Scatter(term_slots, weights, source) for (_, _, source, weights), term_slots
+                    in zip(self._terms, np.split(slots, ends[:-1]))]
         return union, scatters
