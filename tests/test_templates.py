@@ -12,7 +12,7 @@ from pyomo.opt import check_optimal_termination
 import uav_pyomo  # noqa: F401
 from uav_pyomo.solver import assert_kkt, solve
 from uav_pyomo.solver.nlp import CasadiNLP
-from uav_pyomo.solver.sparse_plan import PatternUnion, pattern, plan_product
+from uav_pyomo.solver.sparse_plan import PatternUnion, _number_keys, pattern, plan_product
 from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -334,6 +334,14 @@ def test_product_plan_matches_dense_product():
     plan = plan_product(pattern(ar, ac, a.shape), pattern(br, bc, b.shape))
     product = _dense(plan.result.rows, plan.result.cols, plan(a[ar, ac], b[br, bc]), (7, 6))
     assert product == pytest.approx(a @ b, abs=1e-14)
+
+
+@pytest.mark.parametrize("key_range", [50, 10**9])  # numbered by a table, by sorting
+def test_key_numbering_equals_numpy_unique(key_range):
+    keys = np.random.default_rng(5).integers(0, key_range, 400)
+    distinct, positions = _number_keys(keys, key_range)
+    expected, inverse = np.unique(keys, return_inverse=True)
+    assert np.array_equal(distinct, expected) and np.array_equal(positions, inverse.ravel())
 
 
 def test_pattern_union_builds_lower_triangles():
