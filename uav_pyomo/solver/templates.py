@@ -575,14 +575,19 @@ class TemplatedDerivatives:
         # Distinct arguments v and the selection of every argument slot (U = P v).
         slot_arguments = [arg for b in blocks for column in b.arguments for arg in column]
         distinct: dict[int, int] = {}
+        # slots mostly share their SX objects: by id first, before the (slower) element hash
+        index_of_object: dict[int, int] = {}
         distinct_arguments = []
         select = np.empty(len(slot_arguments), dtype=np.int64)
         for slot, argument in enumerate(slot_arguments):
-            key = argument.element_hash()
-            index = distinct.get(key)
+            index = index_of_object.get(id(argument))
             if index is None:
-                index = distinct[key] = len(distinct_arguments)
-                distinct_arguments.append(argument)
+                key = argument.element_hash()
+                index = distinct.get(key)
+                if index is None:
+                    index = distinct[key] = len(distinct_arguments)
+                    distinct_arguments.append(argument)
+                index_of_object[id(argument)] = index
             select[slot] = index
         self._select = select
         self.nu = len(slot_arguments)
