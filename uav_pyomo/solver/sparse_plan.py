@@ -110,17 +110,20 @@ def _number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarr
 
 @dataclass(frozen=True)
 class Scatter:
-    """Adds the values of a term into the slots of a target pattern (with weights)."""
+    """Adds the values of a term into the slots of a target pattern (with weights; ``None``:
+    all ones, which spares storing millions of them for the argument-space Hessian)."""
 
     slots: np.ndarray
-    weights: np.ndarray
+    weights: np.ndarray | None
     source: np.ndarray
 
     def add_into(self, target: np.ndarray, values: np.ndarray) -> None:
         """``target[slots] += weights * values[source]``, repeated slots summed."""
+        selected = values[self.source]
+        if self.weights is not None:
+            selected = selected * self.weights
         # bincount sums repeated slots some 10x faster than numpy.add.at
-        target += np.bincount(self.slots, weights=self.weights * values[self.source],
-                              minlength=target.size)
+        target += np.bincount(self.slots, weights=selected, minlength=target.size)
 
 
 class PatternUnion:
@@ -150,14 +153,14 @@ class PatternUnion:
         rows, cols = term.rows, term.cols
         source = (np.arange(term.nnz, dtype=np.int64) if source is None
                   else np.asarray(source, dtype=np.int64))
-        weights = np.ones(term.nnz)
+        weights = None
         if self.lower:
             if kind == "lower":
                 if np.any(rows < cols):
                     raise ValueError("a 'lower' term has entries above the diagonal")
             elif kind == "symmetric":
                 keep = rows >= cols
-                rows, cols, source, weights = rows[keep], cols[keep], source[keep], weights[keep]
+                rows, cols, source = rows[keep], cols[keep], source[keep]
             elif kind == "plus_transpose":
                 rows, cols = np.maximum(term.rows, term.cols), np.minimum(term.rows, term.cols)
                 weights = np.where(term.rows == term.cols, 2.0, 1.0)
