@@ -78,9 +78,10 @@ def plan_product(left: Pattern, right: Pattern) -> ProductPlan:
     repeats = counts[left.cols]
     total = int(repeats.sum())
     p_index = np.repeat(np.arange(left.nnz, dtype=np.int64), repeats)
-    first = np.repeat(np.cumsum(repeats) - repeats, repeats)
-    local = np.arange(total, dtype=np.int64) - first
-    q_index = order[np.repeat(starts[left.cols], repeats) + local]
+    # pair t of left entry e meets the right entry at sorted position starts[col e] + (t - first t of e)
+    q_index = np.arange(total, dtype=np.int64)
+    q_index += np.repeat(starts[left.cols] - (np.cumsum(repeats) - repeats), repeats)
+    q_index = order[q_index]
     # the result's columns numbered among the right factor's distinct columns (often a few)
     columns, column_codes = np.unique(right.cols, return_inverse=True)
     keys = left.rows[p_index] * columns.size + column_codes.ravel()[q_index]
