@@ -279,40 +279,47 @@ class TemplatingConverter(PyomoToCasadi):
         self._entry_position: dict[int, int] = {}  # id of a templated entry -> its placeholder
         self._building_arguments = False
         self._sum_symbols: list[ca.SX] = []
-        self._terms: list[tuple[int, int, int]] = []  # (sum, placeholder, id of the variable)
+        # per bilinear term: its sum, its placeholder and the id of its variable
+        self._term_sums: list[int] = []
+        self._term_placeholders: list[int] = []
+        self._term_variables: list[int] = []
 
     def bilinear_sums(self) -> BilinearSums:
         """The bilinear sums met so far, with variables resolved to their NLP positions."""
         position = {id(var): i for i, var in enumerate(self.variables)}
-        terms = np.array(self._terms, dtype=np.int64).reshape(-1, 3)
-        variable_index = np.array([position[key] for key in terms[:, 2]], dtype=np.int64)
-        return BilinearSums(list(self._sum_symbols), terms[:, 0].copy(), terms[:, 1].copy(),
-                            variable_index)
+        variable_index = np.fromiter(map(position.__getitem__, self._term_variables),
+                                     dtype=np.int64, count=len(self._term_variables))
+        return BilinearSums(list(self._sum_symbols), np.array(self._term_sums, dtype=np.int64),
+                            np.array(self._term_placeholders, dtype=np.int64), variable_index)
 
     # ------------------------------------------------------------------ bilinear sums
     def _sum(self, node):
         """A sum with at least :data:`MIN_BILINEAR_TERMS` terms ``placeholder * variable``
         (influence coefficient times circulation) becomes ``s_q + rest``: the bridge evaluates and differentiates the
         ``s_q`` as sparse numbers, so their ``N^2 K`` products never enter the SX graph."""
-        if self._building_arguments or len(node.args) < MIN_BILINEAR_TERMS:
+        args = node.args
+        if self._building_arguments or len(args) < MIN_BILINEAR_TERMS:
             return super()._sum(node)
-        pairs = []
+        placeholders, variables = [], []
         rest = 0.0
-        for arg in node.args:
+        for arg in args:
             pair = self._placeholder_times_variable(arg)
             if pair is None:
                 rest = self._add(rest, self._node(arg))
             else:
-                pairs.append(pair)
-        if len(pairs) < MIN_BILINEAR_TERMS:
-            for placeholder, var in pairs:
+                placeholders.append(pair[0])
+                variables.append(pair[1])
+        if len(placeholders) < MIN_BILINEAR_TERMS:
+            for placeholder, var in zip(placeholders, variables):
                 rest = self._add(rest, self._mul(self._placeholder_symbols[placeholder],
                                                  self._node(var)))
             return rest
         q = len(self._sum_symbols)
         symbol = ca.SX.sym(f"s{q}")
         self._sum_symbols.append(symbol)
-        self._terms.extend((q, placeholder, id(var)) for placeholder, var in pairs)
+        self._term_sums.extend([q] * len(placeholders))
+        self._term_placeholders.extend(placeholders)
+        self._term_variables.extend(map(id, variables))
         return self._add(rest, symbol)
 
     def _placeholder_times_variable(self, arg):
