@@ -55,8 +55,9 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    and every declared Var must be free. A mismatch leaves the component to the automatic walk,
    with a :class:`TemplateDeclarationWarning`; so does a fixed declared Var (its value is a
    number of the shape, and may differ between entries), without a warning. Malformed data
-   raise ``ValueError`` naming the field. The verification samples: a declaration wrong only on entries it does not draw goes
-   unnoticed, so labels should come from the code that builds the entries.
+   raise ``ValueError`` naming the field. The verification samples: a declaration wrong only
+   on entries it does not draw goes unnoticed, so labels should come from the code that builds
+   the entries (as :func:`uav_pyomo.blocks.vlm.ring_template_declaration` does).
 
 Results equal the flat path's to rounding (tested); templates are used when found, and the flat
 path is the fallback for everything else.
