@@ -107,6 +107,24 @@ def walks(monkeypatch):
     return counts
 
 
+def assert_same_functions(declared, automatic, n_points=2):
+    """Declared and automatic paths: the same kernels, argument tables and patterns, hence the
+    same f, g, grad f, Jacobian and Hessian values, bit for bit, at random points."""
+    assert kernels(declared) == kernels(automatic)
+    assert [v.name for v in declared.variables] == [v.name for v in automatic.variables]
+    for attribute in ("jacobian_rows", "jacobian_cols", "hessian_rows", "hessian_cols"):
+        assert np.array_equal(getattr(declared, attribute), getattr(automatic, attribute))
+    rng = np.random.default_rng(11)
+    for _ in range(n_points):
+        x = automatic.initial_point() * (1 + 0.05 * rng.standard_normal(automatic.n))
+        lam, sigma = rng.standard_normal(automatic.m), float(rng.uniform(0.5, 2.0))
+        for nlp_values in (lambda nlp: nlp.objective_and_constraints(x)[1],
+                           lambda nlp: nlp.objective_gradient(x), lambda nlp: nlp.jacobian_values(x),
+                           lambda nlp: nlp.hessian_values(x, sigma, lam)):
+            assert np.array_equal(nlp_values(declared).copy(), nlp_values(automatic).copy())
+        assert declared.objective_and_constraints(x)[0] == automatic.objective_and_constraints(x)[0]
+
+
 def test_declared_groups_equal_flat_with_a_sample_walked(walks):
     _, declared = _compare_at_random_points(two_shape_model())
     assert declared.declaration_fallbacks == []
@@ -114,10 +132,8 @@ def test_declared_groups_equal_flat_with_a_sample_walked(walks):
     assert walks["kernel"] == 2 * (DECLARATION_SAMPLES + 2)
 
 
-def test_declared_groups_give_the_automatic_kernels_and_iterations():
-    declared = CasadiNLP(two_shape_model())
-    automatic = CasadiNLP(two_shape_model(declare=False))
-    assert kernels(declared) == kernels(automatic)
+def test_declared_groups_give_the_automatic_functions_and_iterations():
+    assert_same_functions(CasadiNLP(two_shape_model()), CasadiNLP(two_shape_model(declare=False)))
     iterations = []
     for model, templates in ((two_shape_model(), True), (two_shape_model(declare=False), True),
                              (two_shape_model(), False)):
@@ -133,7 +149,7 @@ def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked(walks):
     _, declared = _compare_at_random_points(wing_and_tail(3, 11, 2, "free"), n_points=2)
     declared_walks = walks.copy()
     assert declared.declaration_fallbacks == []
-    assert kernels(declared) == kernels(CasadiNLP(without_declarations(wing_and_tail(3, 11, 2, "free"))))
+    assert_same_functions(declared, CasadiNLP(without_declarations(wing_and_tail(3, 11, 2, "free"))))
     for name in ("aero.surface[wing].aic", "aero.surface[wing].force_influence"):
         n_kernels = sum(b.name == name for b in declared.template_blocks)
         assert 0 < declared_walks[name] <= n_kernels * (DECLARATION_SAMPLES + 2) < walks[name]
@@ -161,6 +177,7 @@ def test_aerostructure_influence_is_declared(walks, coupling, declared):
     for name in (f"aero.vlm.surface[wing].{local}" for local in declared):
         n_kernels = sum(b.name == name for b in nlp.template_blocks)
         assert 0 < walks[name] <= n_kernels * (DECLARATION_SAMPLES + 2)
+    assert_same_functions(nlp, CasadiNLP(without_declarations(spar_mass_problem(3, 11, coupling))))
 
 
 def _one_group(model):
