@@ -37,12 +37,36 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    (:mod:`uav_pyomo.solver.row_templates`): ``g_x``, ``g_b``, ``l_b``, ``L_xx``, ``L_xb`` and
    ``L_bb`` are the symbolic rows' part plus the mapped template values.
 
+6. **Declared templates.** The signature walk of item 1 visits every node of every entry. A
+   block that knows which entries of an indexed Expression it built share a shape can say so
+   with plain data on the component, so that it needs nothing from this package::
+
+       component.template_declaration = {"groups": labels, "arguments": arguments}
+
+   ``labels[k]`` (any hashable) is the group of the component's k-th entry (in the order of
+   ``component.values()``): entries of one group have one shape, every number in them included
+   (Params and fixed Vars count as numbers). ``arguments[k]`` are the free Vars and named
+   Expressions entry ``k`` is built from, each once, in one role order within its group. Per
+   group the kernel is converted from the first entry, its inputs matched to the declared roles
+   by identity; the argument table is the declared arguments, mapped the same way, and no other
+   entry is walked. :data:`DECLARATION_SAMPLES` entries besides the first and the last are
+   drawn per group and walked to verify the declaration (same signature, same numbers, the
+   declared arguments in the same roles); every entry's root operator and arity are compared
+   and every declared Var must be free. A mismatch leaves the component to the automatic walk,
+   with a :class:`TemplateDeclarationWarning`; so does a fixed declared Var (its value is a
+   number of the shape, and may differ between entries), without a warning. Malformed data
+   raise ``ValueError`` naming the field. The verification samples: a declaration wrong only
+   on entries it does not draw goes unnoticed, so labels should come from the code that builds
+   the entries (as :func:`uav_pyomo.blocks.vlm.ring_template_declaration` does).
+
 Results equal the flat path's to rounding (tested); templates are used when found, and the flat
 path is the fallback for everything else.
 """
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -73,7 +97,25 @@ MIN_KERNEL_INSTRUCTIONS = 40
 # leaves the outer graph as one bilinear-sum symbol (module docstring, item 4).
 MIN_BILINEAR_TERMS = 8
 
+#: Attribute of an indexed Expression under which its block declares templates (item 6).
+DECLARATION_ATTRIBUTE = "template_declaration"
+#: Entries of a declared group walked to verify it, besides its first and its last (item 6).
+DECLARATION_SAMPLES = 6
+
 _CONSTANT = "c"
+
+
+class TemplateDeclarationWarning(UserWarning):
+    """A template declaration does not match its entries; the automatic detection replaced it."""
+
+
+class _DeclarationMismatch(Exception):
+    """A template declaration disagrees with its entries; the message says where."""
+
+
+class _FixedArgument(_DeclarationMismatch):
+    """A declared Var is fixed: the conversion reads it as a number, which may differ between
+    the entries of a group, so the declaration cannot be used (the model is not at fault)."""
 
 
 @dataclass
@@ -165,6 +207,57 @@ class _KernelBuilder(PyomoToCasadi):
         return result
 
 
+def _declared_groups(component, declaration) -> dict:
+    """Entries of ``component`` by declared group: ``{label: [(entry, arguments), ...]}``.
+
+    Entries without an expression are left out. Raises ``ValueError`` naming the field of
+    malformed declaration data, :class:`_FixedArgument` for a declared Var that is fixed.
+    """
+    field = f"{component.name}.{DECLARATION_ATTRIBUTE}"
+    if not isinstance(declaration, Mapping) or set(declaration) != {"groups", "arguments"}:
+        raise ValueError(f"{field}: must be a mapping with the keys 'groups' and 'arguments' "
+                         f"(module docstring of {__name__}), got {type(declaration).__name__}")
+    entries = list(component.values())
+    for key in ("groups", "arguments"):
+        if not hasattr(declaration[key], "__len__") or len(declaration[key]) != len(entries):
+            raise ValueError(f"{field}['{key}']: must be a sequence with one item per entry of "
+                             f"the component ({len(entries)})")
+    accepted: dict[type, bool] = {}  # argument type -> is it a Var
+    groups: dict = {}
+    for k, (entry, label, arguments) in enumerate(
+            zip(entries, declaration["groups"], declaration["arguments"])):
+        try:
+            members = groups.setdefault(label, [])
+        except TypeError:
+            raise ValueError(f"{field}['groups'][{k}]: label {label!r} is not hashable") from None
+        if not hasattr(arguments, "__len__"):
+            raise ValueError(f"{field}['arguments'][{k}]: must be a sequence of Vars and named "
+                             "Expressions")
+        if members and len(arguments) != len(members[0][1]):
+            raise ValueError(f"{field}['arguments'][{k}]: {len(arguments)} arguments, the first "
+                             f"entry of group {label!r} has {len(members[0][1])}")
+        for r, argument in enumerate(arguments):
+            is_var = accepted.get(type(argument))
+            if is_var is None:
+                is_var = isinstance(argument, VarData)
+                if not (is_var or getattr(argument, "is_named_expression_type", bool)()):
+                    raise ValueError(f"{field}['arguments'][{k}][{r}]: {argument!r} is neither "
+                                     "a Var nor a named Expression")
+                accepted[type(argument)] = is_var
+            if is_var and argument.fixed:
+                raise _FixedArgument(f"declared argument {argument.name} is fixed")
+        if entry.expr is not None:
+            members.append((entry, arguments))
+    return groups
+
+
+def _sample_positions(size: int) -> list[int]:
+    """Positions of the entries of a declared group that are walked: the first, the last and
+    :data:`DECLARATION_SAMPLES` others drawn at random (seeded: conversions are repeatable)."""
+    inner = np.random.default_rng(size).permutation(np.arange(1, size - 1))[:DECLARATION_SAMPLES]
+    return sorted({0, size - 1, *inner.tolist()})
+
+
 class TemplatingConverter(PyomoToCasadi):
     """:class:`PyomoToCasadi` that turns large groups of same-shaped named Expressions into
     :class:`TemplateBlock` kernels.
@@ -179,45 +272,55 @@ class TemplatingConverter(PyomoToCasadi):
         super().__init__()
         self.min_size = min_size
         self.template_blocks: list[TemplateBlock] = []
+        # (component name, reason) of every template declaration replaced by the automatic walk
+        self.declaration_fallbacks: list[tuple[str, str]] = []
         self._visited_components: set[int] = set()
         self._placeholder_symbols: list[ca.SX] = []
+        self._placeholder_hashes: set[int] = set()  # element hashes of the placeholder symbols
         self._entry_position: dict[int, int] = {}  # id of a templated entry -> its placeholder
         self._building_arguments = False
         self._sum_symbols: list[ca.SX] = []
-        self._terms: list[tuple[int, int, int]] = []  # (sum, placeholder, id of the variable)
+        # per bilinear term: its sum, its placeholder and the id of its variable
+        self._term_sums: list[int] = []
+        self._term_placeholders: list[int] = []
+        self._term_variables: list[int] = []
 
     def bilinear_sums(self) -> BilinearSums:
         """The bilinear sums met so far, with variables resolved to their NLP positions."""
         position = {id(var): i for i, var in enumerate(self.variables)}
-        terms = np.array(self._terms, dtype=np.int64).reshape(-1, 3)
-        variable_index = np.array([position[key] for key in terms[:, 2]], dtype=np.int64)
-        return BilinearSums(list(self._sum_symbols), terms[:, 0].copy(), terms[:, 1].copy(),
-                            variable_index)
+        variable_index = np.fromiter(map(position.__getitem__, self._term_variables),
+                                     dtype=np.int64, count=len(self._term_variables))
+        return BilinearSums(list(self._sum_symbols), np.array(self._term_sums, dtype=np.int64),
+                            np.array(self._term_placeholders, dtype=np.int64), variable_index)
 
     # ------------------------------------------------------------------ bilinear sums
     def _sum(self, node):
         """A sum with at least :data:`MIN_BILINEAR_TERMS` terms ``placeholder * variable``
         (influence coefficient times circulation) becomes ``s_q + rest``: the bridge evaluates and differentiates the
         ``s_q`` as sparse numbers, so their ``N^2 K`` products never enter the SX graph."""
-        if self._building_arguments or len(node.args) < MIN_BILINEAR_TERMS:
+        args = node.args
+        if self._building_arguments or len(args) < MIN_BILINEAR_TERMS:
             return super()._sum(node)
-        pairs = []
+        placeholders, variables = [], []
         rest = 0.0
-        for arg in node.args:
+        for arg in args:
             pair = self._placeholder_times_variable(arg)
             if pair is None:
                 rest = self._add(rest, self._node(arg))
             else:
-                pairs.append(pair)
-        if len(pairs) < MIN_BILINEAR_TERMS:
-            for placeholder, var in pairs:
+                placeholders.append(pair[0])
+                variables.append(pair[1])
+        if len(placeholders) < MIN_BILINEAR_TERMS:
+            for placeholder, var in zip(placeholders, variables):
                 rest = self._add(rest, self._mul(self._placeholder_symbols[placeholder],
                                                  self._node(var)))
             return rest
         q = len(self._sum_symbols)
         symbol = ca.SX.sym(f"s{q}")
         self._sum_symbols.append(symbol)
-        self._terms.extend((q, placeholder, id(var)) for placeholder, var in pairs)
+        self._term_sums.extend([q] * len(placeholders))
+        self._term_placeholders.extend(placeholders)
+        self._term_variables.extend(map(id, variables))
         return self._add(rest, symbol)
 
     def _placeholder_times_variable(self, arg):
@@ -232,8 +335,18 @@ class TemplatingConverter(PyomoToCasadi):
             coefficient, var = second, first
         else:
             return None
-        if var.fixed or not getattr(coefficient, "is_named_expression_type", lambda: False)():
+        if var.fixed:
             return None
+        position = self._entry_position.get(id(coefficient))
+        if position is not None:
+            # a placeholder holds no variables: numbering the variable where it stands in the
+            # product numbers the variables as on the flat path
+            if id(var) not in self._var_symbol:
+                self._variable(var)
+            return position, var
+        if not getattr(coefficient, "is_named_expression_type", lambda: False)():
+            return None
+        # possibly the first entry met of its component, which converting it templatizes;
         # converted in the product's own order, so variables are numbered as on the flat path
         self._node(first)
         self._node(second)
@@ -313,6 +426,23 @@ class TemplatingConverter(PyomoToCasadi):
         return (tuple(tokens), kinds), (arguments, constants)
 
     def _templatize(self, component) -> None:
+        declaration = getattr(component, DECLARATION_ATTRIBUTE, None)
+        if declaration is not None:
+            try:
+                verified = [self._verified_group(members)
+                            for members in _declared_groups(component, declaration).values()
+                            if len(members) >= self.min_size]
+            except _DeclarationMismatch as mismatch:
+                self.declaration_fallbacks.append((component.name, str(mismatch)))
+                if not isinstance(mismatch, _FixedArgument):
+                    warnings.warn(f"{component.name}: template declaration not used, "
+                                  f"{mismatch}; the entries are walked instead",
+                                  TemplateDeclarationWarning, stacklevel=2)
+            else:
+                for kinds, members in verified:
+                    if any(kind != _CONSTANT for kind in kinds):
+                        self._build_block(component.name, kinds, members)
+                return
         groups: dict = {}
         for entry in component.values():
             if entry.expr is None:
@@ -326,6 +456,46 @@ class TemplatingConverter(PyomoToCasadi):
             has_arguments = any(kind != _CONSTANT for kind in kinds)
             if len(members) >= self.min_size and has_arguments:
                 self._build_block(component.name, kinds, members)
+
+    def _verified_group(self, members):
+        """``(kinds, members)`` of a declared group as :meth:`_build_block` takes them.
+
+        The first entry's signature walk gives the kernel's shape, its numbers and the order in
+        which the kernel reads its arguments; the declared roles are matched to that order by
+        identity, and every entry's argument list is its declared arguments in that order.
+        Raises :class:`_DeclarationMismatch` where a verified entry (module docstring, item 6)
+        disagrees.
+        """
+        first, first_arguments = members[0]
+        found = self._signature(first.expr)
+        if found is None:
+            raise _DeclarationMismatch(f"{first.name} has an operator the converter does not know")
+        signature, (walked, constants) = found
+        role = {id(argument): r for r, argument in enumerate(first_arguments)}
+        order = [role.get(id(argument)) for argument in walked]
+        if len(walked) != len(first_arguments) or len(role) != len(walked) or None in order:
+            raise _DeclarationMismatch(
+                f"the arguments declared for {first.name} are not the variables and named "
+                "Expressions it is built from, each once")
+        root = self._root_shape(first.expr)
+        for entry, _ in members:
+            if self._root_shape(entry.expr) != root:
+                raise _DeclarationMismatch(f"{entry.name} and {first.name} are declared alike "
+                                           "but their root operators differ")
+        for position in _sample_positions(len(members))[1:]:
+            entry, arguments = members[position]
+            found = self._signature(entry.expr)
+            if (found is None or found[0] != signature or found[1][1] != constants
+                    or len(found[1][0]) != len(walked)
+                    or any(a is not arguments[r] for a, r in zip(found[1][0], order))):
+                raise _DeclarationMismatch(f"{entry.name} is declared like {first.name} but its "
+                                           "shape, numbers or arguments differ")
+        return signature[1], [(entry, ([arguments[r] for r in order], constants))
+                              for entry, arguments in members]
+
+    def _root_shape(self, expr):
+        """Type and arity of an entry's root node (arity ``None`` for a leaf)."""
+        return type(expr), (expr.nargs() if type(expr) in self._dispatch else None)
 
     def _build_block(self, name, kinds, members) -> None:
         n_u = len(members[0][1][0])
@@ -343,20 +513,27 @@ class TemplatingConverter(PyomoToCasadi):
 
         arguments = []
         constants = np.zeros((n_c, len(members)))
+        converted: dict[int, ca.SX] = {}  # id of an argument object -> its SX (entries share them)
         self._building_arguments = True
         try:
             for k, (_, (variable_arguments, constant_values)) in enumerate(members):
-                arguments.append([self._sx(self._node(obj)) for obj in variable_arguments])
+                column = []
+                for obj in variable_arguments:
+                    argument = converted.get(id(obj))
+                    if argument is None:
+                        argument = converted[id(obj)] = self._sx(self._node(obj))
+                    column.append(argument)
+                arguments.append(column)
                 constants[:, k] = constant_values
         finally:
             self._building_arguments = False
-        if self._placeholder_symbols:
-            flat = ca.vertcat(*[arg for column in arguments for arg in column])
-            if ca.depends_on(flat, ca.vertcat(*self._placeholder_symbols)):
-                return  # arguments built from another template's entries: stay flat
+        symbols = ca.symvar(ca.vertcat(*converted.values()))
+        if any(symbol.element_hash() in self._placeholder_hashes for symbol in symbols):
+            return  # arguments built from another template's entries: stay flat
         offset = len(self._placeholder_symbols)
         placeholders = [ca.SX.sym(f"a{offset + k}") for k in range(len(members))]
         self._placeholder_symbols.extend(placeholders)
+        self._placeholder_hashes.update(symbol.element_hash() for symbol in placeholders)
         for k, ((entry, _), symbol) in enumerate(zip(members, placeholders)):
             self._named[id(entry)] = (entry, symbol)
             self._entry_position[id(entry)] = offset + k
@@ -406,14 +583,19 @@ class TemplatedDerivatives:
         # Distinct arguments v and the selection of every argument slot (U = P v).
         slot_arguments = [arg for b in blocks for column in b.arguments for arg in column]
         distinct: dict[int, int] = {}
+        # slots mostly share their SX objects: by id first, before the (slower) element hash
+        index_of_object: dict[int, int] = {}
         distinct_arguments = []
         select = np.empty(len(slot_arguments), dtype=np.int64)
         for slot, argument in enumerate(slot_arguments):
-            key = argument.element_hash()
-            index = distinct.get(key)
+            index = index_of_object.get(id(argument))
             if index is None:
-                index = distinct[key] = len(distinct_arguments)
-                distinct_arguments.append(argument)
+                key = argument.element_hash()
+                index = distinct.get(key)
+                if index is None:
+                    index = distinct[key] = len(distinct_arguments)
+                    distinct_arguments.append(argument)
+                index_of_object[id(argument)] = index
             select[slot] = index
         self._select = select
         self.nu = len(slot_arguments)
