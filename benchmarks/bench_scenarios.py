@@ -23,6 +23,8 @@ import sys
 import time
 
 RESOLUTIONS = {"default": {}, "published": {"nfe": 20, "mesh": (7, 31)}}
+# Seconds per case unless --timeout is given: a published-resolution solve has taken 23 min.
+TIMEOUTS = {"default": 900.0, "published": 3600.0}
 OBJECTIVES = ("min_energy", "min_time", "max_range")
 
 
@@ -79,7 +81,8 @@ def main() -> None:
     parser.add_argument("--objectives", nargs="+", default=list(OBJECTIVES), choices=OBJECTIVES)
     parser.add_argument("--resolutions", nargs="+", default=list(RESOLUTIONS), choices=list(RESOLUTIONS))
     parser.add_argument("--problem", default="DTP", choices=("DP", "TP", "DTP"))
-    parser.add_argument("--timeout", type=float, default=900.0)
+    parser.add_argument("--timeout", type=float, default=None,
+                        help="seconds per case (default: 900 at the default resolution, 3600 at the published)")
     parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -95,13 +98,14 @@ def main() -> None:
             if (args.problem, objective) == ("DP", "min_time"):
                 continue
             command = [sys.executable, __file__, "--child", args.problem, objective, resolution]
+            timeout = args.timeout if args.timeout is not None else TIMEOUTS[resolution]
             try:
-                out = subprocess.run(command, capture_output=True, text=True, timeout=args.timeout)
+                out = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
                 result = json.loads(out.stdout.strip().splitlines()[-1]) if out.returncode == 0 else None
                 cells = ([f"{result[c]:.4g}" if isinstance(result[c], float) else str(result[c])
                           for c in columns] if result else [f"failed: {_last_line(out)}"])
             except subprocess.TimeoutExpired:
-                cells = [f"timed out after {args.timeout:.0f} s"]
+                cells = [f"timed out after {timeout:.0f} s"]
             print(f"| {args.problem} | {objective} | {resolution} | " + " | ".join(cells) + " |", flush=True)
 
 

@@ -388,6 +388,19 @@ def test_kkt_certificate_rejects_perturbed_points_and_wrong_multipliers():
     assert report.sign_violation > 0.1
 
 
+def test_kkt_passed_is_a_python_bool_for_numpy_residuals():
+    """Residuals computed with numpy are numpy floats; ``passed()`` must still give a ``bool``
+    (the benchmark writes it to JSON, which rejects ``numpy.bool_``)."""
+    import pandas as pd
+
+    from uav_pyomo.solver.kkt import KKTReport
+
+    for residual, expected in ((np.float64(1e-9), True), (np.float64(1e-3), False)):
+        report = KKTReport(residual, residual, residual, residual, residual, np.float64(0.0),
+                           pd.DataFrame(), n_variables=1, n_constraints=1)
+        assert report.passed() is expected
+
+
 def test_kkt_complementarity_is_measured_against_the_objective():
     """An inactive constraint written with variables on both sides (bound 0, slack 3e4): a
     multiplier at dual-tolerance level is complementary (its product is negligible against the

@@ -85,8 +85,9 @@ class KKTReport:
         stationarity_tol: float = 1e-6,
         complementarity_tol: float = 1e-6,
     ) -> bool:
-        """Whether every residual is within its tolerance."""
-        return (
+        """Whether every residual is within its tolerance (a Python ``bool``: the residuals may
+        be numpy floats, whose comparisons give ``numpy.bool_``, which e.g. ``json`` rejects)."""
+        return bool(
             self.primal_infeasibility_scaled <= feasibility_tol
             and self.stationarity_relative <= stationarity_tol
             and self.complementarity <= complementarity_tol
