@@ -13,7 +13,7 @@ import pytest
 from pyomo.opt import check_optimal_termination
 
 import uav_pyomo  # noqa: F401
-from uav_pyomo.solver import solve
+from uav_pyomo.solver import assert_kkt, solve
 from uav_pyomo.solver.nlp import CasadiNLP
 from uav_pyomo.solver.templates import (
     DECLARATION_ATTRIBUTE,
@@ -25,7 +25,7 @@ from uav_pyomo.solver.templates import (
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from bench_aero import build_model as wing_and_tail  # noqa: E402
+from bench_aero import WEIGHT_N, build_model as wing_and_tail  # noqa: E402
 from bench_aerostruct import build_model as spar_mass_problem  # noqa: E402
 from test_templates import _compare_at_random_points  # noqa: E402
 
@@ -134,13 +134,16 @@ def test_declared_groups_equal_flat_with_a_sample_walked(walks):
 
 def test_declared_groups_give_the_automatic_functions_and_iterations():
     assert_same_functions(CasadiNLP(two_shape_model()), CasadiNLP(two_shape_model(declare=False)))
-    iterations = []
+    iterations, optima = [], []
     for model, templates in ((two_shape_model(), True), (two_shape_model(declare=False), True),
                              (two_shape_model(), False)):
         results = solve(model, options={"tol": 1e-9}, templates=templates)
         assert check_optimal_termination(results)
+        assert_kkt(model, results)
         iterations.append(results.solver.iterations)
+        optima.append(pyo.value(model.obj))
     assert iterations[0] == iterations[1] == iterations[2]
+    assert optima[0] == pytest.approx(optima[2], rel=1e-10) and optima[1] == pytest.approx(optima[2], rel=1e-10)
 
 
 def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked(walks):
@@ -160,6 +163,9 @@ def test_vlm_declared_solve_takes_the_automatic_iterations():
     for model in (wing_and_tail(3, 11, 2, "free"), without_declarations(wing_and_tail(3, 11, 2, "free"))):
         results = solve(model, options={"tol": 1e-8})
         assert check_optimal_termination(results)
+        assert_kkt(model, results)
+        for c in model.aero.conditions:  # the optimum flies: lift equals the weight
+            assert pyo.value(model.aero.lift[c]) == pytest.approx(WEIGHT_N, rel=1e-8)
         iterations.append(results.solver.iterations)
     assert iterations[0] == iterations[1]
 
