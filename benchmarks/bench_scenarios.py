@@ -4,7 +4,9 @@ Each case runs in its own process (peak memory is the child's maximum resident s
 reports variables, constraints, IPOPT iterations, and wall time split into model build,
 initialization (all stages, including the polar trajectory, the conversion of the NLP and the
 trimmed-flight square solve on it), conversion and derivative construction (also reported on
-their own), IPOPT and the KKT certificate.
+their own), IPOPT and the KKT certificate. At the published resolution the initialization starts
+from the default resolution's optimum (``ScenarioOptions.start`` 'auto'); that coarse solve, build
+to optimum, is part of the initialization and also reported on its own (``coarse_solve_s``).
 
 Resolutions: ``default`` (the command line's defaults) and ``published`` (wing 7 x 31 nodes, i.e.
 6 x 30 panels, tail with a third of the panels in each direction, nfe = 20).
@@ -55,6 +57,7 @@ def run_case(problem: str, objective: str, resolution: str) -> dict:
         "objective": scenario.objective_value(),
         "build_s": scenario.timings["build"],
         "initialization_s": scenario.timings["initialization"],
+        "coarse_solve_s": scenario.timings.get("initialization_coarse_solve", 0.0),
         # converted once, during the initialization (its nlp stage), and reused by the solve
         "conversion_s": scenario.timings["nlp_conversion"] + timing.get("conversion", 0.0),
         "derivatives_s": scenario.timings["nlp_derivatives"] + timing.get("derivatives", 0.0),
@@ -89,7 +92,7 @@ def main() -> None:
         child(*args.child)
         return
     columns = ("variables", "constraints", "conditions", "iterations", "optimal", "kkt_passed",
-               "objective", "build_s", "initialization_s", "conversion_s", "derivatives_s",
+               "objective", "build_s", "initialization_s", "coarse_solve_s", "conversion_s", "derivatives_s",
                "ipopt_s", "kkt_s", "total_s", "peak_memory_GB")
     print("| problem | objective | resolution | " + " | ".join(columns) + " |")
     print("|" + "---|" * (3 + len(columns)))

@@ -112,7 +112,7 @@ def test_optimal_run_exit_0_with_documented_files(registry, tmp_path, capsys):
     assert summary["objective"]["units"] == "m**2/s"
     assert summary["objective"]["value"] == pytest.approx(expected_objective(60.0, 3), rel=1e-7)
     assert summary["details"] == {"steps": 3}
-    assert summary["run_options"] == {"nfe": 3, "mesh": None}
+    assert summary["run_options"] == {"nfe": 3, "mesh": None, "start": "auto"}
     config = load_config(overrides={"mission.climb.target_altitude_m": 60,
                                     "mission.problem": "DTP", "mission.objective": "min_energy"})
     assert summary["configuration_hash"] == config_hash(config.to_dict())
@@ -264,7 +264,7 @@ def test_run_options_validation_names_the_field():
     assert RunOptions(nfe=5, mesh=[3, 7]).mesh == (3, 7)
     for kwargs, field in (({"nfe": 0}, "nfe"), ({"nfe": 2.5}, "nfe"),
                           ({"mesh": (1, 7)}, "mesh.num_x"), ({"mesh": (3, 6)}, "mesh.num_y"),
-                          ({"mesh": (3,)}, "mesh")):
+                          ({"mesh": (3,)}, "mesh"), ({"start": "warm"}, "start")):
         with pytest.raises(ValueError, match=field):
             RunOptions(**kwargs)
 
@@ -339,3 +339,21 @@ def test_builder_rejecting_its_options_is_bad_input(registry, tmp_path, capsys):
     assert code == 2
     assert "TP max_range: mesh.num_x = 2: this problem needs at least 3" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_start_option_reaches_the_builder(registry, tmp_path, capsys):
+    seen = []
+
+    def recording(config, options):
+        seen.append(options)
+        return ToyClimb(config, options)
+
+    registry.register("TP", "max_range")(recording)
+    for extra, start in (((), "auto"), (("--start", "polar"), "polar")):
+        out = tmp_path / start
+        assert main(["run", "--problem", "tp", "--objective", "max-range", "--quiet", "--out",
+                     str(out), *extra], registry=registry) == 0
+        assert seen[-1].start == start
+    assert main(["run", "--problem", "tp", "--objective", "max-range", "--start", "warm",
+                 "--out", str(tmp_path / "bad")], registry=registry) == 2
+    assert "--start" in capsys.readouterr().err

@@ -24,8 +24,8 @@ from uav_pyomo.config import ConfigError, load_config
 from uav_pyomo.blocks.block_tools import OutOfDomainError
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.simulate import exact_tau, resimulate, state_jacobian
-from uav_pyomo.scenarios.airframe import SIZING, AirframeOptions
-from uav_pyomo.scenarios.initialization import load_solution, save_solution
+from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, SIZING, AirframeOptions
+from uav_pyomo.scenarios.initialization import COARSE_START_STAGES, load_solution, save_solution
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.solver import assert_kkt, degrees_of_freedom
 
@@ -256,6 +256,76 @@ def test_warm_start_from_a_saved_solution(solved, config, tmp_path):
     other = Scenario(config, "TP", "min_time", COARSE)
     with pytest.raises(ValueError, match="saved for model"):
         load_solution(other.model, path)
+
+
+def test_the_start_follows_the_wing_mesh_unless_chosen():
+    assert not ScenarioOptions().starts_from_coarse
+    assert not COARSE.starts_from_coarse
+    published = ScenarioOptions(nfe=20, airframe=AirframeOptions(wing_mesh=(7, 31)))
+    assert published.starts_from_coarse
+    assert ScenarioOptions(airframe=AirframeOptions(wing_mesh=(4, 11))).starts_from_coarse
+    assert not replace(published, start="polar").starts_from_coarse
+    assert replace(COARSE, start="coarse").starts_from_coarse
+    coarse = replace(published, ncp=2, airframe=replace(published.airframe, coupling="nonlinear",
+                                                        tail_mesh=(3, 9))).coarse()
+    assert (coarse.nfe, coarse.ncp, coarse.start) == (None, 2, "polar")
+    assert coarse.airframe == AirframeOptions(wing_mesh=DEFAULT_WING_MESH, coupling="nonlinear")
+    with pytest.raises(ConfigError, match="start.*allowed: auto, coarse, polar"):
+        ScenarioOptions(start="warm")
+
+
+def test_a_start_of_another_problem_is_refused(solved, config):
+    with pytest.raises(ValueError, match="start: a TP min_energy scenario cannot start a DTP"):
+        Scenario(config, "DTP", "min_energy", COARSE, start=solved("TP", "min_energy"))
+
+
+@pytest.mark.slow
+def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_optimum(solved, config):
+    coarse = solved("DTP", "min_energy")
+    finer = ScenarioOptions(nfe=10, airframe=AirframeOptions(wing_mesh=(3, 9)))
+    warm = Scenario(config, "DTP", "min_energy", finer, start=coarse)
+    assert all(f"initialization_{stage.replace(' ', '_')}" in warm.timings
+               for stage in COARSE_START_STAGES if stage != "coarse solve")
+    assert warm.coarse_objective == coarse.objective_value()
+    # it starts from the coarse design (held by the trimmed-flight stage), within the bounds
+    for (name, var, _), (_, source, _) in zip(warm.airframe.design_variables(),
+                                              coarse.airframe.design_variables()):
+        low, high = var.bounds
+        assert var.value == pytest.approx(min(max(source.value, low), high), rel=1e-14), name
+    cold = Scenario(config, "DTP", "min_energy", replace(finer, start="polar"))
+    for scenario in (warm, cold):
+        results = scenario.solve()
+        assert pyo.check_optimal_termination(results)
+        assert_kkt(scenario.model, results)
+    assert warm.objective_value() == pytest.approx(cold.objective_value(), rel=1e-6)
+    for (name, var, _), (_, other, _) in zip(warm.airframe.design_variables(),
+                                             cold.airframe.design_variables()):
+        assert var.value == pytest.approx(other.value, rel=1e-4, abs=1e-6), name
+
+
+@pytest.mark.slow
+def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, config):
+    scenario = Scenario(config, "TP", "min_time", replace(COARSE, start="coarse"))
+    assert "initialization_coarse_solve" in scenario.timings
+    assert "initialization_polar_trajectory" not in scenario.timings
+    # the default mesh's minimum time: the same baseline aircraft, a little more lift and drag
+    # resolved, within a few percent of the coarse mesh's
+    polar_start = solved("TP", "min_time")
+    assert scenario.coarse_objective == pytest.approx(polar_start.objective_value(), rel=0.05)
+    results = scenario.solve()
+    assert pyo.check_optimal_termination(results)
+    assert_kkt(scenario.model, results)
+    assert scenario.objective_value() == pytest.approx(polar_start.objective_value(), rel=1e-6)
+
+
+def test_a_failed_coarse_solve_names_its_stage(config, monkeypatch):
+    from uav_pyomo.scenarios import problems
+    from uav_pyomo.scenarios.initialization import InitializationError
+
+    monkeypatch.setattr(ScenarioOptions, "coarse", lambda self: replace(COARSE, start="polar"))
+    monkeypatch.setitem(problems.IPOPT_OPTIONS, "max_iter", 1)
+    with pytest.raises(InitializationError, match="stage 'coarse solve' failed.*default resolution"):
+        Scenario(config, "DTP", "min_energy", replace(COARSE, start="coarse"))
 
 
 # ------------------------------------------------------------------------------ command line

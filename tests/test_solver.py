@@ -422,6 +422,33 @@ def test_kkt_complementarity_is_measured_against_the_objective():
         assert report.passed() is passes, report.summary()
 
 
+def test_kkt_feasibility_of_inequalities_follows_ipopts_bound_relaxation():
+    """IPOPT relaxes an inequality's original bound by 1e-8 max(1, |bound|) before scaling: its
+    optimum of a radius held below a thickness (bound 0, scaled 1e3) sits 1e-8 past the bound,
+    1e-5 scaled. The certificate accepts that, rejects a violation beyond the relaxation, and
+    keeps the scaled measure for an equality."""
+    m = pyo.ConcreteModel()
+    m.radius = pyo.Var(initialize=0.001, bounds=(0.0, 0.05))
+    m.thickness = pyo.Var(initialize=0.003)
+    m.thickness.fix()
+    m.obj = pyo.Objective(expr=-100.0 * m.radius)
+    m.within = pyo.Constraint(expr=m.radius - m.thickness <= 0.0)
+    m.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
+    m.scaling_factor[m.within] = 1e3
+    results = solve(m, options={"tol": 1e-10})
+    assert check_optimal_termination(results)
+    assert m.radius.value - 0.003 == pytest.approx(1e-8, rel=1e-3)
+    report = assert_kkt(m, results)
+    assert report.primal_infeasibility_scaled == pytest.approx(1e-8, rel=1e-3)
+    m.radius.set_value(0.003 + 1e-5)
+    assert kkt_certificate(m, results).primal_infeasibility_scaled == pytest.approx(1e-5, rel=1e-6)
+    m.within.deactivate()
+    m.pinned = pyo.Constraint(expr=m.radius - m.thickness == 0.0)
+    m.scaling_factor[m.pinned] = 1e3
+    m.radius.set_value(0.003 + 1e-8)
+    assert kkt_certificate(m).primal_infeasibility_scaled == pytest.approx(1e-5, rel=1e-3)
+
+
 def test_pyomo_cyipopt_interface_cross_check():
     from pyomo.contrib.pynumero.asl import AmplInterface
 

@@ -45,6 +45,7 @@ from uav_pyomo.results.tables import (
 from uav_pyomo.scenarios.initialization import InitializationError
 from uav_pyomo.scenarios.registry import (
     ProblemRegistry,
+    START_CHOICES,
     RunOptions,
     canonical_names,
     default_registry,
@@ -98,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--nfe", type=int, help="finite elements per trajectory phase")
     run.add_argument("--mesh", type=int, nargs=2, metavar=("NX", "NY"),
                      help="wing mesh: chordwise nodes and (odd) full-span spanwise nodes")
+    run.add_argument("--start", choices=START_CHOICES, default="auto",
+                     help="initialization's start: coarse (the same problem solved first at the "
+                     "default mesh and grid), polar (the polar aircraft's trajectory optimum), "
+                     "auto (default: coarse when the wing mesh is finer than the default)")
     run.add_argument("--compare", action="store_true",
                      help="solve DP, TP and DTP for the objective and write a comparison table")
     run.add_argument("--quiet", action="store_true", help="no per-iteration progress lines")
@@ -182,7 +187,7 @@ def _solve_one(builder, config, options: RunOptions, label: str, quiet: bool, st
     summary = run_summary(model, results, configuration=config.to_dict(), timings=timings,
                           kkt=certificate, details=problem.summary())
     # The resolution is not part of the configuration (nor of its hash): record it too.
-    summary["run_options"] = {"nfe": options.nfe, "mesh": options.mesh}
+    summary["run_options"] = {"nfe": options.nfe, "mesh": options.mesh, "start": options.start}
     content["summary.json"] = summary
     content["configuration.json"] = config.to_dict()
     return content, summary, content.get("sensitivities.csv")
@@ -216,7 +221,8 @@ def _print_summary(summary: dict, label: str, sensitivities, stream) -> None:
 
 def _run(args, registry: ProblemRegistry, stream) -> int:
     try:
-        options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None)
+        options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
+                             start=args.start)
         problem, objective = canonical_names(args.problem, args.objective)
         if args.compare:
             problems = [p for p in PROBLEMS if (p, objective) != ("DP", "min_time")]

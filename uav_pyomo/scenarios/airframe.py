@@ -357,12 +357,17 @@ class Airframe:
         area = pyo.value(self.block.aero.wing.reference_area + self.block.aero.tail.reference_area)
         top = max(max(pyo.value(vlm.airspeed[c]) for c in self.conditions),
                   math.sqrt(2.0 * weight / (float(state.density_kg_m3) * area * 0.6)))
-        top = min(top, self.config.mission.limits.airspeed_max_m_per_s)
-        vlm.airspeed[SIZING].set_value(top)
-        vlm.reynolds_per_length[SIZING].set_value(
-            float(state.density_kg_m3) * top / float(state.dynamic_viscosity_Pa_s))
-        vlm.mach[SIZING].set_value(top / float(state.speed_of_sound_m_s))
+        self.set_sizing_airspeed(min(top, self.config.mission.limits.airspeed_max_m_per_s))
         vlm.alpha[SIZING].set_value(math.radians(6.0))
+
+    def set_sizing_airspeed(self, airspeed_m_s: float) -> None:
+        """Airspeed of the sizing condition (m/s) with its Reynolds number per length and Mach."""
+        state = self.sizing_state
+        vlm = self.block.aero.vlm
+        vlm.airspeed[SIZING].set_value(airspeed_m_s)
+        vlm.reynolds_per_length[SIZING].set_value(
+            float(state.density_kg_m3) * airspeed_m_s / float(state.dynamic_viscosity_Pa_s))
+        vlm.mach[SIZING].set_value(airspeed_m_s / float(state.speed_of_sound_m_s))
 
     def required_lift(self) -> dict[str, float]:
         """Lift each condition needs (N): the normal equation of motion at the phases' current
@@ -393,7 +398,8 @@ class Airframe:
             perf.lift[n].set_value(pyo.value(vlm.lift[c]))
             perf.drag[n].set_value(pyo.value(vlm.drag[c]))
             pblock = perf.parent_block()
-            pblock.angle_of_attack[n].set_value(pyo.value(vlm.alpha[c]))
+            # a guess: the trimmed-flight stage relaxes alpha's bounds, the NLP restores them
+            pblock.angle_of_attack[n].set_value(pyo.value(vlm.alpha[c]), skip_validation=True)
         self.block.mass.spar_mass.set_value(pyo.value(self.block.aero.spar.spar_mass))
         self._scale_links()
 

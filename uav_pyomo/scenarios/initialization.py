@@ -17,6 +17,13 @@
    are inactive in this stage only).
 8. ``scaling``: scaling factors of the trajectory's variables and equations.
 
+Started from a coarse solution (:attr:`ScenarioOptions.start
+<uav_pyomo.scenarios.problems.ScenarioOptions>`; :data:`COARSE_START_STAGES`), a ``coarse solve``
+stage first solves the same problem and objective at the default mesh and grid (or takes the
+solved scenario given as ``start``); stage 1 then starts from that optimum's design, stage 3
+(``coarse trajectory``) takes its trajectory interpolated to this grid instead of a polar
+optimum, and stage 5 its sizing airspeed. The other stages are the same.
+
 The full NLP then starts from a point that satisfies every equation. :func:`save_solution`
 and :func:`load_solution` store and restore every variable value (a warm start).
 """
@@ -41,6 +48,7 @@ from uav_pyomo.blocks.vlm import influence_matrices, solve_vlm_numpy, wake_leg_d
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.performance import PolarAircraft
 from uav_pyomo.dae.simulate import transfer_solution
+from uav_pyomo.scenarios.airframe import SIZING
 
 #: Largest constraint violation (unscaled) at which the trimmed flight's solve is accepted when
 #: IPOPT stops on a tiny step before its 1e-8 tolerance: the stage's point is a start, not an
@@ -50,6 +58,8 @@ from uav_pyomo.dae.simulate import transfer_solution
 TRIMMED_FLIGHT_TOLERANCE = 1e-6
 STAGES = ("design", "polar", "polar trajectory", "propulsion", "aerostructure", "nlp",
           "trimmed flight", "scaling")
+COARSE_START_STAGES = ("coarse solve", "design", "polar", "coarse trajectory", "propulsion",
+                       "aerostructure", "nlp", "trimmed flight", "scaling")
 
 
 class InitializationError(RuntimeError):
@@ -247,7 +257,6 @@ def _trimmed_flight(scenario) -> None:
     duration is held too. The solve works on the shared full NLP (``scenario.nlp``) with those
     variables held and every inequality relaxed; the model itself is not changed.
     """
-    from uav_pyomo.scenarios.airframe import SIZING
     from uav_pyomo.solver import FeasibilityProblem, constraint_violations, solve
 
     phase = scenario.phase
@@ -299,13 +308,46 @@ def _scale_trajectory(scenario) -> None:
                     sf[con] = scale
 
 
-def initialize_scenario(scenario) -> dict:
+def _copy_design(source, target) -> None:
+    """The values of ``source``'s design variables (an Airframe) set on ``target``'s, by name,
+    within the target's bounds (IPOPT's optimum may sit up to its bound relaxation outside)."""
+    values = {name: var.value for name, var, _ in source.design_variables()}
+    for name, var, _ in target.design_variables():
+        low, high = var.bounds
+        var.set_value(min(max(values[name], -math.inf if low is None else low),
+                          math.inf if high is None else high))
+
+
+def _solve_coarse(scenario):
+    """The scenario's problem and objective at the default mesh and grid, solved to optimality."""
+    from uav_pyomo.scenarios.problems import Scenario
+
+    coarse = Scenario(scenario.config, scenario.problem, scenario.objective,
+                      scenario.options.coarse())
+    results = coarse.solve()
+    if not check_optimal_termination(results):
+        raise InitializationError("coarse solve", f"IPOPT ended with "
+                                  f"{results.solver.termination_condition} at the default resolution")
+    return coarse
+
+
+def initialize_scenario(scenario, start=None) -> dict:
     """Run the stages on a built scenario; returns the seconds per stage, their sum
     (``initialization``) and the ``nlp`` stage's split (``nlp_conversion``, ``nlp_derivatives``).
-    Leaves the converted NLP in ``scenario.nlp``."""
+    Leaves the converted NLP in ``scenario.nlp``.
+
+    ``start``: a solved scenario of the same problem and objective (any mesh and grid) whose
+    design, trajectory and sizing airspeed are the guess; None: the scenario's options decide
+    (``options.starts_from_coarse``; see the module docstring).
+    """
     timings: dict[str, float] = {}
     airframe = scenario.airframe
     mission = scenario.config.mission
+    if start is None and scenario.options.starts_from_coarse:
+        start = _stage("coarse solve", timings, lambda: _solve_coarse(scenario))
+    if start is not None:
+        _copy_design(start.airframe, airframe)
+        scenario.coarse_objective = start.objective_value()
     _stage("design", timings, airframe.initialize_design)
     if scenario.phase_name == "climb":
         altitude = 0.5 * (mission.initial_state.altitude_m + mission.climb.target_altitude_m)
@@ -314,11 +356,16 @@ def initialize_scenario(scenario) -> dict:
         altitude, speed = mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s
     polar = _stage("polar", timings, lambda: fit_polar(airframe, altitude, speed))
     scenario.polar = polar
-    _stage("polar trajectory", timings, lambda: _solve_polar_trajectory(scenario, polar))
+    if start is None:
+        _stage("polar trajectory", timings, lambda: _solve_polar_trajectory(scenario, polar))
+    else:
+        _stage("coarse trajectory", timings, lambda: transfer_solution(start.phase, scenario.phase))
     _stage("propulsion", timings, scenario.phase.initialize_aircraft)
 
     def aerostructure():
         airframe.copy_flight_conditions()
+        if start is not None:
+            airframe.set_sizing_airspeed(pyo.value(start.airframe.block.aero.vlm.airspeed[SIZING]))
         airframe.initialize_aerostructure()
 
     _stage("aerostructure", timings, aerostructure)

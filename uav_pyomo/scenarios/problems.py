@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pyomo.environ as pyo
@@ -37,8 +37,8 @@ from uav_pyomo.config import ConfigError, UavConfig
 from uav_pyomo.dae.phase import PathLimits, PhaseConfig
 from uav_pyomo.dae.trajectory import Trajectory
 from uav_pyomo.dae.transcription import TranscriptionConfig
-from uav_pyomo.scenarios.airframe import Airframe, AirframeOptions
-from uav_pyomo.scenarios.registry import FIXED_TIME_MESSAGE, RunOptions, register_problem
+from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, Airframe, AirframeOptions
+from uav_pyomo.scenarios.registry import FIXED_TIME_MESSAGE, START_CHOICES, RunOptions, register_problem
 
 u = pyo.units
 
@@ -69,6 +69,16 @@ GRID_GROWTH = {"climb": 1.5, "cruise": 1.4}
 #: IPOPT options of the scenarios. The monotone barrier update converged on every problem and
 #: objective where the adaptive one stalled on some (DP max-range, DTP min-energy at nfe = 4).
 IPOPT_OPTIONS = {"tol": 1e-8, "mu_strategy": "monotone", "max_iter": 1000}
+#: Added for a scenario started from a coarse solution: IPOPT's inertia-free curvature test
+#: (Chiang and Zavala 2014) instead of MUMPS's inertia count decides when the Hessian needs a
+#: correction. Near the optimum of the published mesh, whose KKT matrices MUMPS factorises with
+#: thousands of delayed pivots, the inertia test asked for a correction of about 1e-2 at most
+#: iterations from the first small barrier parameter on: the DTP climb started from the default
+#: mesh's optimum took 45 iterations with it, 24 with the curvature test (same optimum to 4e-14).
+#: Not for every start: on the range tests' 30-element cruise (wing 2 x 7) DTP did not converge
+#: in 1,000 iterations with it (at the default resolution DTP min-energy 30 / 30 iterations,
+#: min-time 39 / 30, max-range 53 / 35, TP min-energy 14 / 13, DP min-energy 38 / 39).
+COARSE_START_IPOPT_OPTIONS = {"neg_curv_test_tol": 1e-11}
 OBJECTIVE_UNITS = {"min_energy": "J", "min_time": "s", "max_range": "m"}
 
 
@@ -83,22 +93,47 @@ class ScenarioOptions:
     ncp : int
         Radau collocation points per element, in [1, 5].
     airframe : AirframeOptions
+    start : str
+        Where the initialization takes its trajectory guess (one of :data:`START_CHOICES`):
+        ``polar``, the polar aircraft's trajectory optimum; ``coarse``, the same problem solved
+        at the default mesh and grid (:meth:`coarse`), whose design, trajectory and sizing
+        airspeed start this one; ``auto`` (default), ``coarse`` when the wing mesh is finer than
+        the default in either direction, else ``polar``. At the published mesh (wing 7 x 31)
+        the DTP climb started from its polar trajectory needed an inertia correction at almost
+        every iteration and 81 iterations when it converged at all; started from the default
+        mesh's optimum it converges in 24 (:data:`COARSE_START_IPOPT_OPTIONS`).
     """
 
     nfe: int | None = None
     ncp: int = 3
     airframe: AirframeOptions = field(default_factory=AirframeOptions)
+    start: str = "auto"
 
     def __post_init__(self):
         if self.nfe is not None and (not isinstance(self.nfe, int) or self.nfe < 2):
             raise ConfigError("nfe", self.nfe, "must be an integer >= 2")
         if not isinstance(self.ncp, int) or not 1 <= self.ncp <= 5:
             raise ConfigError("ncp", self.ncp, "must be an integer in [1, 5]")
+        if self.start not in START_CHOICES:
+            raise ConfigError("start", self.start, f"allowed: {', '.join(START_CHOICES)}")
 
     @classmethod
     def from_run_options(cls, options: RunOptions) -> "ScenarioOptions":
         airframe = AirframeOptions() if options.mesh is None else AirframeOptions(wing_mesh=options.mesh)
-        return cls(nfe=options.nfe, airframe=airframe)
+        return cls(nfe=options.nfe, airframe=airframe, start=options.start)
+
+    @property
+    def starts_from_coarse(self) -> bool:
+        """Whether the initialization starts from the solved :meth:`coarse` scenario."""
+        if self.start == "auto":
+            return any(n > d for n, d in zip(self.airframe.wing_mesh, DEFAULT_WING_MESH))
+        return self.start == "coarse"
+
+    def coarse(self) -> "ScenarioOptions":
+        """These options at the default wing mesh (tail mesh derived from it) and grid, started
+        from the polar trajectory."""
+        return replace(self, nfe=None, start="polar",
+                       airframe=replace(self.airframe, wing_mesh=DEFAULT_WING_MESH, tail_mesh=None))
 
 
 class Scenario:
@@ -118,19 +153,35 @@ class Scenario:
         The full NLP converted by the initialization, shared by its trimmed-flight stage and
         :meth:`solve` (``nlp.times`` splits its conversion and derivative construction);
         released by :meth:`solve`.
+    coarse_objective : float or None
+        Objective (SI units) of the coarse solution the initialization started from, if any.
+
+    Parameters
+    ----------
+    config : UavConfig
+    problem, objective : str
+        Configuration names (``DTP``, ``min_energy``).
+    options : ScenarioOptions, optional
+    start : Scenario, optional
+        A solved scenario of the same problem and objective (any mesh and grid) to start from
+        instead of what ``options.start`` says.
     """
 
     def __init__(self, config: UavConfig, problem: str, objective: str,
-                 options: ScenarioOptions | None = None):
+                 options: ScenarioOptions | None = None, start: "Scenario | None" = None):
         from uav_pyomo.scenarios.initialization import initialize_scenario
 
         if (problem, objective) == ("DP", "min_time"):
             raise ConfigError("objective", objective, FIXED_TIME_MESSAGE)
+        if start is not None and (start.problem, start.objective) != (problem, objective):
+            raise ValueError(f"start: a {start.problem} {start.objective} scenario cannot start "
+                             f"a {problem} {objective} one")
         self.config, self.problem, self.objective = config, problem, objective
         self.options = options or ScenarioOptions()
         self.results = None
         self.nlp = None
-        start = time.perf_counter()
+        self.coarse_objective = None
+        began = time.perf_counter()
         self.model = pyo.ConcreteModel(name=f"{problem}_{objective}")
         self.airframe = Airframe(self.model, config, self.options.airframe)
         self.trajectory = Trajectory(self.model, self.airframe.performance())
@@ -146,8 +197,8 @@ class Scenario:
         if problem == "DP":
             self._fix_baseline_path()
         self._objective()
-        self.timings = {"build": time.perf_counter() - start}
-        self.timings.update(initialize_scenario(self))
+        self.timings = {"build": time.perf_counter() - began}
+        self.timings.update(initialize_scenario(self, start))
 
     # ------------------------------------------------------------------ set-up
     def _phase_config(self) -> PhaseConfig:
@@ -220,13 +271,18 @@ class Scenario:
 
     # ------------------------------------------------------------------ solve
     def solve(self, progress=None, options: dict | None = None):
-        """Solve with IPOPT (MUMPS) through the project's solver path; returns its results."""
+        """Solve with IPOPT (MUMPS) through the project's solver path; returns its results.
+
+        IPOPT's options: :data:`IPOPT_OPTIONS`, with :data:`COARSE_START_IPOPT_OPTIONS` when the
+        initialization started from a coarse solution, updated by ``options``.
+        """
         from uav_pyomo.solver import solve
 
         # The NLP converted during the initialization, unless the model has changed since.
         nlp = self.nlp if self.nlp is not None and self.nlp.stale_reason() is None else None
         self.nlp = None  # released: the results hold what is needed
-        self.results = solve(self.model, options={**IPOPT_OPTIONS, **(options or {})},
+        started = COARSE_START_IPOPT_OPTIONS if self.coarse_objective is not None else {}
+        self.results = solve(self.model, options={**IPOPT_OPTIONS, **started, **(options or {})},
                              progress=progress, nlp=nlp)
         return self.results
 

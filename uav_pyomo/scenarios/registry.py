@@ -39,6 +39,10 @@ from uav_pyomo.config import OBJECTIVES, PROBLEMS, ConfigError
 #: Modules that register the package's own problems when imported (by :func:`default_registry`).
 SCENARIO_MODULES: tuple[str, ...] = ("uav_pyomo.scenarios.problems",)
 
+#: Starts of a scenario's initialization: from the coarse (default-resolution) optimum, from the
+#: polar aircraft's trajectory optimum, or chosen by the resolution.
+START_CHOICES = ("auto", "coarse", "polar")
+
 FIXED_TIME_MESSAGE = (
     "DP flies the baseline trajectory, so its flight time is fixed and cannot be minimised; "
     "minimum time to climb is posed for TP and DTP"
@@ -71,10 +75,14 @@ class RunOptions:
     mesh : tuple of int or None
         Wing mesh ``(num_x, num_y)``: chordwise nodes (>= 2) and full-span spanwise nodes (odd,
         >= 3), as OpenAeroStruct counts them.
+    start : str
+        The initialization's start, one of :data:`START_CHOICES` (see
+        :class:`uav_pyomo.scenarios.problems.ScenarioOptions`).
     """
 
     nfe: int | None = None
     mesh: tuple[int, int] | None = None
+    start: str = "auto"
 
     def __post_init__(self):
         if self.nfe is not None and (
@@ -93,6 +101,8 @@ class RunOptions:
                 raise ConfigError("mesh.num_y", num_y,
                                   "full-span spanwise nodes: must be an odd integer >= 3")
             object.__setattr__(self, "mesh", (num_x, num_y))
+        if self.start not in START_CHOICES:
+            raise ConfigError("start", self.start, f"allowed: {', '.join(START_CHOICES)}")
 
 
 def canonical_names(problem: str, objective: str) -> tuple[str, str]:

@@ -215,5 +215,7 @@ def scenario_summary(scenario) -> dict:
         "wing_mesh": list(airframe.options.wing_mesh),
         "tail_mesh": list(airframe.options.resolved_tail_mesh),
         "nfe": phase.config.transcription.nfe, "ncp": phase.config.transcription.ncp,
+        # where the initialization started: the coarse optimum's objective, or None (polar)
+        "coarse_start_objective": scenario.coarse_objective,
         "timings_s": dict(scenario.timings),
     }

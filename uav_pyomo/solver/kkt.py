@@ -45,7 +45,11 @@ class KKTReport:
         ``scaling_factor`` (1 if none) and divided by ``max(1, scaled |bound|)``; a variable's
         bound violation is divided by ``max(1, |bound|)`` unscaled, because IPOPT relaxes the
         original variable bounds before scaling (a 1e-8 relaxation of a 1e-4 m wall-thickness
-        bound is IPOPT's documented behaviour whatever the variable's scaling factor).
+        bound is IPOPT's documented behaviour whatever the variable's scaling factor). It relaxes
+        the original bounds of inequality constraints the same way, so an inequality's violation
+        is the smaller of the two measures (IPOPT's optimum of a spar radius held below the
+        airfoil's thickness, scaled 1e2, sits 1e-8 m past the bound: 1e-6 scaled); equalities,
+        which it does not relax, keep the scaled one.
     stationarity : float
         Infinity norm of the gradient of the Lagrangian.
     stationarity_relative : float
@@ -211,7 +215,10 @@ def kkt_certificate(model, results=None, n_worst: int = 10) -> KKTReport:
         ub = np.inf if con.ub is None else float(con.ub)
         violation = max(lb - body, body - ub, 0.0)
         feasibility.append((con.name, violation))
-        feasibility_scaled.append((con.name, _relative(violation, body, lb, ub, scaling.find(con))))
+        scaled_violation = _relative(violation, body, lb, ub, scaling.find(con))
+        if lb != ub:
+            scaled_violation = min(scaled_violation, _relative(violation, body, lb, ub, 1.0))
+        feasibility_scaled.append((con.name, scaled_violation))
         if lb != ub:
             lower_part, upper_part = max(sense * multiplier, 0.0), max(-sense * multiplier, 0.0)
             if lower_part > 0.0:
