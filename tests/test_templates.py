@@ -10,7 +10,7 @@ import pytest
 from pyomo.opt import check_optimal_termination
 
 import uav_pyomo  # noqa: F401
-from uav_pyomo.solver import assert_kkt, solve
+from uav_pyomo.solver import assert_kkt, cyipopt_solver, solve
 from uav_pyomo.solver.nlp import CasadiNLP
 from uav_pyomo.solver.sparse_plan import PatternUnion, _number_keys, pattern, plan_product
 from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
@@ -232,6 +232,34 @@ def test_bilinear_sums_same_iterations_and_kkt():
 def test_small_groups_stay_flat():
     nlp = CasadiNLP(curved_model(n=10))
     assert nlp.template_blocks == []
+
+
+def test_solve_takes_min_template_size(monkeypatch):
+    """``solve`` and the solver plugin pass ``min_template_size`` to the conversion: the 40
+    kernel entries of the curved model make a kernel with 8, none with 41."""
+    built = []
+    original = cyipopt_solver.CasadiNLP
+
+    def recording(*args, **kwargs):
+        built.append(original(*args, **kwargs))
+        return built[-1]
+
+    monkeypatch.setattr(cyipopt_solver, "CasadiNLP", recording)
+    for size, kernels in ((8, ["kernel"]), (41, [])):
+        assert check_optimal_termination(solve(curved_model(), min_template_size=size))
+        assert [b.name for b in built[-1].template_blocks] == kernels
+    plugin = pyo.SolverFactory("cyipopt_casadi")
+    assert check_optimal_termination(plugin.solve(curved_model(), min_template_size=41))
+    assert built[-1].template_blocks == []
+
+
+@pytest.mark.parametrize("size", [0, -3, 2.5, True, "8"])
+def test_min_template_size_is_validated(size):
+    model = curved_model(n=10)
+    with pytest.raises(ValueError, match="min_template_size must be a positive integer"):
+        solve(model, min_template_size=size)
+    with pytest.raises(ValueError, match="min_template_size must be a positive integer"):
+        CasadiNLP(model, min_template_size=size)
 
 
 # The (12, 3) case: the (16, 2) path crosses a near-singular stretch (step 1.3e-4, dual

@@ -36,7 +36,8 @@ from pyomo.common.collections import ComponentMap
 from pyomo.core.base.suffix import SuffixFinder
 from pyomo.opt import SolverFactory, SolverResults, SolverStatus, TerminationCondition
 
-from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem
+from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem, check_min_template_size
+from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
 
 SOLVER_NAME = "cyipopt_casadi"
 
@@ -243,6 +244,7 @@ def solve(
     templates: bool = True,
     progress: Callable[[dict], None] | None = None,
     nlp: CasadiNLP | FeasibilityProblem | None = None,
+    min_template_size: int = DEFAULT_MIN_TEMPLATE_SIZE,
 ) -> CyipoptCasadiResults:
     """Solve the active part of a Pyomo model with IPOPT through CasADi and cyipopt.
 
@@ -272,10 +274,16 @@ def solve(
         (a dict keyed by :data:`HISTORY_COLUMNS`), e.g. to print one progress line.
     nlp : CasadiNLP or FeasibilityProblem, optional
         The model already converted (for example shared by an initialization solve and the
-        final one): no conversion and no derivative construction, and ``templates`` is
-        ignored. Bounds are re-read from the model; a ``ValueError`` says why when the model
-        has changed in a way the conversion baked in (:meth:`CasadiNLP.stale_reason`), or
-        when the exact Hessian is asked of an NLP built without it.
+        final one): no conversion and no derivative construction, and ``templates`` and
+        ``min_template_size`` are ignored. Bounds are re-read from the model; a
+        ``ValueError`` says why when the model has changed in a way the conversion baked in
+        (:meth:`CasadiNLP.stale_reason`), or when the exact Hessian is asked of an NLP built
+        without it.
+    min_template_size : int
+        With templates: the smallest group of same-shaped entries of an indexed Expression
+        that is differentiated through one kernel (smaller groups are converted flat), as
+        :class:`~uav_pyomo.solver.nlp.CasadiNLP` takes it. A positive integer; anything else
+        raises ``ValueError``.
 
     A constraint whose variables are all fixed and whose value violates its bounds by more than
     ``constr_viol_tol`` makes the problem infeasible as stated: the results say so at once
@@ -292,8 +300,10 @@ def solve(
     ipopt_options.update(options or {})
     exact_hessian = ipopt_options.get("hessian_approximation", "exact") == "exact"
 
+    check_min_template_size(min_template_size)
     if nlp is None:
-        nlp = CasadiNLP(model, exact_hessian=exact_hessian, templates=templates)
+        nlp = CasadiNLP(model, exact_hessian=exact_hessian, templates=templates,
+                        min_template_size=min_template_size)
         conversion, derivatives = nlp.times.conversion, nlp.times.derivatives
     else:
         _check_reusable(nlp, model, exact_hessian)
@@ -454,17 +464,20 @@ class CyipoptCasadiSolver:
     def solve(
         self, model, tee: bool = False, options: dict | None = None,
         load_solutions: bool = True, warm_start: bool = False, templates: bool = True,
-        progress: Callable[[dict], None] | None = None, **kwds,
+        progress: Callable[[dict], None] | None = None,
+        min_template_size: int = DEFAULT_MIN_TEMPLATE_SIZE, **kwds,
     ) -> CyipoptCasadiResults:
         """Solve ``model``; see :func:`uav_pyomo.solver.solve`."""
         if kwds:
             raise TypeError(
                 f"{SOLVER_NAME}.solve() got unexpected arguments {sorted(kwds)}; "
-                "accepted: tee, options, load_solutions, warm_start, templates, progress"
+                "accepted: tee, options, load_solutions, warm_start, templates, progress, "
+                "min_template_size"
             )
         merged = dict(self.options)
         merged.update(options or {})
         return solve(
             model, tee=tee, options=merged, load_solutions=load_solutions,
             warm_start=warm_start, templates=templates, progress=progress,
+            min_template_size=min_template_size,
         )

@@ -45,6 +45,15 @@ class ConversionTimes:
     derivatives: float = 0.0
 
 
+def check_min_template_size(min_template_size) -> None:
+    """Raise ``ValueError`` naming the argument unless ``min_template_size`` is a positive
+    integer (``bool`` is not accepted)."""
+    if (isinstance(min_template_size, bool) or not isinstance(min_template_size, (int, np.integer))
+            or min_template_size < 1):
+        raise ValueError(f"min_template_size must be a positive integer (the smallest group of "
+                         f"same-shaped entries that becomes a kernel), got {min_template_size!r}")
+
+
 def _numeric_bound(bound, infinite: float) -> float:
     return infinite if bound is None else float(bound)
 
@@ -110,7 +119,8 @@ class CasadiNLP:
         Detect groups of same-shaped indexed Expressions and differentiate them through one
         kernel each (:mod:`uav_pyomo.solver.templates`); ``False`` converts everything flat.
     min_template_size : int
-        Smallest group of same-shaped entries that becomes a kernel.
+        Smallest group of same-shaped entries that becomes a kernel; a positive integer, else
+        ``ValueError``.
     row_templates : bool
         With templates: differentiate blocks of constraint rows repeated per flight condition
         once each (:mod:`uav_pyomo.solver.row_templates`), with or without template kernels.
@@ -136,6 +146,7 @@ class CasadiNLP:
     times: ConversionTimes = field(init=False)
 
     def __post_init__(self) -> None:
+        check_min_template_size(self.min_template_size)
         self.times = ConversionTimes()
         start = time.perf_counter()
         self._reject_unsupported_components()
