@@ -192,6 +192,36 @@ def test_nonlinear_arguments_and_placeholders_equal_flat():
     assert [b.name for b in templated.template_blocks] == ["kernel"]
 
 
+def test_entries_reading_one_argument_in_two_roles_equal_flat():
+    """Two named Expressions that are the same variable give an entry two slots of one distinct
+    argument: the kernel's mixed second derivative of the two slots lands on the diagonal of the
+    argument-space Hessian, which is assembled from the kernels' lower triangles."""
+    n = 40
+    m = pyo.ConcreteModel()
+    m.i = pyo.RangeSet(0, n - 1)
+    m.p = pyo.Var(initialize=0.8, bounds=(0.2, 3.0))
+    m.q = pyo.Var(initialize=1.3, bounds=(0.2, 3.0))
+    m.left = pyo.Expression(m.i, rule=lambda m, i: m.q)
+    m.right = pyo.Expression(m.i, rule=lambda m, i: m.q)
+    m.node = pyo.Expression(m.i, rule=lambda m, i: m.p * (1 + 0.01 * i))
+    m.kernel = pyo.Expression(
+        m.i,
+        rule=lambda m, i: pyo.exp(-m.left[i] * m.right[i] * m.node[i]) * pyo.sin(m.left[i] + 0.1 * i)
+        + (m.right[i] - m.node[i]) ** 3 * pyo.cos(m.left[i] * m.node[i])
+        + pyo.atan(m.left[i] / (1 + m.right[i] ** 2)) * pyo.sqrt(m.node[i] ** 2 + m.right[i] ** 2)
+        + pyo.log(1 + m.left[i] ** 2 * m.node[i] ** 2) / (2 + pyo.tanh(m.right[i] - m.node[i]) ** 2),
+    )
+    m.y = pyo.Var(m.i, initialize=lambda m, i: 0.1 * (i % 7) - 0.2)
+    m.balance = pyo.Constraint(
+        m.i, rule=lambda m, i: m.kernel[i] * m.y[i] + m.y[i] ** 3 == 0.01 * (i - n / 2))
+    m.obj = pyo.Objective(expr=sum(m.kernel[i] ** 2 for i in m.i) / n + (m.p - 1.1) ** 2)
+    _, templated = _compare_at_random_points(m)
+    bridge = templated._templated
+    assert [b.name for b in templated.template_blocks] == ["kernel"]
+    # three slots per entry: its node, and q as the left and as the right argument
+    assert bridge.nu == 3 * (bridge.nv - 1)
+
+
 def test_free_planform_wing_and_tail_vlm_equals_flat():
     """The vortex-lattice block with the wing planform free (span, chord, taper, sweep, twist)
     and a tail, two conditions sharing the body-fixed wake: AIC . n and force influence of

@@ -18,7 +18,9 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    ``J = g_x + g_a A_x``;
    ``H = L_xx + (C + C') + A_x' L_aa A_x + U_x' blockdiag(mu_k d2K_k/du2) U_x + d2(w'U)/dx2``
    with ``C = L_xa A_x``, ``mu = dL/da`` and ``w = D' mu``; every product has a fixed pattern
-   planned once (:mod:`uav_pyomo.solver.sparse_plan`).
+   planned once (:mod:`uav_pyomo.solver.sparse_plan`). The kernel Hessians enter by their
+   lower triangles only: ``d2K_k/du2 = T_k + T_k'`` with ``T_k`` the lower triangle, diagonal
+   halved, so the argument-space term is ``Q + Q'`` with ``Q = U_x' blockdiag(mu_k T_k) U_x``.
 
 4. **Bilinear sums.** A circulation system multiplies every influence coefficient by a
    circulation: ``N^2 K`` products that would make the outer graph (and its Jacobian and
@@ -608,41 +610,35 @@ class TemplatedDerivatives:
 
         # Mapped kernels: values, gradients and Hessians of every entry.
         self._maps = []
-        d_rows, d_slots, h_rows, h_cols, h_sources = [], [], [], [], []
-        a_offset = u_offset = h_offset = 0
+        d_rows, d_slots, h_rows, h_cols = [], [], [], []
+        a_offset = u_offset = 0
         for block in blocks:
             kernel = block.kernel
             uk, ck = kernel.sx_in()
             body = kernel(uk, ck)
             outputs = [ca.gradient(body, uk)]
             n_e, n_u = block.n_entries, block.n_arguments
-            n_h = 0
+            diagonal_factor = np.zeros(0)
             if exact_hessian:
                 # the structural nonzeros of the lower triangle only (147 of 324 values for a ring entry)
                 hessian = ca.tril(ca.hessian(body, uk)[0])
                 outputs.append(hessian.nz[:])
                 lower_r, lower_c = (np.asarray(i, dtype=np.int64)
                                     for i in hessian.sparsity().get_triplet())
-                n_h = lower_r.size
-                # both triangles of the entry's Hessian, each slot reading its lower value;
+                # the entry's H_k = T_k + T_k' with T_k its lower triangle, diagonal halved;
                 # mapped, the values come entry after entry (n_h x n_e, column-major)
-                off = lower_r != lower_c
-                local_r = np.concatenate([lower_r, lower_c[off]])
-                local_c = np.concatenate([lower_c, lower_r[off]])
-                local_source = np.concatenate([np.arange(n_h), np.flatnonzero(off)])
-                offsets = (np.arange(n_e) * n_u)[:, None]
-                h_rows.append(u_offset + (local_r[None, :] + offsets).ravel())
-                h_cols.append(u_offset + (local_c[None, :] + offsets).ravel())
-                h_sources.append(h_offset + (local_source[None, :] + (np.arange(n_e) * n_h)[:, None]).ravel())
+                diagonal_factor = np.where(lower_r == lower_c, 0.5, 1.0)
+                offsets = u_offset + (np.arange(n_e) * n_u)[:, None]
+                h_rows.append((lower_r[None, :] + offsets).ravel())
+                h_cols.append((lower_c[None, :] + offsets).ravel())
             derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
             self._maps.append((mapped_evaluator(kernel, n_e), mapped_evaluator(derivative, n_e),
                                n_e, n_u,
-                               np.asarray(block.constants).ravel(order="F"), n_h))
+                               np.asarray(block.constants).ravel(order="F"), diagonal_factor))
             d_rows.append(a_offset + np.repeat(np.arange(n_e), n_u))
             d_slots.append(u_offset + np.arange(n_e * n_u))
             a_offset += n_e
             u_offset += n_e * n_u
-            h_offset += n_e * n_h
         self._d_entry = np.concatenate(d_rows)
         # D P: the kernel gradients gathered onto the distinct arguments.
         union = PatternUnion((self.na, self.nv))
@@ -692,12 +688,12 @@ class TemplatedDerivatives:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
             self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_rows),
-                               np.concatenate(h_cols), np.concatenate(h_sources),
+                               np.concatenate(h_cols),
                                self.row_templates.symbolic_groups(row_groups))
         self._cache_x = None
         self._values_x = None
 
-    def _plan_hessian(self, x, b, v, f, g, g_x, h_rows, h_cols, h_sources, row_groups) -> None:
+    def _plan_hessian(self, x, b, v, f, g, g_x, h_rows, h_cols, row_groups) -> None:
         sigma = ca.SX.sym("sigma")
         lam = ca.SX.sym("lambda", self.m)
         lagrangian = sigma * f + (ca.dot(lam, g) if self.m else 0)
@@ -724,10 +720,12 @@ class TemplatedDerivatives:
         self._c_plan = plan_product(self._l_xb.pattern, b_x)
         self._lbb_bx_plan = plan_product(self._l_bb.pattern, b_x)
         self._bx_lbb_bx_plan = plan_product(b_x.transpose(), self._lbb_bx_plan.result)
-        # P' blockdiag(mu_k H_k) P on the distinct arguments, then v_x' (.) v_x.
+        # P' blockdiag(mu_k H_k) P = M + M' on the distinct arguments, M = P' blockdiag(mu_k T_k) P
+        # gathered onto the lower triangle (an entry's T_k may fall on either side of it once
+        # its slots are numbered as distinct arguments), then v_x' M v_x + its transpose.
+        rows, cols = self._select[h_rows], self._select[h_cols]
         union = PatternUnion((self.nv, self.nv))
-        union.add_term(pattern(self._select[h_rows], self._select[h_cols], (self.nv, self.nv)),
-                       source=h_sources)
+        union.add_term(pattern(np.maximum(rows, cols), np.minimum(rows, cols), (self.nv, self.nv)))
         self._m_pattern, (self._m_scatter,) = union.finalize()
         self._m_vx_plan = plan_product(self._m_pattern, self._v_x_pattern)
         self._vx_m_vx_plan = plan_product(self._v_x_pattern.transpose(), self._m_vx_plan.result)
@@ -735,7 +733,7 @@ class TemplatedDerivatives:
         union.add_term(self._l_xx.pattern, "lower")
         union.add_term(self._c_plan.result, "plus_transpose")
         union.add_term(self._bx_lbb_bx_plan.result, "symmetric")
-        union.add_term(self._vx_m_vx_plan.result, "symmetric")
+        union.add_term(self._vx_m_vx_plan.result, "plus_transpose")
         union.add_term(sparsity_pattern(w_v_hessian), "lower")
         if self.bilinear:
             # sum_q mu_q d2 s_q / dx2 beyond the placeholders' own second derivatives:
@@ -876,10 +874,11 @@ class TemplatedDerivatives:
         return values
 
     def _hessian_weights(self, l_a):
-        """mu_k repeated over the lower-triangle Hessian values of entry k."""
+        """Weights of the lower-triangle Hessian values of every entry k: mu_k, halved on the
+        diagonal (the values of T_k, ``H_k = T_k + T_k'``)."""
         parts = []
         offset = 0
-        for _, _, n_e, _, _, n_h in self._maps:
-            parts.append(np.repeat(l_a[offset: offset + n_e], n_h))
+        for _, _, n_e, _, _, diagonal_factor in self._maps:
+            parts.append((l_a[offset: offset + n_e, None] * diagonal_factor[None, :]).ravel())
             offset += n_e
         return np.concatenate(parts)
