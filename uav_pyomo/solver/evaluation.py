@@ -139,29 +139,48 @@ def column_evaluator(function: ca.Function, n_columns: int):
     in_rows = [function.nnz_in(i) for i in range(function.n_in())]
     out_rows = [function.nnz_out(i) for i in range(function.n_out())]
     chunk = max(64, min(n_columns, _WORK_VALUES // max(n_registers, 1)))
+    # registers, and a chunk's arguments and results transposed: every operand a contiguous row
     work = np.empty((n_registers, chunk))
+    staged_in = [np.empty((rows, chunk)) for rows in in_rows]
+    staged_out = [np.empty((rows, chunk)) for rows in out_rows]
     results = [np.zeros((n_columns, rows)) for rows in out_rows]
+    bound_programs: dict[int, list] = {}
 
-    def sweep(arguments, start, stop):
-        w = work[:, : stop - start]
+    def bind(width):
+        """The program as ``(operation, operands)`` steps on views of ``width`` columns, made
+        once: a sweep then costs one call per instruction, no indexing."""
+        w = work[:, :width]
+        ins = [staged[:, :width] for staged in staged_in]
+        outs = [staged[:, :width] for staged in staged_out]
+        steps = []
         for kind, first, second, target in program:
             if kind == 3:
-                first(w[second[0]], w[second[1]], out=w[target])
+                steps.append((first, (w[second[0]], w[second[1]], w[target])))
             elif kind == 4:
-                first(w[second], out=w[target])
+                steps.append((first, (w[second], w[target])))
             elif kind == 0:
-                w[target] = arguments[first][start:stop, second]
+                steps.append((np.copyto, (w[target], ins[first][second])))
             elif kind == 1:
-                results[first][start:stop, second] = w[target]
+                steps.append((np.copyto, (outs[first][second], w[target])))
             else:
-                w[target] = first
+                steps.append((w[target].fill, (first,)))
+        return steps
 
     def run(*args):
         # column-major flat arguments are row-major (columns x rows) arrays
         arguments = [np.asarray(arg, dtype=float).reshape(n_columns, rows)
                      for arg, rows in zip(args, in_rows)]
         for start in range(0, n_columns, chunk):
-            sweep(arguments, start, min(start + chunk, n_columns))
+            stop = min(start + chunk, n_columns)
+            width = stop - start
+            if width not in bound_programs:
+                bound_programs[width] = bind(width)
+            for staged, argument in zip(staged_in, arguments):
+                staged[:, :width] = argument[start:stop].T
+            for operation, operands in bound_programs[width]:
+                operation(*operands)
+            for staged, result in zip(staged_out, results):
+                result[start:stop] = staged[:, :width].T
         return [result.ravel() for result in results]
 
     run.keep_alive = function
