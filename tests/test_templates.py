@@ -12,7 +12,14 @@ from pyomo.opt import check_optimal_termination
 import uav_pyomo  # noqa: F401
 from uav_pyomo.solver import assert_kkt, cyipopt_solver, solve
 from uav_pyomo.solver.nlp import CasadiNLP
-from uav_pyomo.solver.sparse_plan import PatternUnion, _number_keys, pattern, plan_product
+from uav_pyomo.solver.sparse_plan import (
+    DenseColumnsPlan,
+    PatternUnion,
+    ProductPlan,
+    _number_keys,
+    pattern,
+    plan_product,
+)
 from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -383,15 +390,27 @@ def test_scaled_difference_sees_errors_in_small_rows():
                               lower_triangle=True) == pytest.approx(1e-10)
 
 
-def test_product_plan_matches_dense_product():
+@pytest.mark.parametrize("density, kind", [(0.5, DenseColumnsPlan), (0.05, ProductPlan)],
+                         ids=["dense columns", "pairs"])
+def test_product_plans_match_dense_product(density, kind):
+    """Both kinds of plan: the product's values and exactly its structural pattern, a repeated
+    entry of the left factor adding."""
     rng = np.random.default_rng(3)
-    a = (rng.random((7, 5)) < 0.4) * rng.standard_normal((7, 5))
-    b = (rng.random((5, 6)) < 0.4) * rng.standard_normal((5, 6))
+    a = (rng.random((30, 20)) < 0.3) * rng.standard_normal((30, 20))
+    b = (rng.random((20, 40)) < density) * rng.standard_normal((20, 40))
     ar, ac = np.nonzero(a)
     br, bc = np.nonzero(b)
+    left_values = np.append(a[ar, ac], 0.5)
+    ar, ac = np.append(ar, ar[0]), np.append(ac, ac[0])
+    a[ar[0], ac[0]] += 0.5
     plan = plan_product(pattern(ar, ac, a.shape), pattern(br, bc, b.shape))
-    product = _dense(plan.result.rows, plan.result.cols, plan(a[ar, ac], b[br, bc]), (7, 6))
+    assert isinstance(plan, kind)
+    product = _dense(plan.result.rows, plan.result.cols, plan(left_values, b[br, bc]), (30, 40))
     assert product == pytest.approx(a @ b, abs=1e-14)
+    structural = np.nonzero((a != 0).astype(int) @ (b != 0).astype(int))
+    assert sorted(zip(plan.result.rows, plan.result.cols)) == sorted(zip(*structural))
+    empty = plan_product(pattern([], [], a.shape), pattern(br, bc, b.shape))
+    assert empty.result.nnz == 0 and empty(np.zeros(0), b[br, bc]).size == 0
 
 
 @pytest.mark.parametrize("key_range", [50, 10**9])  # numbered by a table, by sorting

@@ -4,7 +4,10 @@ IPOPT needs Jacobian and Hessian values in one fixed order at every iteration. s
 products and sums drop entries that happen to be zero, which changes the pattern, so the bridge
 derivatives of :mod:`uav_pyomo.solver.templates` use plans instead: for ``R = P Q`` the plan
 stores, for every pair of nonzeros that meet, the output slot and the two input slots, and
-evaluates ``R`` with one ``numpy.bincount``.
+evaluates ``R`` with one ``numpy.bincount`` (:class:`ProductPlan`). A right factor nearly dense
+in a few columns (the derivatives of template arguments by the design variables) is laid out
+dense and multiplied by scipy instead (:class:`DenseColumnsPlan`), which keeps ``R``'s pattern:
+a dense product drops nothing.
 
 Planning numbers the distinct ``(row, column)`` keys of millions of entries. Where the keys fall
 in a range at most :data:`DENSE_KEY_FACTOR` times their count (products into the few design
@@ -17,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import csr_array
 
 #: Keys are numbered by a table over their range where it is at most this many times their count.
 DENSE_KEY_FACTOR = 4
@@ -55,7 +59,8 @@ def sparsity_pattern(matrix) -> Pattern:
 
 @dataclass(frozen=True)
 class ProductPlan:
-    """Plan of ``R = P Q``: ``R.values = bincount(out, P.values[p] * Q.values[q])``."""
+    """Plan of ``R = P Q`` by its meeting pairs:
+    ``R.values = bincount(out, P.values[p] * Q.values[q])``."""
 
     result: Pattern
     out: np.ndarray
@@ -68,26 +73,80 @@ class ProductPlan:
         )
 
 
-def plan_product(left: Pattern, right: Pattern) -> ProductPlan:
-    """Plan the product of two sparse matrices with the given patterns."""
+class DenseColumnsPlan:
+    """Plan of ``R = P Q`` for a right factor nearly dense in its few distinct columns (the
+    design variables that template arguments depend on): ``Q`` is laid out as a dense array
+    over those columns and multiplied by ``P`` (CSR) in scipy, one multiply-add per entry of
+    ``P`` and column, where :class:`ProductPlan` gathers and scatters every meeting pair.
+
+    Each entry of ``R`` sums the same products in the same order as :class:`ProductPlan` does,
+    plus products with the dense array's zeros (exact for finite values of ``P``).
+
+    Parameters
+    ----------
+    left, right : Pattern
+        Patterns of ``P`` and ``Q``.
+    columns : numpy.ndarray
+        The distinct columns of ``right``, increasing.
+    column_codes : numpy.ndarray
+        Position of every entry's column of ``right`` in ``columns``.
+    """
+
+    def __init__(self, left: Pattern, right: Pattern, columns: np.ndarray,
+                 column_codes: np.ndarray) -> None:
+        self._n_columns = n_columns = columns.size
+        self._left_order = np.argsort(left.rows, kind="stable")
+        row_starts = np.concatenate(([0], np.cumsum(np.bincount(left.rows,
+                                                                minlength=left.shape[0]))))
+        self._left = csr_array((np.ones(left.nnz), left.cols[self._left_order], row_starts),
+                               shape=left.shape)
+        self._right_rows = right.shape[0]
+        self._right_slots = right.rows * n_columns + column_codes
+        present = np.bincount(self._right_slots, minlength=self._right_rows * n_columns) > 0
+        # meeting pairs per (row, column): positive exactly where R has a structural entry
+        pairs = self._left @ present.reshape(self._right_rows, n_columns).astype(float)
+        self._result_slots = np.flatnonzero(pairs.ravel())
+        self.result = Pattern(self._result_slots // n_columns,
+                              columns[self._result_slots % n_columns],
+                              (left.shape[0], right.shape[1]))
+
+    def __call__(self, p_values: np.ndarray, q_values: np.ndarray) -> np.ndarray:
+        self._left.data[:] = p_values[self._left_order]
+        dense = np.bincount(self._right_slots, weights=q_values,
+                            minlength=self._right_rows * self._n_columns)
+        product = self._left @ dense.reshape(self._right_rows, self._n_columns)
+        return product.ravel()[self._result_slots]
+
+
+def plan_product(left: Pattern, right: Pattern) -> ProductPlan | DenseColumnsPlan:
+    """Plan the product of two sparse matrices with the given patterns: a
+    :class:`DenseColumnsPlan` where the right factor is nearly dense in its distinct columns
+    (at most :data:`DENSE_KEY_FACTOR` times its entries) and the left factor's rows times those
+    columns are at most that many times the meeting pairs, else a :class:`ProductPlan`."""
     if left.shape[1] != right.shape[0]:
         raise ValueError(f"shapes {left.shape} and {right.shape} do not multiply")
-    order = np.argsort(right.rows, kind="stable")
     counts = np.bincount(right.rows, minlength=right.shape[0])
-    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
     repeats = counts[left.cols]
     total = int(repeats.sum())
+    # the result's columns numbered among the right factor's distinct columns (often a few)
+    shape = (left.shape[0], right.shape[1])
+    if not total:
+        empty = np.zeros(0, dtype=np.int64)
+        return ProductPlan(pattern(empty, empty, shape), empty, empty, empty)
+    columns, column_codes = _number_keys(right.cols, right.shape[1])
+    if (right.shape[0] * columns.size <= DENSE_KEY_FACTOR * right.nnz
+            and left.shape[0] * columns.size <= DENSE_KEY_FACTOR * total):
+        return DenseColumnsPlan(left, right, columns, column_codes)
+    order = np.argsort(right.rows, kind="stable")
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
     p_index = np.repeat(np.arange(left.nnz, dtype=np.int64), repeats)
     # pair t of left entry e meets the right entry at sorted position starts[col e] + (t - first t of e)
     q_index = np.arange(total, dtype=np.int64)
     q_index += np.repeat(starts[left.cols] - (np.cumsum(repeats) - repeats), repeats)
     q_index = order[q_index]
-    # the result's columns numbered among the right factor's distinct columns (often a few)
-    columns, column_codes = np.unique(right.cols, return_inverse=True)
-    keys = left.rows[p_index] * columns.size + column_codes.ravel()[q_index]
+    keys = left.rows[p_index] * columns.size + column_codes[q_index]
     unique_keys, out = _number_keys(keys, left.shape[0] * columns.size)
-    result = Pattern(unique_keys // columns.size, columns[unique_keys % columns.size],
-                     (left.shape[0], right.shape[1]))
+    result = Pattern(unique_keys // columns.size, columns[unique_keys % columns.size], shape)
     return ProductPlan(result, out, p_index, q_index)
 
 
