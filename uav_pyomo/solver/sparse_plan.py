@@ -168,6 +168,13 @@ def _number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarr
     return sorted_keys[first], positions
 
 
+def pattern_of_keys(keys: np.ndarray, shape) -> tuple[Pattern, np.ndarray]:
+    """The pattern of the distinct column-major keys ``col * shape[0] + row`` (sorted
+    column-major) and the position of every key's entry in it."""
+    distinct, slots = _number_keys(keys, shape[0] * shape[1])
+    return Pattern(distinct % shape[0], distinct // shape[0], (int(shape[0]), int(shape[1]))), slots
+
+
 @dataclass(frozen=True)
 class Scatter:
     """Adds the values of a term into the slots of a target pattern (with weights; ``None``:
@@ -232,9 +239,8 @@ class PatternUnion:
     def finalize(self) -> tuple[Pattern, list[Scatter]]:
         """Return the union pattern (sorted column-major) and one scatter per term."""
         all_keys = [cols * self.shape[0] + rows for rows, cols, _, _ in self._terms]
-        keys, slots = _number_keys(np.concatenate(all_keys) if all_keys else np.zeros(0, np.int64),
-                                   self.shape[0] * self.shape[1])
-        union = Pattern(keys % self.shape[0], keys // self.shape[0], self.shape)
+        union, slots = pattern_of_keys(
+            np.concatenate(all_keys) if all_keys else np.zeros(0, np.int64), self.shape)
         ends = np.cumsum([term_keys.size for term_keys in all_keys])
         scatters = [Scatter(term_slots, weights, source) for (_, _, source, weights), term_slots
                     in zip(self._terms, np.split(slots, ends[:-1]))]

@@ -85,6 +85,7 @@ from uav_pyomo.solver.row_templates import AssembledMatrix, RowTemplates
 from uav_pyomo.solver.sparse_plan import (
     PatternUnion,
     pattern,
+    pattern_of_keys,
     plan_product,
     sparsity_pattern,
 )
@@ -610,7 +611,7 @@ class TemplatedDerivatives:
 
         # Mapped kernels: values, gradients and Hessians of every entry.
         self._maps = []
-        d_rows, d_slots, h_rows, h_cols = [], [], [], []
+        d_rows, d_slots, h_keys = [], [], []
         a_offset = u_offset = 0
         for block in blocks:
             kernel = block.kernel
@@ -629,11 +630,14 @@ class TemplatedDerivatives:
                 lower_r, lower_c = (np.asarray(i, dtype=np.int64)
                                     for i in hessian.sparsity().get_triplet())
                 # the entry's H_k = T_k + T_k' with T_k its lower triangle, diagonal halved;
-                # mapped, the values come entry after entry (n_h x n_e, column-major)
+                # mapped, the values come entry after entry (n_h x n_e, column-major). Each
+                # value's key in the lower triangle over the distinct arguments (module docstring,
+                # item 3: T_k may fall on either side of it once its slots are numbered so).
                 diagonal_factor = np.where(lower_r == lower_c, 0.5, 1.0)
                 offsets = u_offset + (np.arange(n_e) * n_u)[:, None]
-                h_rows.append((lower_r[None, :] + offsets).ravel())
-                h_cols.append((lower_c[None, :] + offsets).ravel())
+                rows = select[(lower_r[None, :] + offsets).ravel()]
+                cols = select[(lower_c[None, :] + offsets).ravel()]
+                h_keys.append(np.minimum(rows, cols) * self.nv + np.maximum(rows, cols))
             derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
             self._maps.append((mapped_evaluator(kernel, n_e), mapped_evaluator(derivative, n_e),
                                n_e, n_u,
@@ -690,13 +694,16 @@ class TemplatedDerivatives:
         if exact_hessian:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
-            self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_rows),
-                               np.concatenate(h_cols),
+            self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_keys),
                                self.row_templates.symbolic_groups(row_groups))
+        n_kernel_hessians = sum(n_e * factor.size for _, _, n_e, _, _, factor in self._maps)
+        # the kernel Hessians at the current point, and weighted: reused, not reallocated
+        self._kernel_hessians = np.empty(n_kernel_hessians)
+        self._weighted_hessians = np.empty(n_kernel_hessians)
         self._cache_x = None
         self._values_x = None
 
-    def _plan_hessian(self, x, b, v, f, g, g_x, h_rows, h_cols, row_groups) -> None:
+    def _plan_hessian(self, x, b, v, f, g, g_x, kernel_hessian_keys, row_groups) -> None:
         sigma = ca.SX.sym("sigma")
         lam = ca.SX.sym("lambda", self.m)
         lagrangian = sigma * f + (ca.dot(lam, g) if self.m else 0)
@@ -724,12 +731,8 @@ class TemplatedDerivatives:
         self._lbb_bx_plan = plan_product(self._l_bb.pattern, b_x)
         self._bx_lbb_bx_plan = plan_product(b_x.transpose(), self._lbb_bx_plan.result)
         # P' blockdiag(mu_k H_k) P = M + M' on the distinct arguments, M = P' blockdiag(mu_k T_k) P
-        # gathered onto the lower triangle (an entry's T_k may fall on either side of it once
-        # its slots are numbered as distinct arguments), then v_x' M v_x + its transpose.
-        rows, cols = self._select[h_rows], self._select[h_cols]
-        union = PatternUnion((self.nv, self.nv))
-        union.add_term(pattern(np.maximum(rows, cols), np.minimum(rows, cols), (self.nv, self.nv)))
-        self._m_pattern, (self._m_scatter,) = union.finalize()
+        # gathered onto the lower triangle, then v_x' M v_x + its transpose.
+        self._m_pattern, self._m_slots = pattern_of_keys(kernel_hessian_keys, (self.nv, self.nv))
         self._m_vx_plan = plan_product(self._m_pattern, self._v_x_pattern)
         self._vx_m_vx_plan = plan_product(self._v_x_pattern.transpose(), self._m_vx_plan.result)
         union = PatternUnion((self.n, self.n), lower=True)
@@ -777,15 +780,16 @@ class TemplatedDerivatives:
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache
         u_values, a, b = self._values(x)
-        gradients, hessians = [], []
-        offset = 0
-        for _, derivative_map, n_e, n_u, constants, _ in self._maps:
+        gradients = []
+        offset = h_offset = 0
+        for _, derivative_map, n_e, n_u, constants, diagonal_factor in self._maps:
             outputs = derivative_map(u_values[offset: offset + n_e * n_u], constants)
-            # concatenate below copies out of the evaluator's buffers
+            # copied out of the evaluator's buffers: by concatenate below, into the Hessians' own
             gradients.append(outputs[0])
             if len(outputs) > 1:
-                hessians.append(outputs[1])
+                self._kernel_hessians[h_offset: h_offset + outputs[1].size] = outputs[1]
             offset += n_e * n_u
+            h_offset += n_e * diagonal_factor.size
         d = np.concatenate(gradients)
         dp = np.zeros(self._dp_pattern.nnz)
         self._dp_scatter.add_into(dp, d)
@@ -798,7 +802,7 @@ class TemplatedDerivatives:
             self._s_x_scatter[0].add_into(s_x, a[terms.placeholder_index])
             self._s_x_scatter[1].add_into(s_x, self._sa_ax_plan(x[terms.variable_index], a_x))
             b_x = np.concatenate([a_x, s_x])
-        self._cache = (a, b, d, np.concatenate(hessians) if hessians else None, v_x, a_x, b_x)
+        self._cache = (a, b, d, self._kernel_hessians, v_x, a_x, b_x)
         self._cache_x = x.copy()
         return self._cache
 
@@ -862,8 +866,8 @@ class TemplatedDerivatives:
         l_xx = self._l_xx.values(l_xx, templated_hessian)
         l_bb = self._l_bb.values(l_bb, templated_hessian)
         mu = self._placeholder_weights(x, l_b)
-        m_values = np.zeros(self._m_pattern.nnz)
-        self._m_scatter.add_into(m_values, h * self._hessian_weights(mu))
+        m_values = np.bincount(self._m_slots, weights=self._weighted_kernel_hessians(h, mu),
+                               minlength=self._m_pattern.nnz)
         values = np.zeros(self.hessian_pattern.nnz)
         scatter = self._hess_scatter
         scatter[0].add_into(values, l_xx)
@@ -876,12 +880,17 @@ class TemplatedDerivatives:
             scatter[5].add_into(values, self._e_plan(l_b[self.na:][terms.sum_index], a_x))
         return values
 
-    def _hessian_weights(self, l_a):
-        """Weights of the lower-triangle Hessian values of every entry k: mu_k, halved on the
-        diagonal (the values of T_k, ``H_k = T_k + T_k'``)."""
-        parts = []
-        offset = 0
+    def _weighted_kernel_hessians(self, h, l_a):
+        """The lower-triangle Hessian values of every entry k weighted by mu_k and halved on the
+        diagonal (the values of mu_k T_k, ``H_k = T_k + T_k'``), in a reused buffer."""
+        weighted = self._weighted_hessians
+        offset = h_offset = 0
         for _, _, n_e, _, _, diagonal_factor in self._maps:
-            parts.append((l_a[offset: offset + n_e, None] * diagonal_factor[None, :]).ravel())
+            n_h = diagonal_factor.size
+            block = weighted[h_offset: h_offset + n_e * n_h].reshape(n_e, n_h)
+            np.multiply(h[h_offset: h_offset + n_e * n_h].reshape(n_e, n_h),
+                        l_a[offset: offset + n_e, None], out=block)
+            block *= diagonal_factor
             offset += n_e
-        return np.concatenate(parts)
+            h_offset += n_e * n_h
+        return weighted
