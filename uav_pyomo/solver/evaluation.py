@@ -102,10 +102,12 @@ _WORK_VALUES = 1 << 22
 
 
 #: Fewest columns for which the column sweep beats CasADi's map: the sweep pays one numpy call
-#: per instruction (about a microsecond), the map a few nanoseconds per instruction and column.
-#: Row templates over the 25 flight conditions of the default DTP ran their Jacobian and Hessian
-#: 2-4x slower swept than mapped; the Biot-Savart kernels' 40,000 columns run 6x faster swept.
-MIN_SWEEP_COLUMNS = 256
+#: per instruction (about 0.4 us), the map about 4 ns per instruction and column, so they break
+#: even near 100 columns (Biot-Savart kernel derivatives of 58-180 entries: 58 and 70 columns
+#: ran 1.5x faster mapped, 176-180 columns 1.7x faster swept). Row templates over the 25 flight
+#: conditions of the default DTP ran their Jacobian and Hessian 2-4x slower swept than mapped;
+#: the Biot-Savart kernels' 40,000 columns run 6x faster swept.
+MIN_SWEEP_COLUMNS = 128
 
 
 def column_evaluator(function: ca.Function, n_columns: int):
