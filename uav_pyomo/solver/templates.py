@@ -306,7 +306,18 @@ class TemplatingConverter(PyomoToCasadi):
             return super()._sum(node)
         placeholders, variables = [], []
         rest = 0.0
+        entry_position, numbered = self._entry_position, self._var_symbol
         for arg in args:
+            # fast path, most of the N^2 K terms: an entry met before times a numbered free
+            # variable (the same answer as the general test, without its calls)
+            if type(arg) is ne.ProductExpression:
+                coefficient, var = arg.args
+                if type(var) is VarData and id(var) in numbered and not var.fixed:
+                    position = entry_position.get(id(coefficient))
+                    if position is not None:
+                        placeholders.append(position)
+                        variables.append(var)
+                        continue
             pair = self._placeholder_times_variable(arg)
             if pair is None:
                 rest = self._add(rest, self._node(arg))
