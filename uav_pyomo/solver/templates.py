@@ -225,10 +225,10 @@ def _declared_groups(component, declaration) -> dict:
         if not hasattr(declaration[key], "__len__") or len(declaration[key]) != len(entries):
             raise ValueError(f"{field}['{key}']: must be a sequence with one item per entry of "
                              f"the component ({len(entries)})")
-    accepted: dict[type, bool] = {}  # argument type -> is it a Var
     groups: dict = {}
+    all_arguments = declaration["arguments"]
     for k, (entry, label, arguments) in enumerate(
-            zip(entries, declaration["groups"], declaration["arguments"])):
+            zip(entries, declaration["groups"], all_arguments)):
         try:
             members = groups.setdefault(label, [])
         except TypeError:
@@ -239,18 +239,24 @@ def _declared_groups(component, declaration) -> dict:
         if members and len(arguments) != len(members[0][1]):
             raise ValueError(f"{field}['arguments'][{k}]: {len(arguments)} arguments, the first "
                              f"entry of group {label!r} has {len(members[0][1])}")
-        for r, argument in enumerate(arguments):
-            is_var = accepted.get(type(argument))
-            if is_var is None:
-                is_var = isinstance(argument, VarData)
-                if not (is_var or getattr(argument, "is_named_expression_type", bool)()):
-                    raise ValueError(f"{field}['arguments'][{k}][{r}]: {argument!r} is neither "
-                                     "a Var nor a named Expression")
-                accepted[type(argument)] = is_var
-            if is_var and argument.fixed:
-                raise _FixedArgument(f"declared argument {argument.name} is fixed")
         if entry.expr is not None:
             members.append((entry, arguments))
+    # entries share their arguments (mesh nodes), so each distinct object is checked once, in
+    # the order of first appearance
+    distinct = {id(argument): argument for arguments in all_arguments for argument in arguments}
+    accepted: dict[type, bool] = {}  # argument type -> is it a Var
+    for argument in distinct.values():
+        is_var = accepted.get(type(argument))
+        if is_var is None:
+            is_var = isinstance(argument, VarData)
+            if not (is_var or getattr(argument, "is_named_expression_type", bool)()):
+                k, r = next((k, r) for k, arguments in enumerate(all_arguments)
+                            for r, other in enumerate(arguments) if other is argument)
+                raise ValueError(f"{field}['arguments'][{k}][{r}]: {argument!r} is neither "
+                                 "a Var nor a named Expression")
+            accepted[type(argument)] = is_var
+        if is_var and argument.fixed:
+            raise _FixedArgument(f"declared argument {argument.name} is fixed")
     return groups
 
 
@@ -525,22 +531,19 @@ class TemplatingConverter(PyomoToCasadi):
         if kernel.n_instructions() < MIN_KERNEL_INSTRUCTIONS:
             return
 
-        arguments = []
-        constants = np.zeros((n_c, len(members)))
-        converted: dict[int, ca.SX] = {}  # id of an argument object -> its SX (entries share them)
+        # entries share their argument objects: each converted once, in the order of first
+        # appearance (which numbers the variables)
+        distinct = {id(obj): obj for _, (variable_arguments, _) in members
+                    for obj in variable_arguments}
         self._building_arguments = True
         try:
-            for k, (_, (variable_arguments, constant_values)) in enumerate(members):
-                column = []
-                for obj in variable_arguments:
-                    argument = converted.get(id(obj))
-                    if argument is None:
-                        argument = converted[id(obj)] = self._sx(self._node(obj))
-                    column.append(argument)
-                arguments.append(column)
-                constants[:, k] = constant_values
+            converted = {key: self._sx(self._node(obj)) for key, obj in distinct.items()}
         finally:
             self._building_arguments = False
+        arguments = [[converted[id(obj)] for obj in variable_arguments]
+                     for _, (variable_arguments, _) in members]
+        constants = np.array([constant_values for _, (_, constant_values) in members],
+                             dtype=float).reshape(len(members), n_c).T
         symbols = ca.symvar(ca.vertcat(*converted.values()))
         if any(symbol.element_hash() in self._placeholder_hashes for symbol in symbols):
             return  # arguments built from another template's entries: stay flat
