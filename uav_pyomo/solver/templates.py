@@ -599,21 +599,19 @@ class TemplatedDerivatives:
 
         # Distinct arguments v and the selection of every argument slot (U = P v).
         slot_arguments = [arg for b in blocks for column in b.arguments for arg in column]
+        # slots mostly share their SX objects: by id first (in order of first appearance),
+        # then the distinct objects by the (slower) element hash
+        objects = {id(argument): argument for argument in slot_arguments}
         distinct: dict[int, int] = {}
-        # slots mostly share their SX objects: by id first, before the (slower) element hash
         index_of_object: dict[int, int] = {}
         distinct_arguments = []
-        select = np.empty(len(slot_arguments), dtype=np.int64)
-        for slot, argument in enumerate(slot_arguments):
-            index = index_of_object.get(id(argument))
-            if index is None:
-                key = argument.element_hash()
-                index = distinct.get(key)
-                if index is None:
-                    index = distinct[key] = len(distinct_arguments)
-                    distinct_arguments.append(argument)
-                index_of_object[id(argument)] = index
-            select[slot] = index
+        for key, argument in objects.items():
+            index = distinct.setdefault(argument.element_hash(), len(distinct_arguments))
+            if index == len(distinct_arguments):
+                distinct_arguments.append(argument)
+            index_of_object[key] = index
+        select = np.fromiter(map(index_of_object.__getitem__, map(id, slot_arguments)),
+                             dtype=np.int64, count=len(slot_arguments))
         self._select = select
         self.nu = len(slot_arguments)
         self.nv = len(distinct_arguments)
