@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from uav_pyomo.solver.evaluation import column_evaluator, evaluator
+from uav_pyomo.solver.evaluation import SweepWorkspace, column_evaluator, evaluator
 
 
 def _mapped_by_casadi(function, n, *args):
@@ -94,3 +94,27 @@ def test_few_columns_and_empty_inputs(n):
     ours = column_evaluator(function, n)(args, np.zeros(0))
     reference = _mapped_by_casadi(function, n, args, np.zeros(0))
     np.testing.assert_array_equal(ours[0], reference[0])
+
+
+def test_evaluators_sharing_a_workspace_equal_their_own():
+    """Evaluators share one scratch buffer of the largest reservation, called in turn; one made
+    after the first use (larger) gets its own buffer and every result stays bitwise equal."""
+    function = _kernel_of_every_exact_operation()
+    x = ca.SX.sym("x", 2)
+    small = ca.Function("small", [x], [x[0] * x[1] + x[0] / (1.0 + x[1] * x[1])])
+    rng = np.random.default_rng(11)
+    u, c, y = rng.normal(size=3 * 300), rng.normal(size=2 * 300), rng.normal(size=2 * 200)
+    workspace = SweepWorkspace()
+    shared = [column_evaluator(function, 300, workspace), column_evaluator(small, 200, workspace)]
+    own = [column_evaluator(function, 300), column_evaluator(small, 200)]
+    for _ in range(2):  # in turn, each after the other has used the buffer
+        for ours, reference in zip(shared[0](u, c), own[0](u, c)):
+            np.testing.assert_array_equal(ours, reference)
+        np.testing.assert_array_equal(shared[1](y)[0], own[1](y)[0])
+    size = workspace.buffer().size
+    later = column_evaluator(function, 900, workspace)
+    args = rng.normal(size=3 * 900), rng.normal(size=2 * 900)
+    for ours, reference in zip(later(*args), column_evaluator(function, 900)(*args)):
+        np.testing.assert_array_equal(ours, reference)
+    np.testing.assert_array_equal(shared[1](y)[0], own[1](y)[0])
+    assert workspace.buffer().size > size

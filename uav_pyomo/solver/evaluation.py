@@ -110,14 +110,41 @@ _WORK_VALUES = 1 << 22
 MIN_SWEEP_COLUMNS = 128
 
 
-def column_evaluator(function: ca.Function, n_columns: int):
+class SweepWorkspace:
+    """Scratch memory (registers, staged arguments and results) shared by column evaluators
+    that never run at the same time, such as the kernels of one NLP: 160 MB of separate work
+    arrays for the wing + tail VLM at 7 x 31 nodes and 20 conditions, 27 MB shared.
+
+    Every evaluator reserves its size when it is made; the buffer, of the largest reservation,
+    is allocated at the first use, so evaluators made before any of them runs share it (one
+    made later and larger gets a buffer of its own, correct but not shared).
+    """
+
+    def __init__(self) -> None:
+        self._size = 0
+        self._buffer = np.empty(0)
+
+    def reserve(self, n_values: int) -> None:
+        """Make the buffer hold at least ``n_values`` values."""
+        self._size = max(self._size, n_values)
+
+    def buffer(self) -> np.ndarray:
+        """The shared buffer, of at least every size reserved so far."""
+        if self._buffer.size < self._size:
+            self._buffer = np.empty(self._size)
+        return self._buffer
+
+
+def column_evaluator(function: ca.Function, n_columns: int,
+                     workspace: SweepWorkspace | None = None):
     """Evaluator of ``function`` on ``n_columns`` argument columns at once, or ``None``.
 
     Same call convention as :func:`evaluator` applied to ``function.map(n_columns)``: every
     argument flat and column-major (input ``i`` is ``nnz_in(i) x n_columns``), every result
     likewise, bitwise equal to CasADi's. ``None`` when the function uses an operation whose
     result is not exactly rounded (transcendental functions, powers) or that this evaluator does
-    not implement (calls of other functions); then use CasADi's map.
+    not implement (calls of other functions); then use CasADi's map. ``workspace``: scratch
+    memory shared with other evaluators that never run at the same time (default: its own).
     """
     if not isinstance(function, ca.Function) or not function.is_a("SXFunction"):
         return None
@@ -142,18 +169,21 @@ def column_evaluator(function: ca.Function, n_columns: int):
     out_rows = [function.nnz_out(i) for i in range(function.n_out())]
     chunk = max(64, min(n_columns, _WORK_VALUES // max(n_registers, 1)))
     # registers, and a chunk's arguments and results transposed: every operand a contiguous row
-    work = np.empty((n_registers, chunk))
-    staged_in = [np.empty((rows, chunk)) for rows in in_rows]
-    staged_out = [np.empty((rows, chunk)) for rows in out_rows]
+    scratch_rows = [n_registers, *in_rows, *out_rows]
+    if workspace is None:
+        workspace = SweepWorkspace()
+    workspace.reserve(sum(scratch_rows) * chunk)
     results = [np.zeros((n_columns, rows)) for rows in out_rows]
-    bound_programs: dict[int, list] = {}
+    bound_programs: dict[int, tuple] = {}
 
     def bind(width):
-        """The program as ``(operation, operands)`` steps on views of ``width`` columns, made
-        once: a sweep then costs one call per instruction, no indexing."""
-        w = work[:, :width]
-        ins = [staged[:, :width] for staged in staged_in]
-        outs = [staged[:, :width] for staged in staged_out]
+        """The program as ``(operation, operands)`` steps on views of ``width`` columns of the
+        workspace, made once: a sweep then costs one call per instruction, no indexing. Also
+        returns the staged arguments and results."""
+        ends = np.cumsum(scratch_rows) * chunk
+        work, *staged = [segment.reshape(rows, chunk)[:, :width] for segment, rows in zip(
+            np.split(workspace.buffer()[: ends[-1]], ends[:-1]), scratch_rows)]
+        w, ins, outs = work, staged[: len(in_rows)], staged[len(in_rows):]
         steps = []
         for kind, first, second, target in program:
             if kind == 3:
@@ -166,7 +196,7 @@ def column_evaluator(function: ca.Function, n_columns: int):
                 steps.append((np.copyto, (outs[first][second], w[target])))
             else:
                 steps.append((w[target].fill, (first,)))
-        return steps
+        return steps, ins, outs
 
     def run(*args):
         # column-major flat arguments are row-major (columns x rows) arrays
@@ -177,22 +207,25 @@ def column_evaluator(function: ca.Function, n_columns: int):
             width = stop - start
             if width not in bound_programs:
                 bound_programs[width] = bind(width)
+            steps, staged_in, staged_out = bound_programs[width]
             for staged, argument in zip(staged_in, arguments):
-                staged[:, :width] = argument[start:stop].T
-            for operation, operands in bound_programs[width]:
+                staged[:] = argument[start:stop].T
+            for operation, operands in steps:
                 operation(*operands)
             for staged, result in zip(staged_out, results):
-                result[start:stop] = staged[:, :width].T
+                result[start:stop] = staged.T
         return [result.ravel() for result in results]
 
     run.keep_alive = function
     return run
 
 
-def mapped_evaluator(function: ca.Function, n_columns: int):
+def mapped_evaluator(function: ca.Function, n_columns: int,
+                     workspace: SweepWorkspace | None = None):
     """``function`` over ``n_columns`` argument columns (call convention of :func:`evaluator`
     on ``function.map(n_columns)``): numpy's column sweep where it applies
-    (:func:`column_evaluator`) and there are at least :data:`MIN_SWEEP_COLUMNS` columns, else
-    CasADi's map."""
-    sweep = column_evaluator(function, n_columns) if n_columns >= MIN_SWEEP_COLUMNS else None
+    (:func:`column_evaluator`, with ``workspace``) and there are at least
+    :data:`MIN_SWEEP_COLUMNS` columns, else CasADi's map."""
+    sweep = (column_evaluator(function, n_columns, workspace)
+             if n_columns >= MIN_SWEEP_COLUMNS else None)
     return sweep or evaluator(function.map(n_columns))

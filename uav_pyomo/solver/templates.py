@@ -79,7 +79,7 @@ from pyomo.core.base.var import VarData
 from pyomo.core.expr import numeric_expr as ne
 
 from uav_pyomo.solver.convert import PyomoToCasadi
-from uav_pyomo.solver.evaluation import evaluator, mapped_evaluator
+from uav_pyomo.solver.evaluation import SweepWorkspace, evaluator, mapped_evaluator
 from uav_pyomo.solver.jacobian import lagrangian_hessian, structured_jacobian
 from uav_pyomo.solver.row_templates import AssembledMatrix, RowTemplates
 from uav_pyomo.solver.sparse_plan import (
@@ -621,8 +621,10 @@ class TemplatedDerivatives:
         self._v_x_pattern = sparsity_pattern(v_x)
         self._v_x_fun = evaluator(ca.Function("arguments_x", [x], [v_x.nz[:]]))
 
-        # Mapped kernels: values, gradients and Hessians of every entry.
+        # Mapped kernels: values, gradients and Hessians of every entry (evaluated one at a
+        # time, so their sweeps share one workspace).
         self._maps = []
+        workspace = SweepWorkspace()
         d_rows, d_slots, h_keys = [], [], []
         a_offset = u_offset = 0
         for block in blocks:
@@ -651,7 +653,8 @@ class TemplatedDerivatives:
                 cols = select[(lower_c[None, :] + offsets).ravel()]
                 h_keys.append(np.minimum(rows, cols) * self.nv + np.maximum(rows, cols))
             derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
-            self._maps.append((mapped_evaluator(kernel, n_e), mapped_evaluator(derivative, n_e),
+            self._maps.append((mapped_evaluator(kernel, n_e, workspace),
+                               mapped_evaluator(derivative, n_e, workspace),
                                n_e, n_u,
                                np.asarray(block.constants).ravel(order="F"), diagonal_factor))
             d_rows.append(a_offset + np.repeat(np.arange(n_e), n_u))
