@@ -177,26 +177,33 @@ def column_evaluator(function: ca.Function, n_columns: int,
     bound_programs: dict[int, tuple] = {}
 
     def bind(width):
-        """The program as ``(operation, operands)`` steps on views of ``width`` columns of the
-        workspace, made once: a sweep then costs one call per instruction, no indexing. Also
-        returns the staged arguments and results."""
+        """The program as operations and their operands, views of ``width`` columns of the
+        workspace (one view per row, shared by the instructions that use it), made once: a
+        sweep then costs one call per instruction, no indexing. Also returns the staged
+        arguments and results."""
         ends = np.cumsum(scratch_rows) * chunk
         work, *staged = [segment.reshape(rows, chunk)[:, :width] for segment, rows in zip(
             np.split(workspace.buffer()[: ends[-1]], ends[:-1]), scratch_rows)]
-        w, ins, outs = work, staged[: len(in_rows)], staged[len(in_rows):]
-        steps = []
+        ins, outs = staged[: len(in_rows)], staged[len(in_rows):]
+        w, in_views, out_views = list(work), [list(a) for a in ins], [list(r) for r in outs]
+        operations, operands = [], []
         for kind, first, second, target in program:
             if kind == 3:
-                steps.append((first, (w[second[0]], w[second[1]], w[target])))
+                operations.append(first)
+                operands.append((w[second[0]], w[second[1]], w[target]))
             elif kind == 4:
-                steps.append((first, (w[second], w[target])))
+                operations.append(first)
+                operands.append((w[second], w[target]))
             elif kind == 0:
-                steps.append((np.copyto, (w[target], ins[first][second])))
+                operations.append(np.copyto)
+                operands.append((w[target], in_views[first][second]))
             elif kind == 1:
-                steps.append((np.copyto, (outs[first][second], w[target])))
+                operations.append(np.copyto)
+                operands.append((out_views[first][second], w[target]))
             else:
-                steps.append((w[target].fill, (first,)))
-        return steps, ins, outs
+                operations.append(w[target].fill)
+                operands.append((first,))
+        return operations, operands, ins, outs
 
     def run(*args):
         # column-major flat arguments are row-major (columns x rows) arrays
@@ -207,11 +214,11 @@ def column_evaluator(function: ca.Function, n_columns: int,
             width = stop - start
             if width not in bound_programs:
                 bound_programs[width] = bind(width)
-            steps, staged_in, staged_out = bound_programs[width]
+            operations, operands, staged_in, staged_out = bound_programs[width]
             for staged, argument in zip(staged_in, arguments):
                 staged[:] = argument[start:stop].T
-            for operation, operands in steps:
-                operation(*operands)
+            for operation, instruction_operands in zip(operations, operands):
+                operation(*instruction_operands)
             for staged, result in zip(staged_out, results):
                 result[start:stop] = staged.T
         return [result.ravel() for result in results]
