@@ -6,9 +6,10 @@
 - :func:`column_evaluator`: one SX function applied to many argument columns (a template's
   kernel over its entries), run as one numpy operation per instruction over all columns at once.
   CasADi's ``Function.map`` runs its virtual machine once per column instead: for the
-  Biot-Savart kernels (8,500 instructions of gradient and Hessian per influence coefficient,
+  Biot-Savart kernels (7,400 instructions of gradient and Hessian per influence coefficient,
   40,000 coefficients at the published mesh) the numpy sweep is 6x faster, with the same
   correctly rounded IEEE operations in the same order: bitwise equal results.
+- :class:`SweepWorkspace`: scratch memory shared by column evaluators that run one at a time.
 """
 
 from __future__ import annotations
