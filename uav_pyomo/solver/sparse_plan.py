@@ -79,8 +79,9 @@ class DenseColumnsPlan:
     over those columns and multiplied by ``P`` (CSR) in scipy, one multiply-add per entry of
     ``P`` and column, where :class:`ProductPlan` gathers and scatters every meeting pair.
 
-    Each entry of ``R`` sums the same products in the same order as :class:`ProductPlan` does,
-    plus products with the dense array's zeros (exact for finite values of ``P``).
+    Each entry of ``R`` sums the same products in the same order as :class:`ProductPlan` does
+    (entries of ``Q`` repeated at one position summed first), plus products with the dense
+    array's zeros (exact for finite values of ``P``).
 
     Parameters
     ----------
@@ -128,11 +129,11 @@ def plan_product(left: Pattern, right: Pattern) -> ProductPlan | DenseColumnsPla
     counts = np.bincount(right.rows, minlength=right.shape[0])
     repeats = counts[left.cols]
     total = int(repeats.sum())
-    # the result's columns numbered among the right factor's distinct columns (often a few)
     shape = (left.shape[0], right.shape[1])
     if not total:
         empty = np.zeros(0, dtype=np.int64)
         return ProductPlan(pattern(empty, empty, shape), empty, empty, empty)
+    # the result's columns numbered among the right factor's distinct columns (often a few)
     columns, column_codes = _number_keys(right.cols, right.shape[1])
     if (right.shape[0] * columns.size <= DENSE_KEY_FACTOR * right.nnz
             and left.shape[0] * columns.size <= DENSE_KEY_FACTOR * total):
