@@ -711,10 +711,9 @@ class TemplatedDerivatives:
                 row_groups = [np.arange(self.m)]
             self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_keys),
                                self.row_templates.symbolic_groups(row_groups))
-        n_kernel_hessians = sum(n_e * factor.size for _, _, n_e, _, _, factor in self._maps)
-        # the kernel Hessians at the current point, and weighted: reused, not reallocated
-        self._kernel_hessians = np.empty(n_kernel_hessians)
-        self._weighted_hessians = np.empty(n_kernel_hessians)
+        # the kernel Hessians weighted: reused, not reallocated
+        self._weighted_hessians = np.empty(
+            sum(n_e * factor.size for _, _, n_e, _, _, factor in self._maps))
         self._cache_x = None
         self._values_x = None
 
@@ -795,16 +794,15 @@ class TemplatedDerivatives:
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache
         u_values, a, b = self._values(x)
-        gradients = []
-        offset = h_offset = 0
-        for _, derivative_map, n_e, n_u, constants, diagonal_factor in self._maps:
+        gradients, hessians = [], []
+        offset = 0
+        for _, derivative_map, n_e, n_u, constants, _ in self._maps:
             outputs = derivative_map(u_values[offset: offset + n_e * n_u], constants)
-            # copied out of the evaluator's buffers: by concatenate below, into the Hessians' own
+            # the gradients copied by concatenate below; the Hessians kept in the evaluators'
+            # buffers, valid until their next call, which only this method makes
             gradients.append(outputs[0])
-            if len(outputs) > 1:
-                self._kernel_hessians[h_offset: h_offset + outputs[1].size] = outputs[1]
+            hessians.extend(outputs[1:])
             offset += n_e * n_u
-            h_offset += n_e * diagonal_factor.size
         d = np.concatenate(gradients)
         dp = np.zeros(self._dp_pattern.nnz)
         self._dp_scatter.add_into(dp, d)
@@ -817,7 +815,7 @@ class TemplatedDerivatives:
             self._s_x_scatter[0].add_into(s_x, a[terms.placeholder_index])
             self._s_x_scatter[1].add_into(s_x, self._sa_ax_plan(x[terms.variable_index], a_x))
             b_x = np.concatenate([a_x, s_x])
-        self._cache = (a, b, d, self._kernel_hessians, v_x, a_x, b_x)
+        self._cache = (a, b, d, hessians, v_x, a_x, b_x)
         self._cache_x = x.copy()
         return self._cache
 
@@ -869,7 +867,7 @@ class TemplatedDerivatives:
         return values
 
     def hessian_values(self, x, sigma, lam):
-        _, b, d, h, v_x, a_x, b_x = self._point(x)
+        _, b, d, hessians, v_x, a_x, b_x = self._point(x)
         l_b, l_xb, l_xx, l_bb = self._lag_fun(x, b, sigma, lam)
         y = np.concatenate([x, b])
         templated_jacobian = self.row_templates.jacobian_values(y)
@@ -881,7 +879,7 @@ class TemplatedDerivatives:
         l_xx = self._l_xx.values(l_xx, templated_hessian)
         l_bb = self._l_bb.values(l_bb, templated_hessian)
         mu = self._placeholder_weights(x, l_b)
-        m_values = np.bincount(self._m_slots, weights=self._weighted_kernel_hessians(h, mu),
+        m_values = np.bincount(self._m_slots, weights=self._weighted_kernel_hessians(hessians, mu),
                                minlength=self._m_pattern.nnz)
         values = np.zeros(self.hessian_pattern.nnz)
         scatter = self._hess_scatter
@@ -895,16 +893,16 @@ class TemplatedDerivatives:
             scatter[5].add_into(values, self._e_plan(l_b[self.na:][terms.sum_index], a_x))
         return values
 
-    def _weighted_kernel_hessians(self, h, l_a):
-        """The lower-triangle Hessian values of every entry k weighted by mu_k and halved on the
-        diagonal (the values of mu_k T_k, ``H_k = T_k + T_k'``), in a reused buffer."""
+    def _weighted_kernel_hessians(self, hessians, l_a):
+        """The lower-triangle Hessian values of every entry k (``hessians``: one array per
+        block) weighted by mu_k and halved on the diagonal (the values of mu_k T_k,
+        ``H_k = T_k + T_k'``), in a reused buffer."""
         weighted = self._weighted_hessians
         offset = h_offset = 0
-        for _, _, n_e, _, _, diagonal_factor in self._maps:
+        for (_, _, n_e, _, _, diagonal_factor), hessian in zip(self._maps, hessians):
             n_h = diagonal_factor.size
             block = weighted[h_offset: h_offset + n_e * n_h].reshape(n_e, n_h)
-            np.multiply(h[h_offset: h_offset + n_e * n_h].reshape(n_e, n_h),
-                        l_a[offset: offset + n_e, None], out=block)
+            np.multiply(hessian.reshape(n_e, n_h), l_a[offset: offset + n_e, None], out=block)
             block *= diagonal_factor
             offset += n_e
             h_offset += n_e * n_h
