@@ -168,11 +168,14 @@ class CasadiNLP:
         for con in self.model.component_data_objects(
             pyo.Constraint, active=True, descend_into=True
         ):
-            if not (con.has_lb() or con.has_ub()):
+            # one standardisation (has_lb, has_ub, body, lb and ub would each make one, and a
+            # body with variables on both sides is built anew by each)
+            lower, body_expr, upper = con.to_bounded_expression(evaluate_bounds=True)
+            if lower is None and upper is None:
                 continue
-            body = converter.convert(con.body, con.name)
-            lb = _numeric_bound(con.lb, -np.inf)
-            ub = _numeric_bound(con.ub, np.inf)
+            body = converter.convert(body_expr, con.name)
+            lb = _numeric_bound(lower, -np.inf)
+            ub = _numeric_bound(upper, np.inf)
             if isinstance(body, float):
                 if lb - 1e-9 <= body <= ub + 1e-9:
                     # Every variable of this constraint is fixed and it holds: not in the NLP.
