@@ -10,9 +10,16 @@ import pytest
 from pyomo.opt import check_optimal_termination
 
 import uav_pyomo  # noqa: F401
-from uav_pyomo.solver import assert_kkt, solve
+from uav_pyomo.solver import assert_kkt, cyipopt_solver, solve
 from uav_pyomo.solver.nlp import CasadiNLP
-from uav_pyomo.solver.sparse_plan import PatternUnion, _number_keys, pattern, plan_product
+from uav_pyomo.solver.sparse_plan import (
+    DenseColumnsPlan,
+    PatternUnion,
+    ProductPlan,
+    _number_keys,
+    pattern,
+    plan_product,
+)
 from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -192,6 +199,36 @@ def test_nonlinear_arguments_and_placeholders_equal_flat():
     assert [b.name for b in templated.template_blocks] == ["kernel"]
 
 
+def test_entries_reading_one_argument_in_two_roles_equal_flat():
+    """Two named Expressions that are the same variable give an entry two slots of one distinct
+    argument: the kernel's mixed second derivative of the two slots lands on the diagonal of the
+    argument-space Hessian, which is assembled from the kernels' lower triangles."""
+    n = 40
+    m = pyo.ConcreteModel()
+    m.i = pyo.RangeSet(0, n - 1)
+    m.p = pyo.Var(initialize=0.8, bounds=(0.2, 3.0))
+    m.q = pyo.Var(initialize=1.3, bounds=(0.2, 3.0))
+    m.left = pyo.Expression(m.i, rule=lambda m, i: m.q)
+    m.right = pyo.Expression(m.i, rule=lambda m, i: m.q)
+    m.node = pyo.Expression(m.i, rule=lambda m, i: m.p * (1 + 0.01 * i))
+    m.kernel = pyo.Expression(
+        m.i,
+        rule=lambda m, i: pyo.exp(-m.left[i] * m.right[i] * m.node[i]) * pyo.sin(m.left[i] + 0.1 * i)
+        + (m.right[i] - m.node[i]) ** 3 * pyo.cos(m.left[i] * m.node[i])
+        + pyo.atan(m.left[i] / (1 + m.right[i] ** 2)) * pyo.sqrt(m.node[i] ** 2 + m.right[i] ** 2)
+        + pyo.log(1 + m.left[i] ** 2 * m.node[i] ** 2) / (2 + pyo.tanh(m.right[i] - m.node[i]) ** 2),
+    )
+    m.y = pyo.Var(m.i, initialize=lambda m, i: 0.1 * (i % 7) - 0.2)
+    m.balance = pyo.Constraint(
+        m.i, rule=lambda m, i: m.kernel[i] * m.y[i] + m.y[i] ** 3 == 0.01 * (i - n / 2))
+    m.obj = pyo.Objective(expr=sum(m.kernel[i] ** 2 for i in m.i) / n + (m.p - 1.1) ** 2)
+    _, templated = _compare_at_random_points(m)
+    bridge = templated._templated
+    assert [b.name for b in templated.template_blocks] == ["kernel"]
+    # three slots per entry: its node, and q as the left and as the right argument
+    assert bridge.nu == 3 * (bridge.nv - 1)
+
+
 def test_free_planform_wing_and_tail_vlm_equals_flat():
     """The vortex-lattice block with the wing planform free (span, chord, taper, sweep, twist)
     and a tail, two conditions sharing the body-fixed wake: AIC . n and force influence of
@@ -232,6 +269,34 @@ def test_bilinear_sums_same_iterations_and_kkt():
 def test_small_groups_stay_flat():
     nlp = CasadiNLP(curved_model(n=10))
     assert nlp.template_blocks == []
+
+
+def test_solve_takes_min_template_size(monkeypatch):
+    """``solve`` and the solver plugin pass ``min_template_size`` to the conversion: the 40
+    kernel entries of the curved model make a kernel with 8, none with 41."""
+    built = []
+    original = cyipopt_solver.CasadiNLP
+
+    def recording(*args, **kwargs):
+        built.append(original(*args, **kwargs))
+        return built[-1]
+
+    monkeypatch.setattr(cyipopt_solver, "CasadiNLP", recording)
+    for size, kernels in ((8, ["kernel"]), (41, [])):
+        assert check_optimal_termination(solve(curved_model(), min_template_size=size))
+        assert [b.name for b in built[-1].template_blocks] == kernels
+    plugin = pyo.SolverFactory("cyipopt_casadi")
+    assert check_optimal_termination(plugin.solve(curved_model(), min_template_size=41))
+    assert built[-1].template_blocks == []
+
+
+@pytest.mark.parametrize("size", [0, -3, 2.5, True, "8"])
+def test_min_template_size_is_validated(size):
+    model = curved_model(n=10)
+    with pytest.raises(ValueError, match="min_template_size must be a positive integer"):
+        solve(model, min_template_size=size)
+    with pytest.raises(ValueError, match="min_template_size must be a positive integer"):
+        CasadiNLP(model, min_template_size=size)
 
 
 # The (12, 3) case: the (16, 2) path crosses a near-singular stretch (step 1.3e-4, dual
@@ -325,15 +390,27 @@ def test_scaled_difference_sees_errors_in_small_rows():
                               lower_triangle=True) == pytest.approx(1e-10)
 
 
-def test_product_plan_matches_dense_product():
+@pytest.mark.parametrize("density, kind", [(0.5, DenseColumnsPlan), (0.05, ProductPlan)],
+                         ids=["dense columns", "pairs"])
+def test_product_plans_match_dense_product(density, kind):
+    """Both kinds of plan: the product's values and exactly its structural pattern, a repeated
+    entry of the left factor adding."""
     rng = np.random.default_rng(3)
-    a = (rng.random((7, 5)) < 0.4) * rng.standard_normal((7, 5))
-    b = (rng.random((5, 6)) < 0.4) * rng.standard_normal((5, 6))
+    a = (rng.random((30, 20)) < 0.3) * rng.standard_normal((30, 20))
+    b = (rng.random((20, 40)) < density) * rng.standard_normal((20, 40))
     ar, ac = np.nonzero(a)
     br, bc = np.nonzero(b)
+    left_values = np.append(a[ar, ac], 0.5)
+    ar, ac = np.append(ar, ar[0]), np.append(ac, ac[0])
+    a[ar[0], ac[0]] += 0.5
     plan = plan_product(pattern(ar, ac, a.shape), pattern(br, bc, b.shape))
-    product = _dense(plan.result.rows, plan.result.cols, plan(a[ar, ac], b[br, bc]), (7, 6))
+    assert isinstance(plan, kind)
+    product = _dense(plan.result.rows, plan.result.cols, plan(left_values, b[br, bc]), (30, 40))
     assert product == pytest.approx(a @ b, abs=1e-14)
+    structural = np.nonzero((a != 0).astype(int) @ (b != 0).astype(int))
+    assert sorted(zip(plan.result.rows, plan.result.cols)) == sorted(zip(*structural))
+    empty = plan_product(pattern([], [], a.shape), pattern(br, bc, b.shape))
+    assert empty.result.nnz == 0 and empty(np.zeros(0), b[br, bc]).size == 0
 
 
 @pytest.mark.parametrize("key_range", [50, 10**9])  # numbered by a table, by sorting

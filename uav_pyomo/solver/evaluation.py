@@ -6,9 +6,10 @@
 - :func:`column_evaluator`: one SX function applied to many argument columns (a template's
   kernel over its entries), run as one numpy operation per instruction over all columns at once.
   CasADi's ``Function.map`` runs its virtual machine once per column instead: for the
-  Biot-Savart kernels (8,500 instructions of gradient and Hessian per influence coefficient,
+  Biot-Savart kernels (7,400 instructions of gradient and Hessian per influence coefficient,
   40,000 coefficients at the published mesh) the numpy sweep is 6x faster, with the same
   correctly rounded IEEE operations in the same order: bitwise equal results.
+- :class:`SweepWorkspace`: scratch memory shared by column evaluators that run one at a time.
 """
 
 from __future__ import annotations
@@ -102,20 +103,49 @@ _WORK_VALUES = 1 << 22
 
 
 #: Fewest columns for which the column sweep beats CasADi's map: the sweep pays one numpy call
-#: per instruction (about a microsecond), the map a few nanoseconds per instruction and column.
-#: Row templates over the 25 flight conditions of the default DTP ran their Jacobian and Hessian
-#: 2-4x slower swept than mapped; the Biot-Savart kernels' 40,000 columns run 6x faster swept.
-MIN_SWEEP_COLUMNS = 256
+#: per instruction (about 0.4 us), the map about 4 ns per instruction and column, so they break
+#: even near 100 columns (Biot-Savart kernel derivatives of 58-180 entries: 58 and 70 columns
+#: ran 1.5x faster mapped, 176-180 columns 1.7x faster swept). Row templates over the 25 flight
+#: conditions of the default DTP ran their Jacobian and Hessian 2-4x slower swept than mapped;
+#: the Biot-Savart kernels' 40,000 columns run 6x faster swept.
+MIN_SWEEP_COLUMNS = 128
 
 
-def column_evaluator(function: ca.Function, n_columns: int):
+class SweepWorkspace:
+    """Scratch memory (registers, staged arguments and results) shared by column evaluators
+    that never run at the same time, such as the kernels of one NLP: 160 MB of separate work
+    arrays for the wing + tail VLM at 7 x 31 nodes and 20 conditions, 27 MB shared.
+
+    Every evaluator reserves its size when it is made; the buffer, of the largest reservation,
+    is allocated at the first use, so evaluators made before any of them runs share it (one
+    made later and larger gets a buffer of its own, correct but not shared).
+    """
+
+    def __init__(self) -> None:
+        self._size = 0
+        self._buffer = np.empty(0)
+
+    def reserve(self, n_values: int) -> None:
+        """Make the buffer hold at least ``n_values`` values."""
+        self._size = max(self._size, n_values)
+
+    def buffer(self) -> np.ndarray:
+        """The shared buffer, of at least every size reserved so far."""
+        if self._buffer.size < self._size:
+            self._buffer = np.empty(self._size)
+        return self._buffer
+
+
+def column_evaluator(function: ca.Function, n_columns: int,
+                     workspace: SweepWorkspace | None = None):
     """Evaluator of ``function`` on ``n_columns`` argument columns at once, or ``None``.
 
     Same call convention as :func:`evaluator` applied to ``function.map(n_columns)``: every
     argument flat and column-major (input ``i`` is ``nnz_in(i) x n_columns``), every result
     likewise, bitwise equal to CasADi's. ``None`` when the function uses an operation whose
     result is not exactly rounded (transcendental functions, powers) or that this evaluator does
-    not implement (calls of other functions); then use CasADi's map.
+    not implement (calls of other functions); then use CasADi's map. ``workspace``: scratch
+    memory shared with other evaluators that never run at the same time (default: its own).
     """
     if not isinstance(function, ca.Function) or not function.is_a("SXFunction"):
         return None
@@ -139,39 +169,71 @@ def column_evaluator(function: ca.Function, n_columns: int):
     in_rows = [function.nnz_in(i) for i in range(function.n_in())]
     out_rows = [function.nnz_out(i) for i in range(function.n_out())]
     chunk = max(64, min(n_columns, _WORK_VALUES // max(n_registers, 1)))
-    work = np.empty((n_registers, chunk))
+    # registers, and a chunk's arguments and results transposed: every operand a contiguous row
+    scratch_rows = [n_registers, *in_rows, *out_rows]
+    if workspace is None:
+        workspace = SweepWorkspace()
+    workspace.reserve(sum(scratch_rows) * chunk)
     results = [np.zeros((n_columns, rows)) for rows in out_rows]
+    bound_programs: dict[int, tuple] = {}
 
-    def sweep(arguments, start, stop):
-        w = work[:, : stop - start]
+    def bind(width):
+        """The program as operations and their operands, views of ``width`` columns of the
+        workspace (one view per row, shared by the instructions that use it), made once: a
+        sweep then costs one call per instruction, no indexing. Also returns the staged
+        arguments and results."""
+        ends = np.cumsum(scratch_rows) * chunk
+        work, *staged = [segment.reshape(rows, chunk)[:, :width] for segment, rows in zip(
+            np.split(workspace.buffer()[: ends[-1]], ends[:-1]), scratch_rows)]
+        ins, outs = staged[: len(in_rows)], staged[len(in_rows):]
+        w, in_views, out_views = list(work), [list(a) for a in ins], [list(r) for r in outs]
+        operations, operands = [], []
         for kind, first, second, target in program:
             if kind == 3:
-                first(w[second[0]], w[second[1]], out=w[target])
+                operations.append(first)
+                operands.append((w[second[0]], w[second[1]], w[target]))
             elif kind == 4:
-                first(w[second], out=w[target])
+                operations.append(first)
+                operands.append((w[second], w[target]))
             elif kind == 0:
-                w[target] = arguments[first][start:stop, second]
+                operations.append(np.copyto)
+                operands.append((w[target], in_views[first][second]))
             elif kind == 1:
-                results[first][start:stop, second] = w[target]
+                operations.append(np.copyto)
+                operands.append((out_views[first][second], w[target]))
             else:
-                w[target] = first
+                operations.append(w[target].fill)
+                operands.append((first,))
+        return operations, operands, ins, outs
 
     def run(*args):
         # column-major flat arguments are row-major (columns x rows) arrays
         arguments = [np.asarray(arg, dtype=float).reshape(n_columns, rows)
                      for arg, rows in zip(args, in_rows)]
         for start in range(0, n_columns, chunk):
-            sweep(arguments, start, min(start + chunk, n_columns))
+            stop = min(start + chunk, n_columns)
+            width = stop - start
+            if width not in bound_programs:
+                bound_programs[width] = bind(width)
+            operations, operands, staged_in, staged_out = bound_programs[width]
+            for staged, argument in zip(staged_in, arguments):
+                staged[:] = argument[start:stop].T
+            for operation, instruction_operands in zip(operations, operands):
+                operation(*instruction_operands)
+            for staged, result in zip(staged_out, results):
+                result[start:stop] = staged.T
         return [result.ravel() for result in results]
 
     run.keep_alive = function
     return run
 
 
-def mapped_evaluator(function: ca.Function, n_columns: int):
+def mapped_evaluator(function: ca.Function, n_columns: int,
+                     workspace: SweepWorkspace | None = None):
     """``function`` over ``n_columns`` argument columns (call convention of :func:`evaluator`
     on ``function.map(n_columns)``): numpy's column sweep where it applies
-    (:func:`column_evaluator`) and there are at least :data:`MIN_SWEEP_COLUMNS` columns, else
-    CasADi's map."""
-    sweep = column_evaluator(function, n_columns) if n_columns >= MIN_SWEEP_COLUMNS else None
+    (:func:`column_evaluator`, with ``workspace``) and there are at least
+    :data:`MIN_SWEEP_COLUMNS` columns, else CasADi's map."""
+    sweep = (column_evaluator(function, n_columns, workspace)
+             if n_columns >= MIN_SWEEP_COLUMNS else None)
     return sweep or evaluator(function.map(n_columns))

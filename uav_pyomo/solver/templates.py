@@ -18,7 +18,9 @@ graph separately, and building the exact derivatives dominates set-up. Here:
    ``J = g_x + g_a A_x``;
    ``H = L_xx + (C + C') + A_x' L_aa A_x + U_x' blockdiag(mu_k d2K_k/du2) U_x + d2(w'U)/dx2``
    with ``C = L_xa A_x``, ``mu = dL/da`` and ``w = D' mu``; every product has a fixed pattern
-   planned once (:mod:`uav_pyomo.solver.sparse_plan`).
+   planned once (:mod:`uav_pyomo.solver.sparse_plan`). The kernel Hessians enter by their
+   lower triangles only: ``d2K_k/du2 = T_k + T_k'`` with ``T_k`` the lower triangle, diagonal
+   halved, so the argument-space term is ``Q + Q'`` with ``Q = U_x' blockdiag(mu_k T_k) U_x``.
 
 4. **Bilinear sums.** A circulation system multiplies every influence coefficient by a
    circulation: ``N^2 K`` products that would make the outer graph (and its Jacobian and
@@ -77,12 +79,13 @@ from pyomo.core.base.var import VarData
 from pyomo.core.expr import numeric_expr as ne
 
 from uav_pyomo.solver.convert import PyomoToCasadi
-from uav_pyomo.solver.evaluation import evaluator, mapped_evaluator
+from uav_pyomo.solver.evaluation import SweepWorkspace, evaluator, mapped_evaluator
 from uav_pyomo.solver.jacobian import lagrangian_hessian, structured_jacobian
 from uav_pyomo.solver.row_templates import AssembledMatrix, RowTemplates
 from uav_pyomo.solver.sparse_plan import (
     PatternUnion,
     pattern,
+    pattern_of_keys,
     plan_product,
     sparsity_pattern,
 )
@@ -222,10 +225,10 @@ def _declared_groups(component, declaration) -> dict:
         if not hasattr(declaration[key], "__len__") or len(declaration[key]) != len(entries):
             raise ValueError(f"{field}['{key}']: must be a sequence with one item per entry of "
                              f"the component ({len(entries)})")
-    accepted: dict[type, bool] = {}  # argument type -> is it a Var
     groups: dict = {}
+    all_arguments = declaration["arguments"]
     for k, (entry, label, arguments) in enumerate(
-            zip(entries, declaration["groups"], declaration["arguments"])):
+            zip(entries, declaration["groups"], all_arguments)):
         try:
             members = groups.setdefault(label, [])
         except TypeError:
@@ -236,18 +239,24 @@ def _declared_groups(component, declaration) -> dict:
         if members and len(arguments) != len(members[0][1]):
             raise ValueError(f"{field}['arguments'][{k}]: {len(arguments)} arguments, the first "
                              f"entry of group {label!r} has {len(members[0][1])}")
-        for r, argument in enumerate(arguments):
-            is_var = accepted.get(type(argument))
-            if is_var is None:
-                is_var = isinstance(argument, VarData)
-                if not (is_var or getattr(argument, "is_named_expression_type", bool)()):
-                    raise ValueError(f"{field}['arguments'][{k}][{r}]: {argument!r} is neither "
-                                     "a Var nor a named Expression")
-                accepted[type(argument)] = is_var
-            if is_var and argument.fixed:
-                raise _FixedArgument(f"declared argument {argument.name} is fixed")
         if entry.expr is not None:
             members.append((entry, arguments))
+    # entries share their arguments (mesh nodes), so each distinct object is checked once, in
+    # the order of first appearance
+    distinct = {id(argument): argument for arguments in all_arguments for argument in arguments}
+    accepted: dict[type, bool] = {}  # argument type -> is it a Var
+    for argument in distinct.values():
+        is_var = accepted.get(type(argument))
+        if is_var is None:
+            is_var = isinstance(argument, VarData)
+            if not (is_var or getattr(argument, "is_named_expression_type", bool)()):
+                k, r = next((k, r) for k, arguments in enumerate(all_arguments)
+                            for r, other in enumerate(arguments) if other is argument)
+                raise ValueError(f"{field}['arguments'][{k}][{r}]: {argument!r} is neither "
+                                 "a Var nor a named Expression")
+            accepted[type(argument)] = is_var
+        if is_var and argument.fixed:
+            raise _FixedArgument(f"declared argument {argument.name} is fixed")
     return groups
 
 
@@ -303,7 +312,18 @@ class TemplatingConverter(PyomoToCasadi):
             return super()._sum(node)
         placeholders, variables = [], []
         rest = 0.0
+        entry_position, numbered = self._entry_position, self._var_symbol
         for arg in args:
+            # fast path, most of the N^2 K terms: an entry met before times a numbered free
+            # variable (the same answer as the general test, without its calls)
+            if type(arg) is ne.ProductExpression:
+                coefficient, var = arg.args
+                if type(var) is VarData and id(var) in numbered and not var.fixed:
+                    position = entry_position.get(id(coefficient))
+                    if position is not None:
+                        placeholders.append(position)
+                        variables.append(var)
+                        continue
             pair = self._placeholder_times_variable(arg)
             if pair is None:
                 rest = self._add(rest, self._node(arg))
@@ -511,22 +531,19 @@ class TemplatingConverter(PyomoToCasadi):
         if kernel.n_instructions() < MIN_KERNEL_INSTRUCTIONS:
             return
 
-        arguments = []
-        constants = np.zeros((n_c, len(members)))
-        converted: dict[int, ca.SX] = {}  # id of an argument object -> its SX (entries share them)
+        # entries share their argument objects: each converted once, in the order of first
+        # appearance (which numbers the variables)
+        distinct = {id(obj): obj for _, (variable_arguments, _) in members
+                    for obj in variable_arguments}
         self._building_arguments = True
         try:
-            for k, (_, (variable_arguments, constant_values)) in enumerate(members):
-                column = []
-                for obj in variable_arguments:
-                    argument = converted.get(id(obj))
-                    if argument is None:
-                        argument = converted[id(obj)] = self._sx(self._node(obj))
-                    column.append(argument)
-                arguments.append(column)
-                constants[:, k] = constant_values
+            converted = {key: self._sx(self._node(obj)) for key, obj in distinct.items()}
         finally:
             self._building_arguments = False
+        arguments = [[converted[id(obj)] for obj in variable_arguments]
+                     for _, (variable_arguments, _) in members]
+        constants = np.array([constant_values for _, (_, constant_values) in members],
+                             dtype=float).reshape(len(members), n_c).T
         symbols = ca.symvar(ca.vertcat(*converted.values()))
         if any(symbol.element_hash() in self._placeholder_hashes for symbol in symbols):
             return  # arguments built from another template's entries: stay flat
@@ -582,21 +599,19 @@ class TemplatedDerivatives:
 
         # Distinct arguments v and the selection of every argument slot (U = P v).
         slot_arguments = [arg for b in blocks for column in b.arguments for arg in column]
+        # slots mostly share their SX objects: by id first (in order of first appearance),
+        # then the distinct objects by the (slower) element hash
+        objects = {id(argument): argument for argument in slot_arguments}
         distinct: dict[int, int] = {}
-        # slots mostly share their SX objects: by id first, before the (slower) element hash
         index_of_object: dict[int, int] = {}
         distinct_arguments = []
-        select = np.empty(len(slot_arguments), dtype=np.int64)
-        for slot, argument in enumerate(slot_arguments):
-            index = index_of_object.get(id(argument))
-            if index is None:
-                key = argument.element_hash()
-                index = distinct.get(key)
-                if index is None:
-                    index = distinct[key] = len(distinct_arguments)
-                    distinct_arguments.append(argument)
-                index_of_object[id(argument)] = index
-            select[slot] = index
+        for key, argument in objects.items():
+            index = distinct.setdefault(argument.element_hash(), len(distinct_arguments))
+            if index == len(distinct_arguments):
+                distinct_arguments.append(argument)
+            index_of_object[key] = index
+        select = np.fromiter(map(index_of_object.__getitem__, map(id, slot_arguments)),
+                             dtype=np.int64, count=len(slot_arguments))
         self._select = select
         self.nu = len(slot_arguments)
         self.nv = len(distinct_arguments)
@@ -606,43 +621,46 @@ class TemplatedDerivatives:
         self._v_x_pattern = sparsity_pattern(v_x)
         self._v_x_fun = evaluator(ca.Function("arguments_x", [x], [v_x.nz[:]]))
 
-        # Mapped kernels: values, gradients and Hessians of every entry.
+        # Mapped kernels: values, gradients and Hessians of every entry (evaluated one at a
+        # time, so their sweeps share one workspace).
         self._maps = []
-        d_rows, d_slots, h_rows, h_cols, h_sources = [], [], [], [], []
-        a_offset = u_offset = h_offset = 0
+        workspace = SweepWorkspace()
+        d_rows, d_slots, h_keys = [], [], []
+        a_offset = u_offset = 0
         for block in blocks:
             kernel = block.kernel
             uk, ck = kernel.sx_in()
             body = kernel(uk, ck)
-            outputs = [ca.gradient(body, uk)]
+            gradient = ca.gradient(body, uk)
+            outputs = [gradient]
             n_e, n_u = block.n_entries, block.n_arguments
-            n_h = 0
+            diagonal_factor = np.zeros(0)
             if exact_hessian:
-                # the structural nonzeros of the lower triangle only (147 of 324 values for a ring entry)
-                hessian = ca.tril(ca.hessian(body, uk)[0])
+                # the structural nonzeros of the lower triangle only (147 of 324 values for a ring
+                # entry), as the Jacobian of the gradient: 13 % fewer instructions and 40 % fewer
+                # registers than casadi.hessian's symmetric colouring for the Biot-Savart kernels
+                hessian = ca.tril(ca.jacobian(gradient, uk))
                 outputs.append(hessian.nz[:])
                 lower_r, lower_c = (np.asarray(i, dtype=np.int64)
                                     for i in hessian.sparsity().get_triplet())
-                n_h = lower_r.size
-                # both triangles of the entry's Hessian, each slot reading its lower value;
-                # mapped, the values come entry after entry (n_h x n_e, column-major)
-                off = lower_r != lower_c
-                local_r = np.concatenate([lower_r, lower_c[off]])
-                local_c = np.concatenate([lower_c, lower_r[off]])
-                local_source = np.concatenate([np.arange(n_h), np.flatnonzero(off)])
-                offsets = (np.arange(n_e) * n_u)[:, None]
-                h_rows.append(u_offset + (local_r[None, :] + offsets).ravel())
-                h_cols.append(u_offset + (local_c[None, :] + offsets).ravel())
-                h_sources.append(h_offset + (local_source[None, :] + (np.arange(n_e) * n_h)[:, None]).ravel())
+                # the entry's H_k = T_k + T_k' with T_k its lower triangle, diagonal halved;
+                # mapped, the values come entry after entry (n_h x n_e, column-major). Each
+                # value's key in the lower triangle over the distinct arguments (module docstring,
+                # item 3: T_k may fall on either side of it once its slots are numbered so).
+                diagonal_factor = np.where(lower_r == lower_c, 0.5, 1.0)
+                offsets = u_offset + (np.arange(n_e) * n_u)[:, None]
+                rows = select[(lower_r[None, :] + offsets).ravel()]
+                cols = select[(lower_c[None, :] + offsets).ravel()]
+                h_keys.append(np.minimum(rows, cols) * self.nv + np.maximum(rows, cols))
             derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
-            self._maps.append((mapped_evaluator(kernel, n_e), mapped_evaluator(derivative, n_e),
+            self._maps.append((mapped_evaluator(kernel, n_e, workspace),
+                               mapped_evaluator(derivative, n_e, workspace),
                                n_e, n_u,
-                               np.asarray(block.constants).ravel(order="F"), n_h))
+                               np.asarray(block.constants).ravel(order="F"), diagonal_factor))
             d_rows.append(a_offset + np.repeat(np.arange(n_e), n_u))
             d_slots.append(u_offset + np.arange(n_e * n_u))
             a_offset += n_e
             u_offset += n_e * n_u
-            h_offset += n_e * n_h
         self._d_entry = np.concatenate(d_rows)
         # D P: the kernel gradients gathered onto the distinct arguments.
         union = PatternUnion((self.na, self.nv))
@@ -691,13 +709,15 @@ class TemplatedDerivatives:
         if exact_hessian:
             if row_groups is None:
                 row_groups = [np.arange(self.m)]
-            self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_rows),
-                               np.concatenate(h_cols), np.concatenate(h_sources),
+            self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_keys),
                                self.row_templates.symbolic_groups(row_groups))
+        # the kernel Hessians weighted: reused, not reallocated
+        self._weighted_hessians = np.empty(
+            sum(n_e * factor.size for _, _, n_e, _, _, factor in self._maps))
         self._cache_x = None
         self._values_x = None
 
-    def _plan_hessian(self, x, b, v, f, g, g_x, h_rows, h_cols, h_sources, row_groups) -> None:
+    def _plan_hessian(self, x, b, v, f, g, g_x, kernel_hessian_keys, row_groups) -> None:
         sigma = ca.SX.sym("sigma")
         lam = ca.SX.sym("lambda", self.m)
         lagrangian = sigma * f + (ca.dot(lam, g) if self.m else 0)
@@ -724,18 +744,16 @@ class TemplatedDerivatives:
         self._c_plan = plan_product(self._l_xb.pattern, b_x)
         self._lbb_bx_plan = plan_product(self._l_bb.pattern, b_x)
         self._bx_lbb_bx_plan = plan_product(b_x.transpose(), self._lbb_bx_plan.result)
-        # P' blockdiag(mu_k H_k) P on the distinct arguments, then v_x' (.) v_x.
-        union = PatternUnion((self.nv, self.nv))
-        union.add_term(pattern(self._select[h_rows], self._select[h_cols], (self.nv, self.nv)),
-                       source=h_sources)
-        self._m_pattern, (self._m_scatter,) = union.finalize()
+        # P' blockdiag(mu_k H_k) P = M + M' on the distinct arguments, M = P' blockdiag(mu_k T_k) P
+        # gathered onto the lower triangle, then v_x' M v_x + its transpose.
+        self._m_pattern, self._m_slots = pattern_of_keys(kernel_hessian_keys, (self.nv, self.nv))
         self._m_vx_plan = plan_product(self._m_pattern, self._v_x_pattern)
         self._vx_m_vx_plan = plan_product(self._v_x_pattern.transpose(), self._m_vx_plan.result)
         union = PatternUnion((self.n, self.n), lower=True)
         union.add_term(self._l_xx.pattern, "lower")
         union.add_term(self._c_plan.result, "plus_transpose")
         union.add_term(self._bx_lbb_bx_plan.result, "symmetric")
-        union.add_term(self._vx_m_vx_plan.result, "symmetric")
+        union.add_term(self._vx_m_vx_plan.result, "plus_transpose")
         union.add_term(sparsity_pattern(w_v_hessian), "lower")
         if self.bilinear:
             # sum_q mu_q d2 s_q / dx2 beyond the placeholders' own second derivatives:
@@ -780,10 +798,10 @@ class TemplatedDerivatives:
         offset = 0
         for _, derivative_map, n_e, n_u, constants, _ in self._maps:
             outputs = derivative_map(u_values[offset: offset + n_e * n_u], constants)
-            # concatenate below copies out of the evaluator's buffers
+            # the gradients copied by concatenate below; the Hessians kept in the evaluators'
+            # buffers, valid until their next call, which only this method makes
             gradients.append(outputs[0])
-            if len(outputs) > 1:
-                hessians.append(outputs[1])
+            hessians.extend(outputs[1:])
             offset += n_e * n_u
         d = np.concatenate(gradients)
         dp = np.zeros(self._dp_pattern.nnz)
@@ -797,7 +815,7 @@ class TemplatedDerivatives:
             self._s_x_scatter[0].add_into(s_x, a[terms.placeholder_index])
             self._s_x_scatter[1].add_into(s_x, self._sa_ax_plan(x[terms.variable_index], a_x))
             b_x = np.concatenate([a_x, s_x])
-        self._cache = (a, b, d, np.concatenate(hessians) if hessians else None, v_x, a_x, b_x)
+        self._cache = (a, b, d, hessians, v_x, a_x, b_x)
         self._cache_x = x.copy()
         return self._cache
 
@@ -849,7 +867,7 @@ class TemplatedDerivatives:
         return values
 
     def hessian_values(self, x, sigma, lam):
-        _, b, d, h, v_x, a_x, b_x = self._point(x)
+        _, b, d, hessians, v_x, a_x, b_x = self._point(x)
         l_b, l_xb, l_xx, l_bb = self._lag_fun(x, b, sigma, lam)
         y = np.concatenate([x, b])
         templated_jacobian = self.row_templates.jacobian_values(y)
@@ -861,8 +879,8 @@ class TemplatedDerivatives:
         l_xx = self._l_xx.values(l_xx, templated_hessian)
         l_bb = self._l_bb.values(l_bb, templated_hessian)
         mu = self._placeholder_weights(x, l_b)
-        m_values = np.zeros(self._m_pattern.nnz)
-        self._m_scatter.add_into(m_values, h * self._hessian_weights(mu))
+        m_values = np.bincount(self._m_slots, weights=self._weighted_kernel_hessians(hessians, mu),
+                               minlength=self._m_pattern.nnz)
         values = np.zeros(self.hessian_pattern.nnz)
         scatter = self._hess_scatter
         scatter[0].add_into(values, l_xx)
@@ -875,11 +893,17 @@ class TemplatedDerivatives:
             scatter[5].add_into(values, self._e_plan(l_b[self.na:][terms.sum_index], a_x))
         return values
 
-    def _hessian_weights(self, l_a):
-        """mu_k repeated over the lower-triangle Hessian values of entry k."""
-        parts = []
-        offset = 0
-        for _, _, n_e, _, _, n_h in self._maps:
-            parts.append(np.repeat(l_a[offset: offset + n_e], n_h))
+    def _weighted_kernel_hessians(self, hessians, l_a):
+        """The lower-triangle Hessian values of every entry k (``hessians``: one array per
+        block) weighted by mu_k and halved on the diagonal (the values of mu_k T_k,
+        ``H_k = T_k + T_k'``), in a reused buffer."""
+        weighted = self._weighted_hessians
+        offset = h_offset = 0
+        for (_, _, n_e, _, _, diagonal_factor), hessian in zip(self._maps, hessians):
+            n_h = diagonal_factor.size
+            block = weighted[h_offset: h_offset + n_e * n_h].reshape(n_e, n_h)
+            np.multiply(hessian.reshape(n_e, n_h), l_a[offset: offset + n_e, None], out=block)
+            block *= diagonal_factor
             offset += n_e
-        return np.concatenate(parts)
+            h_offset += n_e * n_h
+        return weighted
