@@ -259,13 +259,14 @@ def test_warm_start_from_a_saved_solution(solved, config, tmp_path):
 
 
 def test_the_start_follows_the_wing_mesh_unless_chosen():
-    assert not ScenarioOptions().starts_from_coarse
-    assert not COARSE.starts_from_coarse
+    assert not ScenarioOptions().starts_from_coarse("min_energy")
+    assert not COARSE.starts_from_coarse("min_time")
     published = ScenarioOptions(nfe=20, airframe=AirframeOptions(wing_mesh=(7, 31)))
-    assert published.starts_from_coarse
-    assert ScenarioOptions(airframe=AirframeOptions(wing_mesh=(4, 11))).starts_from_coarse
-    assert not replace(published, start="polar").starts_from_coarse
-    assert replace(COARSE, start="coarse").starts_from_coarse
+    assert published.starts_from_coarse("min_energy") and published.starts_from_coarse("min_time")
+    assert not published.starts_from_coarse("max_range")  # the cruise's auto start is the polar one
+    assert ScenarioOptions(airframe=AirframeOptions(wing_mesh=(4, 11))).starts_from_coarse("min_energy")
+    assert not replace(published, start="polar").starts_from_coarse("min_energy")
+    assert replace(COARSE, start="coarse").starts_from_coarse("max_range")
     coarse = replace(published, ncp=2, airframe=replace(published.airframe, coupling="nonlinear",
                                                         tail_mesh=(3, 9))).coarse()
     assert (coarse.nfe, coarse.ncp, coarse.start) == (None, 2, "polar")

@@ -51,8 +51,8 @@ from uav_pyomo.dae.simulate import transfer_solution
 from uav_pyomo.scenarios.airframe import SIZING
 
 #: Largest constraint violation (unscaled) at which the trimmed flight's solve is accepted when
-#: IPOPT stops on a tiny step before its 1e-8 tolerance: the stage's point is a start, not an
-#: answer. Unscaled, the collocation equations of short elements carry the rounding of their
+#: IPOPT stops on a tiny step or at its acceptable level before its 1e-8 tolerance: the stage's
+#: point is a start, not an answer. Unscaled, the collocation equations of short elements carry the rounding of their
 #: states times the 1 / element-length factor (3e-8 J/s in the energy equations of the last
 #: element of the range tests' 30-element cruise: 3.6e4 J, an element of 0.13 % of the phase).
 TRIMMED_FLIGHT_TOLERANCE = 1e-6
@@ -279,9 +279,13 @@ def _trimmed_flight(scenario) -> None:
         return
     for var, value in results.final_point.items():
         var.set_value(value, skip_validation=True)
-    if (results.solver.termination_condition == pyo.TerminationCondition.minStepLength
+    # Converged to rounding: the tiny steps cannot reduce the residual further (minStepLength),
+    # or IPOPT stopped at its acceptable level (feasible; the published mesh's cruise started
+    # from the coarse optimum) with the equations within the stage's tolerance.
+    if (results.solver.termination_condition in (pyo.TerminationCondition.minStepLength,
+                                                  pyo.TerminationCondition.feasible)
             and results.constraint_violation <= TRIMMED_FLIGHT_TOLERANCE):
-        return  # converged to rounding: the tiny steps cannot reduce the residual further
+        return
     worst = constraint_violations(scenario.model, top=5, tol=1e-6)
     raise InitializationError("trimmed flight", f"IPOPT ended with {results.solver.termination_condition}; "
                               f"largest violations:\n{worst[['component', 'violation']].to_string()}")
@@ -343,7 +347,7 @@ def initialize_scenario(scenario, start=None) -> dict:
     timings: dict[str, float] = {}
     airframe = scenario.airframe
     mission = scenario.config.mission
-    if start is None and scenario.options.starts_from_coarse:
+    if start is None and scenario.options.starts_from_coarse(scenario.objective):
         start = _stage("coarse solve", timings, lambda: _solve_coarse(scenario))
     if start is not None:
         _copy_design(start.airframe, airframe)

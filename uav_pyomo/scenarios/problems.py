@@ -69,16 +69,28 @@ GRID_GROWTH = {"climb": 1.5, "cruise": 1.4}
 #: IPOPT options of the scenarios. The monotone barrier update converged on every problem and
 #: objective where the adaptive one stalled on some (DP max-range, DTP min-energy at nfe = 4).
 IPOPT_OPTIONS = {"tol": 1e-8, "mu_strategy": "monotone", "max_iter": 1000}
-#: Added for a scenario started from a coarse solution: IPOPT's inertia-free curvature test
-#: (Chiang and Zavala 2014) instead of MUMPS's inertia count decides when the Hessian needs a
-#: correction. Near the optimum of the published mesh, whose KKT matrices MUMPS factorises with
-#: thousands of delayed pivots, the inertia test asked for a correction of about 1e-2 at most
-#: iterations from the first small barrier parameter on: the DTP climb started from the default
-#: mesh's optimum took 45 iterations with it, 24 with the curvature test (same optimum to 4e-14).
-#: Not for every start: on the range tests' 30-element cruise (wing 2 x 7) DTP did not converge
-#: in 1,000 iterations with it (at the default resolution DTP min-energy 30 / 30 iterations,
-#: min-time 39 / 30, max-range 53 / 35, TP min-energy 14 / 13, DP min-energy 38 / 39).
-COARSE_START_IPOPT_OPTIONS = {"neg_curv_test_tol": 1e-11}
+#: Added, per phase, for a scenario started from a coarse solution, which is close to its
+#: optimum. The climb:
+#:
+#: - ``mu_init``: the default initial barrier parameter, 0.1, pulls a 13 s minimum time far from
+#:   that start (to 19.8 s, 154 iterations, wing 4 x 15 started from 3 x 11); 1e-4 keeps it
+#:   within 0.1 % (16 iterations; DTP min-energy 20 -> 15), the same optima to 1e-11.
+#: - ``neg_curv_test_tol``: IPOPT's inertia-free curvature test (Chiang and Zavala 2014) instead
+#:   of MUMPS's inertia count decides when the Hessian needs a correction. Near the optimum of
+#:   the published mesh, whose KKT matrices MUMPS factorises with thousands of delayed pivots,
+#:   the inertia test asked for a correction of about 1e-2 at most iterations from the first
+#:   small barrier parameter on: the DTP climb started from the default mesh's optimum took 45
+#:   iterations with it, 24 with the curvature test (same optimum to 4e-14; both with the
+#:   default ``mu_init``). Not for every start: on the range tests' 30-element cruise (wing
+#:   2 x 7) DTP did not converge in 1,000 iterations with it (at the default resolution DTP
+#:   min-energy 30 / 30 iterations, min-time 39 / 30, max-range 53 / 35, TP min-energy 14 / 13,
+#:   DP min-energy 38 / 39).
+#:
+#: The cruise: none. DTP's range on wing 4 x 15 (10 elements) started from 3 x 11 stalled with
+#: both (the dual infeasibility stayed at 1e2-1e5 at the final barrier parameter), and with
+#: ``mu_init`` alone IPOPT went into its restoration phase; the cruise's ``auto`` start is the
+#: polar one (:meth:`ScenarioOptions.starts_from_coarse`).
+COARSE_START_IPOPT_OPTIONS = {"climb": {"mu_init": 1e-4, "neg_curv_test_tol": 1e-11}, "cruise": {}}
 OBJECTIVE_UNITS = {"min_energy": "J", "min_time": "s", "max_range": "m"}
 
 
@@ -97,8 +109,8 @@ class ScenarioOptions:
         Where the initialization takes its trajectory guess (one of :data:`START_CHOICES`):
         ``polar``, the polar aircraft's trajectory optimum; ``coarse``, the same problem solved
         at the default mesh and grid (:meth:`coarse`), whose design, trajectory and sizing
-        airspeed start this one; ``auto`` (default), ``coarse`` when the wing mesh is finer than
-        the default in either direction, else ``polar``. At the published mesh (wing 7 x 31)
+        airspeed start this one; ``auto`` (default), ``coarse`` for the climb objectives when
+        the wing mesh is finer than the default in either direction, else ``polar``. At the published mesh (wing 7 x 31)
         the DTP climb started from its polar trajectory needed an inertia correction at almost
         every iteration and 81 iterations when it converged at all; started from the default
         mesh's optimum it converges in 24 (:data:`COARSE_START_IPOPT_OPTIONS`).
@@ -122,11 +134,13 @@ class ScenarioOptions:
         airframe = AirframeOptions() if options.mesh is None else AirframeOptions(wing_mesh=options.mesh)
         return cls(nfe=options.nfe, airframe=airframe, start=options.start)
 
-    @property
-    def starts_from_coarse(self) -> bool:
-        """Whether the initialization starts from the solved :meth:`coarse` scenario."""
+    def starts_from_coarse(self, objective: str) -> bool:
+        """Whether the initialization of ``objective`` starts from the solved :meth:`coarse`
+        scenario (``auto``: on a climb, not on the range's cruise; see
+        :data:`COARSE_START_IPOPT_OPTIONS`)."""
         if self.start == "auto":
-            return any(n > d for n, d in zip(self.airframe.wing_mesh, DEFAULT_WING_MESH))
+            return objective != "max_range" and any(
+                n > d for n, d in zip(self.airframe.wing_mesh, DEFAULT_WING_MESH))
         return self.start == "coarse"
 
     def coarse(self) -> "ScenarioOptions":
@@ -273,15 +287,17 @@ class Scenario:
     def solve(self, progress=None, options: dict | None = None):
         """Solve with IPOPT (MUMPS) through the project's solver path; returns its results.
 
-        IPOPT's options: :data:`IPOPT_OPTIONS`, with :data:`COARSE_START_IPOPT_OPTIONS` when the
-        initialization started from a coarse solution, updated by ``options``.
+        IPOPT's options: :data:`IPOPT_OPTIONS`, with the phase's
+        :data:`COARSE_START_IPOPT_OPTIONS` when the initialization started from a coarse
+        solution, updated by ``options``.
         """
         from uav_pyomo.solver import solve
 
         # The NLP converted during the initialization, unless the model has changed since.
         nlp = self.nlp if self.nlp is not None and self.nlp.stale_reason() is None else None
         self.nlp = None  # released: the results hold what is needed
-        started = COARSE_START_IPOPT_OPTIONS if self.coarse_objective is not None else {}
+        started = (COARSE_START_IPOPT_OPTIONS[self.phase_name] if self.coarse_objective is not None
+                   else {})
         self.results = solve(self.model, options={**IPOPT_OPTIONS, **started, **(options or {})},
                              progress=progress, nlp=nlp)
         return self.results
