@@ -299,6 +299,7 @@ def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_o
         assert pyo.check_optimal_termination(results)
         assert_kkt(scenario.model, results)
     assert warm.objective_value() == pytest.approx(cold.objective_value(), rel=1e-6)
+    _assert_trimmed_and_sized(warm, config)
     for (name, var, _), (_, other, _) in zip(warm.airframe.design_variables(),
                                              cold.airframe.design_variables()):
         assert var.value == pytest.approx(other.value, rel=1e-4, abs=1e-6), name
@@ -317,6 +318,24 @@ def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, conf
     assert pyo.check_optimal_termination(results)
     assert_kkt(scenario.model, results)
     assert scenario.objective_value() == pytest.approx(polar_start.objective_value(), rel=1e-6)
+    _assert_trimmed_and_sized(scenario, config)
+
+
+def _assert_trimmed_and_sized(scenario, config):
+    """Physical sense of a solved climb: at the target altitude, trimmed at every condition,
+    lift n W at the sizing point, stresses within the allowable, energy within the battery."""
+    airframe = scenario.airframe.block
+    aero, weight = airframe.aero, pyo.value(airframe.mass.weight)
+    phase = scenario.phase
+    assert pyo.value(phase.final("altitude")) == pytest.approx(config.mission.climb.target_altitude_m, rel=1e-8)
+    for c in airframe.conditions:
+        assert abs(pyo.value(aero.vlm.pitching_moment[c])) <= 1e-6 * weight * pyo.value(aero.wing.root_chord)
+    assert pyo.value(aero.vlm.lift[SIZING]) == pytest.approx(config.mission.limits.load_factor * weight, rel=1e-7)
+    allowable = pyo.value(aero.spar.allowable_stress)
+    assert max(pyo.value(s) for s in aero.spar.von_mises_stress.values()) <= allowable * (1 + 1e-6)
+    capacity = pyo.value(phase.block.aircraft.battery_energy_capacity)
+    used = pyo.value(phase.final("battery_energy_used"))
+    assert 0.0 < used <= (1.0 - config.battery.min_state_of_charge) * capacity * (1 + 1e-8)
 
 
 def test_a_failed_coarse_solve_names_its_stage(config, monkeypatch):
