@@ -52,8 +52,8 @@ from uav_pyomo.scenarios.airframe import SIZING
 
 #: Largest constraint violation (unscaled) at which the trimmed flight's solve is accepted when
 #: IPOPT stops on a tiny step or at its acceptable level before its 1e-8 tolerance: the stage's
-#: point is a start, not an answer. Unscaled, the collocation equations of short elements carry the rounding of their
-#: states times the 1 / element-length factor (3e-8 J/s in the energy equations of the last
+#: point is a start, not an answer. Unscaled, the collocation equations of short elements carry
+#: the rounding of their states times the 1 / element-length factor (3e-8 J/s in the energy equations of the last
 #: element of the range tests' 30-element cruise: 3.6e4 J, an element of 0.13 % of the phase).
 TRIMMED_FLIGHT_TOLERANCE = 1e-6
 STAGES = ("design", "polar", "polar trajectory", "propulsion", "aerostructure", "nlp",
@@ -280,8 +280,8 @@ def _trimmed_flight(scenario) -> None:
     for var, value in results.final_point.items():
         var.set_value(value, skip_validation=True)
     # Converged to rounding: the tiny steps cannot reduce the residual further (minStepLength),
-    # or IPOPT stopped at its acceptable level (feasible; the published mesh's cruise started
-    # from the coarse optimum) with the equations within the stage's tolerance.
+    # or IPOPT stopped at its acceptable level (feasible; seen on the published mesh's cruise
+    # started from the coarse optimum) with the equations within the stage's tolerance.
     if (results.solver.termination_condition in (pyo.TerminationCondition.minStepLength,
                                                   pyo.TerminationCondition.feasible)
             and results.constraint_violation <= TRIMMED_FLIGHT_TOLERANCE):
@@ -326,8 +326,11 @@ def _solve_coarse(scenario):
     """The scenario's problem and objective at the default mesh and grid, solved to optimality."""
     from uav_pyomo.scenarios.problems import Scenario
 
-    coarse = Scenario(scenario.config, scenario.problem, scenario.objective,
-                      scenario.options.coarse())
+    try:
+        coarse = Scenario(scenario.config, scenario.problem, scenario.objective,
+                          scenario.options.coarse())
+    except InitializationError as err:  # one of the coarse scenario's own stages
+        raise InitializationError("coarse solve", str(err)) from err
     results = coarse.solve()
     if not check_optimal_termination(results):
         raise InitializationError("coarse solve", f"IPOPT ended with "
