@@ -90,6 +90,10 @@ def test_dtp_model_is_consistent_and_has_the_design_freedom(config):
     for family in ("trim", "lift_link", "drag_link"):
         for con in m.airframe.component(family).values():
             assert abs(pyo.value(con.body) - pyo.value(con.upper)) < 1e-6 * weight, con.name
+    # a sizing airspeed taken from an optimum 1e-8 past its bound is clipped into the bounds
+    airspeed = m.airframe.aero.vlm.airspeed[SIZING]
+    scenario.airframe.set_sizing_airspeed(airspeed.ub * (1 + 1e-8))
+    assert airspeed.value == airspeed.ub
 
 
 def test_tp_keeps_the_baseline_design_and_dp_the_baseline_path(config):
@@ -293,6 +297,9 @@ def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_o
                                               coarse.airframe.design_variables()):
         low, high = var.bounds
         assert var.value == pytest.approx(min(max(source.value, low), high), rel=1e-14), name
+    airspeed, source_airspeed = (s.airframe.block.aero.vlm.airspeed[SIZING] for s in (warm, coarse))
+    low, high = airspeed.bounds
+    assert airspeed.value == min(max(source_airspeed.value, low), high)
     cold = Scenario(config, "DTP", "min_energy", replace(finer, start="polar"))
     for scenario in (warm, cold):
         results = scenario.solve()

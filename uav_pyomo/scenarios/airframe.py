@@ -361,9 +361,15 @@ class Airframe:
         vlm.alpha[SIZING].set_value(math.radians(6.0))
 
     def set_sizing_airspeed(self, airspeed_m_s: float) -> None:
-        """Airspeed of the sizing condition (m/s) with its Reynolds number per length and Mach."""
+        """Airspeed of the sizing condition (m/s) with its Reynolds number per length and Mach.
+
+        The airspeed is clipped into its bounds: a value taken from an IPOPT optimum may sit up
+        to IPOPT's bound relaxation (1e-8 relative) outside them."""
         state = self.sizing_state
         vlm = self.block.aero.vlm
+        low, high = vlm.airspeed[SIZING].bounds
+        airspeed_m_s = min(max(airspeed_m_s, -math.inf if low is None else low),
+                           math.inf if high is None else high)
         vlm.airspeed[SIZING].set_value(airspeed_m_s)
         vlm.reynolds_per_length[SIZING].set_value(
             float(state.density_kg_m3) * airspeed_m_s / float(state.dynamic_viscosity_Pa_s))
