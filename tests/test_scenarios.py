@@ -25,7 +25,9 @@ from uav_pyomo.blocks.block_tools import OutOfDomainError
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.simulate import exact_tau, resimulate, state_jacobian
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, SIZING, AirframeOptions
-from uav_pyomo.scenarios.initialization import COARSE_START_STAGES, load_solution, save_solution
+from uav_pyomo.dae import PolarAircraft, build_range_problem
+from uav_pyomo.scenarios.initialization import (BUDGET_START_FRACTION, COARSE_START_STAGES,
+                                               _fit_energy_budget, load_solution, save_solution)
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.solver import assert_kkt, degrees_of_freedom
 
@@ -313,6 +315,24 @@ def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_o
 
 
 @pytest.mark.slow
+def test_a_finer_cruise_started_from_the_coarse_optimum_reaches_the_polar_starts_optimum(solved, config):
+    data = config.with_overrides(RANGE_TEST_BUDGET)
+    coarse = solved("DTP", "max_range")
+    finer = replace(COARSE_CRUISE, airframe=AirframeOptions(wing_mesh=(3, 9)))
+    warm = Scenario(data, "DTP", "max_range", finer, start=coarse)
+    # the finer wing's drag would end the coarse cruise past the budget: it starts shorter
+    budget = RANGE_TEST_BUDGET["mission.cruise.energy_budget_Wh"] * 3600.0
+    assert pyo.value(warm.phase.final("battery_energy_used")) <= budget
+    cold = Scenario(data, "DTP", "max_range", replace(finer, start="polar"))
+    for scenario in (warm, cold):
+        results = scenario.solve()
+        assert pyo.check_optimal_termination(results)
+        assert_kkt(scenario.model, results)
+    assert warm.objective_value() == pytest.approx(cold.objective_value(), rel=1e-6)
+    assert pyo.value(warm.phase.final("battery_energy_used")) == pytest.approx(budget, rel=1e-6)
+
+
+@pytest.mark.slow
 def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, config):
     scenario = Scenario(config, "TP", "min_time", replace(COARSE, start="coarse"))
     assert "initialization_coarse_solve" in scenario.timings
@@ -326,6 +346,33 @@ def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, conf
     assert_kkt(scenario.model, results)
     assert scenario.objective_value() == pytest.approx(polar_start.objective_value(), rel=1e-6)
     _assert_trimmed_and_sized(scenario, config)
+
+
+def test_a_cruise_start_past_its_energy_budget_is_shortened_into_it():
+    phase = build_range_problem(PolarAircraft()).trajectory.phases["cruise"]
+    b = phase.block
+    final_energy = phase.final("battery_energy_used")
+    used, duration = final_energy.value, b.duration.value
+    assert not _fit_energy_budget(phase)  # no budget on this phase (the descent's): nothing to do
+    final_energy.setub(used)
+    assert not _fit_energy_budget(phase)  # ends at its budget: nothing to do
+    budget = 0.9 * used
+    final_energy.setub(budget)
+    linear_in_duration = [b.distance_kinematics, b.battery_energy_balance,
+                          b.d_distance_disc_eq, b.d_battery_energy_used_disc_eq]
+    before = [[pyo.value(con.body) for con in component.values()] for component in linear_in_duration]
+    assert _fit_energy_budget(phase)
+    k = BUDGET_START_FRACTION * budget / used
+    assert b.duration.value == pytest.approx(k * duration, rel=1e-14)
+    assert final_energy.value == pytest.approx(BUDGET_START_FRACTION * budget, rel=1e-14)
+    assert pyo.value(phase.initial("distance")) == 0.0 and pyo.value(phase.initial("battery_energy_used")) == 0.0
+    # energy and distance are integrals of unchanged per-node rates over the duration: their
+    # equations' residuals scale with it (and stay zero where they were), to the rounding of
+    # their terms (states of 1e5 m and J times 1e3 / element length: 1e-8 absolute)
+    for component, residuals in zip(linear_in_duration, before):
+        after = [pyo.value(con.body) for con in component.values()]
+        assert after == pytest.approx([k * r for r in residuals], rel=1e-12, abs=1e-7), component.name
+    assert not _fit_energy_budget(phase)
 
 
 def _assert_trimmed_and_sized(scenario, config):

@@ -24,7 +24,9 @@ solved scenario given as ``start``); stage 1 then starts from that optimum's des
 (``coarse trajectory``) takes its trajectory interpolated to this grid instead of a polar
 optimum, and stage 5 its sizing airspeed. The other stages are the same.
 
-The full NLP then starts from a point that satisfies every equation. :func:`save_solution`
+The full NLP then starts from a point that satisfies every equation, but for a cruise whose
+trimmed flight needed more than its energy budget: it is shortened into the budget after the
+trimmed-flight solve (:func:`_fit_energy_budget`). :func:`save_solution`
 and :func:`load_solution` store and restore every variable value (a warm start).
 """
 
@@ -257,14 +259,15 @@ def _trimmed_flight(scenario) -> None:
     duration is held too. The solve works on the shared full NLP (``scenario.nlp``) with those
     variables held and every inequality relaxed; the model itself is not changed.
     """
-    from uav_pyomo.solver import FeasibilityProblem, constraint_violations, solve
+    from uav_pyomo.solver import FeasibilityProblem
 
     phase = scenario.phase
     hold = [var for _, var, _ in scenario.airframe.design_variables()]
     for name in ("airspeed", "flight_path_angle"):
         hold.extend(phase.state(name)[t] for t in phase.block.tau)
     hold.append(scenario.airframe.block.aero.vlm.airspeed[SIZING])
-    if not phase.final("altitude").fixed:
+    duration_held = not phase.final("altitude").fixed
+    if duration_held:
         hold.append(phase.block.duration)
     # The controls follow the held path whatever it takes; the full NLP brings them back within
     # their bounds (the polar path may need more throttle or alpha than the full aircraft has).
@@ -273,6 +276,14 @@ def _trimmed_flight(scenario) -> None:
     relax = [var for control in controls for var in control.values()]
     relax.append(phase.final("battery_energy_used"))
     square = FeasibilityProblem(scenario.nlp, hold=hold, relax=relax)
+    _solve_trimmed_flight(scenario, square)
+    if duration_held:
+        _fit_energy_budget(phase)
+
+
+def _solve_trimmed_flight(scenario, square) -> None:
+    from uav_pyomo.solver import constraint_violations, solve
+
     results = solve(scenario.model, nlp=square,
                     options={"tol": 1e-8, "max_iter": 200, "bound_push": 1e-8})
     if check_optimal_termination(results):
@@ -289,6 +300,43 @@ def _trimmed_flight(scenario) -> None:
     worst = constraint_violations(scenario.model, top=5, tol=1e-6)
     raise InitializationError("trimmed flight", f"IPOPT ended with {results.solver.termination_condition}; "
                               f"largest violations:\n{worst[['component', 'violation']].to_string()}")
+
+
+#: Share of the energy budget a held-duration start is shortened to when it needs more (below).
+BUDGET_START_FRACTION = 0.995
+
+
+def _fit_energy_budget(phase) -> bool:
+    """Shorten a held-duration phase whose trimmed flight needs more than its energy budget.
+
+    The finer aircraft of a coarse start (or the full aircraft after the polar one) has more
+    drag than the guess it flies, so the guessed cruise can end past the budget (1 % at the
+    published mesh); IPOPT would start by pushing the final energy into its bound and spreading
+    that defect over the trajectory. With V(tau) and gamma(tau) held, energy and distance are
+    integrals of the same per-node rates over the duration: scaled by ``k`` with it, they end
+    at :data:`BUDGET_START_FRACTION` of the budget. The airspeed and flight-path-angle
+    equations are then off by (1 - k) times their rates, small in a cruise (its transients at
+    the ends), which the full NLP absorbs. They are not re-solved with V(tau) and gamma(tau)
+    held: the range tests' shortened cruise (wing 3 x 9 started from 2 x 7) has no trimmed
+    flight along its held path (IPOPT: locally infeasible). Returns whether the phase changed.
+    """
+    b = phase.block
+    final_energy = phase.final("battery_energy_used")
+    budget = final_energy.ub
+    used = final_energy.value
+    if budget is None or used is None or used <= budget:
+        return False
+    k = BUDGET_START_FRACTION * budget / used
+    b.duration.set_value(k * b.duration.value)
+    for name in ("distance", "battery_energy_used"):
+        state, rate = phase.state(name), b.component(f"d_{name}")
+        start = pyo.value(phase.initial(name))
+        for t in b.tau:
+            if not state[t].fixed:
+                state[t].set_value(start + k * (state[t].value - start), skip_validation=True)
+            if t in rate and rate[t].value is not None:
+                rate[t].set_value(k * rate[t].value)
+    return True
 
 
 def _scale_trajectory(scenario) -> None:

@@ -86,11 +86,27 @@ IPOPT_OPTIONS = {"tol": 1e-8, "mu_strategy": "monotone", "max_iter": 1000}
 #:   min-energy 30 / 30 iterations, min-time 39 / 30, max-range 53 / 35, TP min-energy 14 / 13,
 #:   DP min-energy 38 / 39).
 #:
-#: The cruise: none. DTP's range on wing 4 x 15 (10 elements) started from 3 x 11 stalled with
-#: both (the dual infeasibility stayed at 1e2-1e5 at the final barrier parameter), and with
-#: ``mu_init`` alone IPOPT went into its restoration phase; the cruise's ``auto`` start is the
-#: polar one (:meth:`ScenarioOptions.starts_from_coarse`).
-COARSE_START_IPOPT_OPTIONS = {"climb": {"mu_init": 1e-4, "neg_curv_test_tol": 1e-11}, "cruise": {}}
+#: The cruise:
+#:
+#: - ``bound_push``, ``bound_frac``: 1e-6 instead of 1e-2. The initialization ends the cruise
+#:   0.5 % inside its energy budget; IPOPT's default push moves the final energy 1 % of the
+#:   budget into the interior, a defect in the last element that the first iterations spread
+#:   over the trajectory. (Not for the climb: the published minimum time went into IPOPT's
+#:   restoration phase with it.)
+#: - ``mu_init`` 1e-4, as the climb.
+#:
+#: DTP's range on wing 4 x 15 (20 elements) started from the default mesh's optimum: 513
+#: iterations with IPOPT's defaults and no budget fit, 101 with these options and the budget
+#: fit, the same optimum (114,183.124 m) to 2e-11.
+#:
+#: The curvature test is not used: on the range tests' cruise it did not converge (above).
+#: At the published mesh the DTP range still stalls from this start (inertia corrections of
+#: 1e4-1e5 at every iteration); the cruise's ``auto`` start is the polar one
+#: (:meth:`ScenarioOptions.starts_from_coarse`).
+COARSE_START_IPOPT_OPTIONS = {
+    "climb": {"mu_init": 1e-4, "neg_curv_test_tol": 1e-11},
+    "cruise": {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6},
+}
 OBJECTIVE_UNITS = {"min_energy": "J", "min_time": "s", "max_range": "m"}
 
 
