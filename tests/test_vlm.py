@@ -312,6 +312,10 @@ def test_units_counts_and_degrees_of_freedom():
     residual = max(abs(pyo.value(c.body) - pyo.value(c.upper)) * m.aero.scaling_factor.get(c, 1.0)
                    for c in m.component_data_objects(pyo.Constraint, active=True))
     assert residual < 1e-10
+    # the flight-condition inputs are O(1) when scaled (a Reynolds number per length is 1e6 / m)
+    for c in m.aero.conditions:
+        for var in (m.aero.reynolds_per_length[c], m.aero.mach[c]):
+            assert pyo.value(var) * m.aero.scaling_factor[var] == pytest.approx(1.0, rel=1e-14)
 
 
 def test_wing_and_tail_interfere():

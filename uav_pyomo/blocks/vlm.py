@@ -1017,8 +1017,13 @@ def initialize_vlm(block):
         # Viscous drag from the numeric geometry: evaluating the block's Expressions would walk the
         # symbolic geometry of a free planform once per condition.
         cdv = 0.0
+        reynolds, mach = block.reynolds_per_length[c].value, block.mach[c].value
+        # O(1) when scaled, like the other inputs: unscaled, a Reynolds number per length of
+        # 1e6 / m, on which the drag depends weakly, is a nearly free direction of IPOPT's steps
+        for var, value in ((block.reynolds_per_length[c], reynolds), (block.mach[c], mach)):
+            if value:
+                sf[var] = 1.0 / value
         if config.with_viscous:
-            reynolds, mach = pyo.value(block.reynolds_per_length[c]), pyo.value(block.mach[c])
             cdv = sum(viscous_drag_coefficient(g, reynolds, mach, pyo.value(block.surface[spec.name].t_over_c),
                                                config.k_lam, config.c_max_t) * g["s_ref"]
                       for spec, g in zip(config.surfaces, geometries)) / result["s_ref"]
