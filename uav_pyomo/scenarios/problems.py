@@ -100,9 +100,9 @@ IPOPT_OPTIONS = {"tol": 1e-8, "mu_strategy": "monotone", "max_iter": 1000}
 #: fit, the same optimum (114,183.124 m) to 2e-11.
 #:
 #: The curvature test is not used: on the range tests' cruise it did not converge (above).
-#: At the published mesh the DTP range still stalls from this start (inertia corrections of
-#: 1e4-1e5 at every iteration); the cruise's ``auto`` start is the polar one
-#: (:meth:`ScenarioOptions.starts_from_coarse`).
+#: At the published mesh the DTP range still stalls from this start (steps of 1e-4 to 1e-7
+#: with a scaled infeasibility of 0.7), and from the polar one (inertia corrections of 1e4-1e6);
+#: the cruise's ``auto`` start is the polar one (:meth:`ScenarioOptions.starts_from_coarse`).
 COARSE_START_IPOPT_OPTIONS = {
     "climb": {"mu_init": 1e-4, "neg_curv_test_tol": 1e-11},
     "cruise": {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6},
