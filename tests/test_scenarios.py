@@ -303,10 +303,7 @@ def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_o
     low, high = airspeed.bounds
     assert airspeed.value == min(max(source_airspeed.value, low), high)
     cold = Scenario(config, "DTP", "min_energy", replace(finer, start="polar"))
-    for scenario in (warm, cold):
-        results = scenario.solve()
-        assert pyo.check_optimal_termination(results)
-        assert_kkt(scenario.model, results)
+    _solve_certified(warm, cold)
     assert warm.objective_value() == pytest.approx(cold.objective_value(), rel=1e-6)
     _assert_trimmed_and_sized(warm, config)
     for (name, var, _), (_, other, _) in zip(warm.airframe.design_variables(),
@@ -324,12 +321,10 @@ def test_a_finer_cruise_started_from_the_coarse_optimum_reaches_the_polar_starts
     budget = RANGE_TEST_BUDGET["mission.cruise.energy_budget_Wh"] * 3600.0
     assert pyo.value(warm.phase.final("battery_energy_used")) <= budget
     cold = Scenario(data, "DTP", "max_range", replace(finer, start="polar"))
-    for scenario in (warm, cold):
-        results = scenario.solve()
-        assert pyo.check_optimal_termination(results)
-        assert_kkt(scenario.model, results)
+    _solve_certified(warm, cold)
     assert warm.objective_value() == pytest.approx(cold.objective_value(), rel=1e-6)
     assert pyo.value(warm.phase.final("battery_energy_used")) == pytest.approx(budget, rel=1e-6)
+    _assert_trimmed_and_sized(warm, data)
 
 
 @pytest.mark.slow
@@ -341,9 +336,7 @@ def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, conf
     # resolved, within a few percent of the coarse mesh's
     polar_start = solved("TP", "min_time")
     assert scenario.coarse_objective == pytest.approx(polar_start.objective_value(), rel=0.05)
-    results = scenario.solve()
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(scenario.model, results)
+    _solve_certified(scenario)
     assert scenario.objective_value() == pytest.approx(polar_start.objective_value(), rel=1e-6)
     _assert_trimmed_and_sized(scenario, config)
 
@@ -375,13 +368,24 @@ def test_a_cruise_start_past_its_energy_budget_is_shortened_into_it():
     assert not _fit_energy_budget(phase)
 
 
+def _solve_certified(*scenarios):
+    """Solve each scenario: optimal termination and the independent KKT certificate."""
+    for scenario in scenarios:
+        results = scenario.solve()
+        assert pyo.check_optimal_termination(results)
+        assert_kkt(scenario.model, results)
+
+
 def _assert_trimmed_and_sized(scenario, config):
-    """Physical sense of a solved climb: at the target altitude, trimmed at every condition,
-    lift n W at the sizing point, stresses within the allowable, energy within the battery."""
+    """Physical sense of a solved scenario: a climb at the target altitude; trimmed at every
+    condition, lift n W at the sizing point, stresses within the allowable, energy within the
+    battery."""
     airframe = scenario.airframe.block
     aero, weight = airframe.aero, pyo.value(airframe.mass.weight)
     phase = scenario.phase
-    assert pyo.value(phase.final("altitude")) == pytest.approx(config.mission.climb.target_altitude_m, rel=1e-8)
+    if scenario.phase_name == "climb":
+        assert pyo.value(phase.final("altitude")) == pytest.approx(config.mission.climb.target_altitude_m,
+                                                                   rel=1e-8)
     for c in airframe.conditions:
         assert abs(pyo.value(aero.vlm.pitching_moment[c])) <= 1e-6 * weight * pyo.value(aero.wing.root_chord)
     assert pyo.value(aero.vlm.lift[SIZING]) == pytest.approx(config.mission.limits.load_factor * weight, rel=1e-7)
