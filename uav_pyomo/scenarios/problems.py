@@ -88,24 +88,29 @@ IPOPT_OPTIONS = {"tol": 1e-8, "mu_strategy": "monotone", "max_iter": 1000}
 #:
 #: The cruise:
 #:
-#: - ``bound_push``, ``bound_frac``: 1e-6 instead of 1e-2. The initialization ends the cruise
-#:   0.5 % inside its energy budget; IPOPT's default push moves the final energy 1 % of the
-#:   budget into the interior, a defect in the last element that the first iterations spread
-#:   over the trajectory. (Not for the climb: the published minimum time went into IPOPT's
-#:   restoration phase with it.)
-#: - ``mu_init`` 1e-4, as the climb.
+#: - ``bound_mult_init_method`` ``mu-based``: each bound multiplier starts at mu / slack instead
+#:   of 1. At the range optimum both trim controls sit at their limits at almost every condition
+#:   (at wing 4 x 15, 58 of 60 nodes fly at the 12 deg alpha limit with the tail incidence at its
+#:   -15 deg limit), and so do the wing span, the tail chord and the root spar radius. Started
+#:   from the coarse optimum these are at their bounds, and with multipliers of 1 the first steps
+#:   pointed through them: the fraction-to-the-boundary rule cut IPOPT's steps to 1e-4 to 1e-8
+#:   while the constraint multipliers (scaled 1e5: the range is 1e5 m) stayed near their start.
+#: - ``mu_init`` 1e-2 and ``bound_push``, ``bound_frac`` 1e-3: a start within 0.1 % of the
+#:   bounds, inside the budget fit's 0.5 % (IPOPT's default push of 1e-2 would move the final
+#:   energy 1 % of the budget into the interior, a defect in the last element).
 #:
-#: DTP's range on wing 4 x 15 (20 elements) started from the default mesh's optimum: 513
-#: iterations with IPOPT's defaults and no budget fit, 101 with these options and the budget
-#: fit, the same optimum (114,183.124 m) to 2e-11.
+#: DTP's range at the published mesh (wing 7 x 31, 20 elements) started from the default mesh's
+#: optimum: 41 iterations to a certified optimum; with a barrier parameter of 1e-4, a push of
+#: 1e-6 and multipliers of 1, it had not converged after 17 iterations in 10 min (steps of 1e-4
+#: to 1e-7), nor after 75 from an optimum at wing 4 x 15. At wing 4 x 15: 24 iterations, against
+#: 33 with those options and 513 with IPOPT's defaults and no budget fit.
 #:
-#: The curvature test is not used: on the range tests' cruise it did not converge (above).
-#: At the published mesh the DTP range still stalls from this start (steps of 1e-4 to 1e-7
-#: with a scaled infeasibility of 0.7), and from the polar one (inertia corrections of 1e4-1e6);
-#: the cruise's ``auto`` start is the polar one (:meth:`ScenarioOptions.starts_from_coarse`).
+#: The curvature test is not used for the cruise: on the range tests' cruise it did not converge
+#: (above).
 COARSE_START_IPOPT_OPTIONS = {
     "climb": {"mu_init": 1e-4, "neg_curv_test_tol": 1e-11},
-    "cruise": {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6},
+    "cruise": {"mu_init": 1e-2, "bound_push": 1e-3, "bound_frac": 1e-3,
+               "bound_mult_init_method": "mu-based"},
 }
 OBJECTIVE_UNITS = {"min_energy": "J", "min_time": "s", "max_range": "m"}
 
@@ -125,11 +130,12 @@ class ScenarioOptions:
         Where the initialization takes its trajectory guess (one of :data:`START_CHOICES`):
         ``polar``, the polar aircraft's trajectory optimum; ``coarse``, the same problem solved
         at the default mesh and grid (:meth:`coarse`), whose design, trajectory and sizing
-        airspeed start this one; ``auto`` (default), ``coarse`` for the climb objectives when
-        the wing mesh is finer than the default in either direction, else ``polar``. At the published mesh (wing 7 x 31)
-        the DTP climb started from its polar trajectory needed an inertia correction at almost
-        every iteration and 81 iterations when it converged at all; started from the default
-        mesh's optimum it converges in 24 (:data:`COARSE_START_IPOPT_OPTIONS`).
+        airspeed start this one; ``auto`` (default), ``coarse`` when the wing mesh is finer
+        than the default in either direction, else ``polar``. At the published mesh (wing
+        7 x 31) the DTP climb started from its polar trajectory needed an inertia correction at
+        almost every iteration and 81 iterations when it converged at all, and the DTP range did
+        not converge; started from the default mesh's optimum they converge in 23 and 41
+        (:data:`COARSE_START_IPOPT_OPTIONS`).
     """
 
     nfe: int | None = None
@@ -152,11 +158,10 @@ class ScenarioOptions:
 
     def starts_from_coarse(self, objective: str) -> bool:
         """Whether the initialization of ``objective`` starts from the solved :meth:`coarse`
-        scenario (``auto``: on a climb, not on the range's cruise; see
-        :data:`COARSE_START_IPOPT_OPTIONS`)."""
+        scenario (``auto``: when the wing mesh is finer than the default; see
+        :data:`COARSE_START_IPOPT_OPTIONS`), for every objective."""
         if self.start == "auto":
-            return objective != "max_range" and any(
-                n > d for n, d in zip(self.airframe.wing_mesh, DEFAULT_WING_MESH))
+            return any(n > d for n, d in zip(self.airframe.wing_mesh, DEFAULT_WING_MESH))
         return self.start == "coarse"
 
     def coarse(self) -> "ScenarioOptions":
