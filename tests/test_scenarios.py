@@ -20,7 +20,7 @@ import pytest
 from pyomo.util.check_units import assert_units_consistent
 
 from uav_pyomo.cli import main
-from uav_pyomo.config import OBJECTIVES, ConfigError, load_config
+from uav_pyomo.config import ConfigError, load_config
 from uav_pyomo.blocks.block_tools import OutOfDomainError
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.simulate import exact_tau, resimulate, state_jacobian
@@ -265,13 +265,13 @@ def test_warm_start_from_a_saved_solution(solved, config, tmp_path):
 
 
 def test_the_start_follows_the_wing_mesh_unless_chosen():
-    assert not ScenarioOptions().starts_from_coarse("min_energy")
-    assert not COARSE.starts_from_coarse("min_time")
+    assert not ScenarioOptions().starts_from_coarse()
+    assert not COARSE.starts_from_coarse()
     published = ScenarioOptions(nfe=20, airframe=AirframeOptions(wing_mesh=(7, 31)))
-    assert all(published.starts_from_coarse(objective) for objective in OBJECTIVES)
-    assert ScenarioOptions(airframe=AirframeOptions(wing_mesh=(4, 11))).starts_from_coarse("min_energy")
-    assert not replace(published, start="polar").starts_from_coarse("min_energy")
-    assert replace(COARSE, start="coarse").starts_from_coarse("max_range")
+    assert published.starts_from_coarse()
+    assert ScenarioOptions(airframe=AirframeOptions(wing_mesh=(4, 11))).starts_from_coarse()
+    assert not replace(published, start="polar").starts_from_coarse()
+    assert replace(COARSE, start="coarse").starts_from_coarse()
     coarse = replace(published, ncp=2, airframe=replace(published.airframe, coupling="nonlinear",
                                                         tail_mesh=(3, 9))).coarse()
     assert (coarse.nfe, coarse.ncp, coarse.start) == (None, 2, "polar")

@@ -398,7 +398,7 @@ def initialize_scenario(scenario, start=None) -> dict:
     timings: dict[str, float] = {}
     airframe = scenario.airframe
     mission = scenario.config.mission
-    if start is None and scenario.options.starts_from_coarse(scenario.objective):
+    if start is None and scenario.options.starts_from_coarse():
         start = _stage("coarse solve", timings, lambda: _solve_coarse(scenario))
     if start is not None:
         _copy_design(start.airframe, airframe)

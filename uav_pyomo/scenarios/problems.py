@@ -156,10 +156,10 @@ class ScenarioOptions:
         airframe = AirframeOptions() if options.mesh is None else AirframeOptions(wing_mesh=options.mesh)
         return cls(nfe=options.nfe, airframe=airframe, start=options.start)
 
-    def starts_from_coarse(self, objective: str) -> bool:
-        """Whether the initialization of ``objective`` starts from the solved :meth:`coarse`
-        scenario (``auto``: when the wing mesh is finer than the default; see
-        :data:`COARSE_START_IPOPT_OPTIONS`), for every objective."""
+    def starts_from_coarse(self) -> bool:
+        """Whether the initialization starts from the solved :meth:`coarse` scenario (``auto``:
+        when the wing mesh is finer than the default, whatever the objective; see
+        :data:`COARSE_START_IPOPT_OPTIONS`)."""
         if self.start == "auto":
             return any(n > d for n, d in zip(self.airframe.wing_mesh, DEFAULT_WING_MESH))
         return self.start == "coarse"
