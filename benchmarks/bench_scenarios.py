@@ -34,13 +34,14 @@ def run_case(problem: str, objective: str, resolution: str) -> dict:
     import pyomo.environ as pyo
 
     from uav_pyomo.config import load_config
-    from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
+    from uav_pyomo.scenarios.problems import ScenarioOptions
     from uav_pyomo.scenarios.registry import RunOptions
+    from uav_pyomo.scenarios.run import prepare
     from uav_pyomo.solver import kkt_certificate
 
     start = time.perf_counter()
     options = ScenarioOptions.from_run_options(RunOptions(**RESOLUTIONS[resolution]))
-    scenario = Scenario(load_config(), problem, objective, options)
+    scenario = prepare(load_config(), problem, objective, options)
     results = scenario.solve()
     kkt_start = time.perf_counter()
     certificate = kkt_certificate(scenario.model, results)

@@ -357,3 +357,193 @@ def test_start_option_reaches_the_builder(registry, tmp_path, capsys):
     assert main(["run", "--problem", "tp", "--objective", "max-range", "--start", "warm",
                  "--out", str(tmp_path / "bad")], registry=registry) == 2
     assert "--start" in capsys.readouterr().err
+
+
+# --- the user's files, the output path and the inputs are checked before anything is built ------
+
+
+class BuildRecorder:
+    """A registry builder that records whether it was called (a build must not start on bad
+    input)."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def __call__(self, config, options):
+        self.calls += 1
+        return ToyClimb(config, options)
+
+
+@pytest.fixture
+def recorder(registry):
+    builder = BuildRecorder()
+    registry.register("TP", "max_range")(builder)
+    return builder
+
+
+def run_recorded(registry, out, *extra):
+    return main(["run", "--problem", "tp", "--objective", "max-range", "--quiet", "--out",
+                 str(out), *extra], registry=registry)
+
+
+def test_overwrite_never_deletes_a_users_files(registry, recorder, tmp_path, capsys, monkeypatch):
+    thesis = tmp_path / "thesis"
+    (thesis / "src").mkdir(parents=True)
+    (thesis / "draft.tex").write_text("chapter 1")
+    (thesis / "src" / "main.py").write_text("print(1)")
+    before = sorted(p.relative_to(thesis).as_posix() for p in thesis.rglob("*"))
+    monkeypatch.chdir(thesis)
+    assert run_recorded(registry, ".", "--overwrite") == 2
+    assert "current directory" in capsys.readouterr().err
+    monkeypatch.chdir(tmp_path)
+    assert run_recorded(registry, thesis, "--overwrite") == 2
+    err = capsys.readouterr().err
+    assert "did not write" in err and "draft.tex" in err
+    assert sorted(p.relative_to(thesis).as_posix() for p in thesis.rglob("*")) == before
+    # a results folder of this tool that a user added a file to keeps it too
+    results = tmp_path / "results"
+    assert run_recorded(registry, results) == 0
+    (results / "my_notes.txt").write_text("keep me")
+    assert run_recorded(registry, results, "--overwrite") == 2
+    assert (results / "my_notes.txt").read_text() == "keep me"
+    assert recorder.calls == 1
+    # an empty folder, or the tool's own folder alone, is replaced
+    (results / "my_notes.txt").unlink()
+    assert run_recorded(registry, results, "--overwrite") == 0
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert run_recorded(registry, empty, "--overwrite") == 0
+    assert json.loads((empty / "uav_pyomo_manifest.json").read_text())["generator"] == "uav-pyomo"
+
+
+@pytest.mark.parametrize("where, message", [
+    ("under_a_file", "is a file"),
+    ("read_only", "not writable"),
+])
+def test_an_output_path_that_cannot_be_written_is_refused_before_the_build(
+        registry, recorder, tmp_path, capsys, where, message):
+    if where == "under_a_file":
+        (tmp_path / "a_file").write_text("x")
+        out = tmp_path / "a_file" / "sub" / "out"
+    else:
+        out = "/proc/uav_pyomo_cannot_write_here/out"  # not writable, even for root
+    assert run_recorded(registry, out) == 2
+    assert message in capsys.readouterr().err
+    assert recorder.calls == 0
+
+
+def test_a_second_run_into_the_same_folder_is_refused_at_once(registry, recorder, tmp_path,
+                                                              capsys):
+    from uav_pyomo.results.files import ResultsLock
+
+    out = tmp_path / "shared"
+    with ResultsLock(out):  # another run holding the folder
+        assert run_recorded(registry, out) == 2
+        assert "being written by another run" in capsys.readouterr().err
+    assert recorder.calls == 0
+    assert run_recorded(registry, out) == 0  # released: the next run goes ahead
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["shared"]  # no lock file left
+
+
+def test_a_killed_runs_staging_folder_is_removed_by_the_next_run(registry, recorder, tmp_path):
+    import subprocess
+    import sys
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    stale = tmp_path / f".old_run.partial-{dead.stdout.strip()}-abcd"
+    (stale / "sub").mkdir(parents=True)
+    (stale / "sub" / "design.csv").write_text("a\n1\n")
+    import os
+
+    live = tmp_path / f".other.partial-{os.getpid()}-efgh"  # a run still writing: kept
+    live.mkdir()
+    assert run_recorded(registry, tmp_path / "new") == 0
+    assert not stale.exists() and live.exists()
+
+
+@pytest.mark.parametrize("extra, field, allowed", [
+    (["--nfe", "500"], "--nfe", "[2, 80]"),
+    (["--nfe", "100000"], "--nfe", "[2, 80]"),
+    (["--mesh", "101", "101"], "mesh.num_x", "[2, 11]"),
+    (["--mesh", "9", "99"], "mesh.num_y", "[5, 61]"),
+])
+def test_resolutions_outside_their_domain_are_bad_input(registry, recorder, tmp_path, capsys,
+                                                        extra, field, allowed):
+    assert run_recorded(registry, tmp_path / "r", *extra) == 2
+    err = capsys.readouterr().err
+    assert field in err and allowed in err
+    assert recorder.calls == 0 and list(tmp_path.iterdir()) == []
+
+
+def test_a_run_larger_than_the_memory_is_refused_with_its_estimate(registry, recorder, tmp_path,
+                                                                   capsys):
+    from uav_pyomo.scenarios.resolution import available_memory_GB
+
+    # wing 11 x 61 with 80 elements: 330 panels at 241 conditions, some 200 GB
+    extra = ("--mesh", "11", "61", "--nfe", "80")
+    assert available_memory_GB() < 150
+    assert run_recorded(registry, tmp_path / "big", *extra) == 2
+    err = capsys.readouterr().err
+    assert "estimated peak memory" in err and "--force" in err
+    assert recorder.calls == 0
+    # --force runs it (the toy problem is small whatever the mesh)
+    assert run_recorded(registry, tmp_path / "big", *extra, "--force") == 0
+    assert recorder.calls == 1
+
+
+class FailingInitialization(ToyClimb):
+    def initialize(self):
+        from uav_pyomo.scenarios.initialization import InitializationError
+
+        raise InitializationError("trimmed flight", "the drive chain cannot fly this")
+
+
+def test_a_failed_initialization_writes_a_flagged_record(registry, tmp_path):
+    registry.register("TP", "max_range")(FailingInitialization)
+    out = tmp_path / "failed"
+    assert run_recorded(registry, out) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"]["outcome"] == "failed" and not summary["status"]["optimal"]
+    assert summary["status"]["stage"] == "trimmed flight"
+    assert "cannot fly this" in summary["status"]["message"]
+    assert summary["timings_s"]["build"] > 0 and "total" in summary["timings_s"]
+    assert (out / "configuration.json").exists()
+
+
+def test_stage_lines_version_and_quiet(registry, tmp_path, capsys):
+    assert run(registry, tmp_path / "v") == 0
+    printed = capsys.readouterr().out
+    assert "estimated peak memory" in printed
+    assert any(line.startswith("DTP min_energy: build") for line in printed.splitlines())
+    assert any(line.startswith("DTP min_energy: solve") for line in printed.splitlines())
+    with pytest.raises(SystemExit) as version:
+        from uav_pyomo.cli import build_parser
+
+        build_parser().parse_args(["--version"])
+    assert version.value.code == 0
+    import uav_pyomo
+
+    assert f"uav-pyomo {uav_pyomo.__version__}" in capsys.readouterr().out
+
+
+def test_config_lists_every_key_with_units_value_and_range(capsys):
+    assert main(["config", "--set", "battery.mass_kg=1.25"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = {line.split()[0]: line for line in lines[1:]}
+    assert "1.25" in rows["battery.mass_kg"] and "kg" in rows["battery.mass_kg"]
+    assert "(0.0, inf)" in rows["battery.mass_kg"]
+    assert "mission.climb.target_altitude_m" in rows
+    assert main(["config", "--set", "battery.mass_kg=-1"]) == 2
+
+
+def test_objective_scripts_accept_every_option_form(registry, tmp_path, monkeypatch):
+    from uav_pyomo.cli import objective_script
+
+    monkeypatch.chdir(tmp_path)
+    assert objective_script("min-energy", ["--out=mine", "--problem=tp", "--quiet"],
+                            registry=registry) == 0
+    summary = json.loads((tmp_path / "mine" / "summary.json").read_text())
+    assert summary["details"] == {"steps": DEFAULT_STEPS} and not (tmp_path / "results").exists()
+    assert objective_script("min-energy", ["--quiet"], registry=registry) == 0  # the comparison
+    assert (tmp_path / "results" / "min_energy" / "comparison.csv").exists()

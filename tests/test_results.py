@@ -16,7 +16,9 @@ from pyomo.common.collections import ComponentMap
 from uav_pyomo.results import files, plots
 from uav_pyomo.results.files import (
     canonical_json,
+    MANIFEST_NAME,
     check_target,
+    foreign_entries,
     config_hash,
     package_versions,
     run_summary,
@@ -81,13 +83,17 @@ def test_existing_folder_is_never_overwritten_without_the_flag(tmp_path):
         write_results(tmp_path / "file", content(), overwrite=True)
 
 
-def test_overwrite_replaces_the_whole_folder(tmp_path):
+def test_overwrite_replaces_the_tools_own_folder_only(tmp_path):
     out = tmp_path / "run"
-    out.mkdir()
-    (out / "stale.csv").write_text("a\n1\n")
+    write_results(out, {"stale.csv": pd.DataFrame({"a": [1]}), "sub/old.md": "old"})
     write_results(out, content(), overwrite=True)
     assert not (out / "stale.csv").exists() and (out / "trajectory.csv").exists()
     assert siblings(out) == ["run"]
+    (out / "users_file.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="did not write.*users_file.txt"):
+        write_results(out, content(), overwrite=True)
+    assert (out / "users_file.txt").read_text() == "mine"
+    assert foreign_entries(out) == ["users_file.txt"]
 
 
 class Unwritable:
@@ -109,7 +115,7 @@ def test_failure_mid_overwrite_keeps_the_old_folder(tmp_path):
     broken["zz_last.json"] = {"value": Unwritable()}
     with pytest.raises(TypeError):
         write_results(out, broken, overwrite=True)
-    assert sorted(p.name for p in out.iterdir()) == ["old.txt"]
+    assert sorted(p.name for p in out.iterdir()) == ["old.txt", MANIFEST_NAME]
     assert siblings(out) == ["run"]
 
 

@@ -29,6 +29,7 @@ from uav_pyomo.dae import PolarAircraft, build_range_problem
 from uav_pyomo.scenarios.initialization import (BUDGET_START_FRACTION, COARSE_START_STAGES,
                                                _fit_energy_budget, load_solution, save_solution)
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
+from uav_pyomo.scenarios.run import prepare
 from uav_pyomo.solver import assert_kkt, degrees_of_freedom
 
 COARSE = ScenarioOptions(nfe=10, airframe=AirframeOptions(wing_mesh=(2, 7)))
@@ -57,7 +58,7 @@ def solved(config):
         if (problem, objective) not in cache:
             data, options = ((config.with_overrides(RANGE_TEST_BUDGET), COARSE_CRUISE)
                              if objective == "max_range" else (config, COARSE))
-            scenario = Scenario(data, problem, objective, options)
+            scenario = prepare(data, problem, objective, options)
             scenario.solve()
             cache[problem, objective] = scenario
         return cache[problem, objective]
@@ -66,7 +67,7 @@ def solved(config):
 
 
 def test_dtp_model_is_consistent_and_has_the_design_freedom(config):
-    scenario = Scenario(config, "DTP", "min_energy", COARSE)
+    scenario = prepare(config, "DTP", "min_energy", COARSE)
     m = scenario.model
     # Units: the scenario's own links and the phase (each discipline block checks its own units in
     # its tests; walking the symbolic influence coefficients of the whole VLM again takes minutes)
@@ -250,7 +251,7 @@ def test_dtp_minimum_time_is_no_worse_than_tp(solved):
 def test_warm_start_from_a_saved_solution(solved, config, tmp_path):
     source = solved("TP", "min_energy")
     path = save_solution(source.model, tmp_path / "tp.json")
-    again = Scenario(config, "TP", "min_energy", COARSE)
+    again = prepare(config, "TP", "min_energy", COARSE)
     count = load_solution(again.model, path)
     assert count > 1000
     # the restored point is the optimum (IPOPT's barrier restarts from it: no multipliers saved)
@@ -282,14 +283,14 @@ def test_the_start_follows_the_wing_mesh_unless_chosen():
 
 def test_a_start_of_another_problem_is_refused(solved, config):
     with pytest.raises(ValueError, match="start: a TP min_energy scenario cannot start a DTP"):
-        Scenario(config, "DTP", "min_energy", COARSE, start=solved("TP", "min_energy"))
+        prepare(config, "DTP", "min_energy", COARSE, start=solved("TP", "min_energy"))
 
 
 @pytest.mark.slow
 def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_optimum(solved, config):
     coarse = solved("DTP", "min_energy")
     finer = ScenarioOptions(nfe=10, airframe=AirframeOptions(wing_mesh=(3, 9)))
-    warm = Scenario(config, "DTP", "min_energy", finer, start=coarse)
+    warm = prepare(config, "DTP", "min_energy", finer, start=coarse)
     assert all(f"initialization_{stage.replace(' ', '_')}" in warm.timings
                for stage in COARSE_START_STAGES if stage != "coarse solve")
     assert warm.coarse_objective == coarse.objective_value()
@@ -301,7 +302,7 @@ def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_o
     airspeed, source_airspeed = (s.airframe.block.aero.vlm.airspeed[SIZING] for s in (warm, coarse))
     low, high = airspeed.bounds
     assert airspeed.value == min(max(source_airspeed.value, low), high)
-    cold = Scenario(config, "DTP", "min_energy", replace(finer, start="polar"))
+    cold = prepare(config, "DTP", "min_energy", replace(finer, start="polar"))
     _solve_certified(warm, cold)
     assert warm.objective_value() == pytest.approx(cold.objective_value(), rel=1e-6)
     _assert_trimmed_and_sized(warm, config)
@@ -315,11 +316,11 @@ def test_a_finer_cruise_started_from_the_coarse_optimum_reaches_the_polar_starts
     data = config.with_overrides(RANGE_TEST_BUDGET)
     coarse = solved("DTP", "max_range")
     finer = replace(COARSE_CRUISE, airframe=AirframeOptions(wing_mesh=(3, 9)))
-    warm = Scenario(data, "DTP", "max_range", finer, start=coarse)
+    warm = prepare(data, "DTP", "max_range", finer, start=coarse)
     # the finer wing's drag would end the coarse cruise past the budget: it starts shorter
     budget = RANGE_TEST_BUDGET["mission.cruise.energy_budget_Wh"] * 3600.0
     assert pyo.value(warm.phase.final("battery_energy_used")) <= budget
-    cold = Scenario(data, "DTP", "max_range", replace(finer, start="polar"))
+    cold = prepare(data, "DTP", "max_range", replace(finer, start="polar"))
     _solve_certified(warm, cold)
     assert warm.objective_value() == pytest.approx(cold.objective_value(), rel=1e-6)
     assert pyo.value(warm.phase.final("battery_energy_used")) == pytest.approx(budget, rel=1e-6)
@@ -328,7 +329,7 @@ def test_a_finer_cruise_started_from_the_coarse_optimum_reaches_the_polar_starts
 
 @pytest.mark.slow
 def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, config):
-    scenario = Scenario(config, "TP", "min_time", replace(COARSE, start="coarse"))
+    scenario = prepare(config, "TP", "min_time", replace(COARSE, start="coarse"))
     assert "initialization_coarse_solve" in scenario.timings
     assert "initialization_polar_trajectory" not in scenario.timings
     # the default mesh's minimum time: the same baseline aircraft, a little more lift and drag
@@ -402,7 +403,7 @@ def test_a_failed_coarse_solve_names_its_stage(config, monkeypatch):
     monkeypatch.setattr(ScenarioOptions, "coarse", lambda self: replace(COARSE, start="polar"))
     monkeypatch.setitem(problems.IPOPT_OPTIONS, "max_iter", 1)
     with pytest.raises(InitializationError, match="stage 'coarse solve' failed.*default resolution"):
-        Scenario(config, "DTP", "min_energy", replace(COARSE, start="coarse"))
+        prepare(config, "DTP", "min_energy", replace(COARSE, start="coarse"))
 
 
 # ------------------------------------------------------------------------------ command line

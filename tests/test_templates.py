@@ -28,7 +28,8 @@ from bench_aerostruct import build_model as spar_mass_problem  # noqa: E402
 from bench_solver import build_model as vortex_lattice_like  # noqa: E402
 from uav_pyomo.config import load_config  # noqa: E402
 from uav_pyomo.scenarios.airframe import AirframeOptions  # noqa: E402
-from uav_pyomo.scenarios.problems import IPOPT_OPTIONS, Scenario, ScenarioOptions  # noqa: E402
+from uav_pyomo.scenarios.problems import IPOPT_OPTIONS, ScenarioOptions  # noqa: E402
+from uav_pyomo.scenarios.run import prepare  # noqa: E402
 
 
 def curved_model(n=40):
@@ -349,7 +350,7 @@ def small_dtp(nfe):
     """The minimum-energy DTP (design and trajectory free) on the tests' coarse mesh (wing 2 x 7
     nodes), ``nfe`` Radau elements, after the staged initialization."""
     options = ScenarioOptions(nfe=nfe, airframe=AirframeOptions(wing_mesh=(2, 7)))
-    return Scenario(load_config(), "DTP", "min_energy", options).model
+    return prepare(load_config(), "DTP", "min_energy", options).model
 
 
 @pytest.mark.slow

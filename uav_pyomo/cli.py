@@ -1,9 +1,21 @@
 """Command line: ``uav-pyomo run --problem dtp --objective min-energy --out results/dtp``.
 
-Exit codes: 0 the optimum was found (IPOPT optimal termination), 1 it was not (the result files
-are still written, from IPOPT's final iterate, and ``summary.json`` says so; when a problem cannot
-even be started, e.g. an initialization stage fails, the message names the stage and nothing is
-written), 2 bad input (a clear message naming the field on standard error; nothing is written).
+This module parses arguments and prints; the work is the run pipeline's
+(:func:`uav_pyomo.scenarios.run.run_problem`).
+
+Exit codes:
+
+- 0: the optimum was found (IPOPT optimal termination); the results folder is written;
+- 1: it was not: IPOPT ended elsewhere (the folder is written from its final iterate and
+  ``summary.json`` flags it) or a stage before the solve failed (the folder holds
+  ``summary.json`` naming the stage, its message and the timings, and ``configuration.json``);
+- 2: bad input, found before anything is built (a message naming the field and its allowed
+  range on standard error; nothing is written): options, configuration values, an output folder
+  that cannot be written, is another run's (locked), or may not be replaced, a run whose memory
+  estimate exceeds the machine's available memory (``--force`` runs it anyway);
+- 130 / 143: interrupted by SIGINT (Ctrl-C) / SIGTERM: IPOPT stops at the end of its current
+  iteration and the folder is written from that iterate, flagged ``interrupted`` (no
+  certificate); a second signal aborts at once.
 
 Each run writes one results folder, atomically (:func:`uav_pyomo.results.files.write_results`):
 
@@ -14,7 +26,9 @@ Each run writes one results folder, atomically (:func:`uav_pyomo.results.files.w
 - ``ipopt_history.csv`` and ``convergence.png``; ``kkt_certificate.csv`` and ``kkt_worst.csv``;
 - ``sensitivities.csv`` when the run is optimal: d objective / d requirement for the problem's
   ``requirements()`` (if it has that method) and for every active variable bound;
-- ``constraint_violations.csv`` when the run is not optimal.
+- ``constraint_violations.csv`` when the run is not optimal;
+- ``uav_pyomo_manifest.json``: the list of files written (``--overwrite`` replaces only a folder
+  holding nothing else).
 
 With ``--compare`` the problems DP, TP and DTP are solved for the objective (DP is left out for
 minimum time, its time being fixed), each in its own subfolder ``dp/``, ``tp/``, ``dtp/`` of the
@@ -26,86 +40,93 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from collections.abc import Sequence
 
-import pyomo.environ as pyo
-
+from uav_pyomo import __version__
 from uav_pyomo.config import OBJECTIVES, PROBLEMS, ConfigError, load_config, parse_override
-from uav_pyomo.results.files import check_target, run_summary, write_results
-from uav_pyomo.results.plots import convergence_figure
-from uav_pyomo.results.sensitivity import sensitivity_table
-from uav_pyomo.results.tables import (
-    comparison_table,
-    history_table,
-    kkt_tables,
-    markdown_table,
-    objective_units,
-)
-from uav_pyomo.scenarios.initialization import InitializationError
-from uav_pyomo.scenarios.registry import (
-    ProblemRegistry,
-    START_CHOICES,
-    RunOptions,
-    canonical_names,
-    default_registry,
-)
-from uav_pyomo.solver import constraint_violations, kkt_certificate
+from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names
+from uav_pyomo.scenarios.resolution import NFE_RANGE, WING_NUM_X_RANGE, WING_NUM_Y_RANGE
 
 EXIT_OPTIMAL, EXIT_NOT_OPTIMAL, EXIT_BAD_INPUT = 0, 1, 2
 
 PROBLEM_CHOICES = tuple(p.lower() for p in PROBLEMS)
 OBJECTIVE_CHOICES = tuple(o.replace("_", "-") for o in OBJECTIVES)
 MISSION_KEYS = {"mission.problem": "--problem", "mission.objective": "--objective"}
-#: Files the command line writes in every results folder besides the problem's own.
-RESERVED_FILES = (
-    "summary.json", "configuration.json", "ipopt_history.csv", "convergence.png",
-    "kkt_certificate.csv", "kkt_worst.csv", "sensitivities.csv", "constraint_violations.csv",
-)
 
 
 class BadInput(Exception):
     """Bad command-line input: the message names the argument or configuration field."""
 
 
-class NotSolved(Exception):
-    """The problem could not be posed or started (e.g. an initialization stage failed): exit 1."""
+def _add_run_arguments(run: argparse.ArgumentParser, *, script: str | None = None) -> None:
+    """The ``run`` options; a per-objective ``script`` makes --problem and --out optional."""
+    if script is None:
+        run.add_argument("--problem", required=True, choices=PROBLEM_CHOICES,
+                         help="dp: design, baseline trajectory; tp: trajectory, baseline "
+                         "aircraft; dtp: both free")
+        run.add_argument("--objective", required=True, choices=OBJECTIVE_CHOICES,
+                         help="min-energy (climb), min-time (climb; not dp), max-range (cruise)")
+        run.add_argument("--out", required=True, metavar="DIR", help="results folder to create")
+    else:
+        run.add_argument("--problem", choices=PROBLEM_CHOICES,
+                         help="solve this problem only (default: DP, TP and DTP compared)")
+        run.add_argument("--out", metavar="DIR", default=f"results/{script.replace('-', '_')}",
+                         help="results folder to create (default: %(default)s)")
+    run.add_argument("--config", metavar="DATA_DIR",
+                     help="folder with baseline.toml, propulsion.toml, materials.toml, "
+                     "mission.toml (default: the data shipped with the package)")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                     help="override one configuration value, e.g. --set battery.mass_kg=1.4 "
+                     "(repeatable; `uav-pyomo config` lists the keys and their ranges)")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace an existing results folder, if it is empty or holds only "
+                     "what uav-pyomo wrote there")
+    run.add_argument("--nfe", type=int,
+                     help=f"finite elements per trajectory phase, in [{NFE_RANGE[0]}, "
+                     f"{NFE_RANGE[1]}] (default: 8 on the climb, 10 on the cruise)")
+    run.add_argument("--mesh", type=int, nargs=2, metavar=("NX", "NY"),
+                     help=f"wing mesh: chordwise nodes in [{WING_NUM_X_RANGE[0]}, "
+                     f"{WING_NUM_X_RANGE[1]}] and odd full-span spanwise nodes in "
+                     f"[{WING_NUM_Y_RANGE[0]}, {WING_NUM_Y_RANGE[1]}] (default: 3 11)")
+    run.add_argument("--start", choices=START_CHOICES, default="auto",
+                     help="initialization's start: coarse (the same problem solved first at the "
+                     "default mesh and grid), polar (the polar aircraft's trajectory optimum), "
+                     "auto (default: coarse when the wing mesh is finer than the default)")
+    if script is None:
+        run.add_argument("--compare", action="store_true",
+                         help="solve DP, TP and DTP for the objective and write a comparison "
+                         "table")
+    run.add_argument("--force", action="store_true",
+                     help="run even when the memory estimate exceeds the available memory")
+    noise = run.add_mutually_exclusive_group()
+    noise.add_argument("--quiet", action="store_true",
+                       help="print the summary only (no stage or iteration lines)")
+    noise.add_argument("--verbose", action="store_true",
+                       help="also print the stages of the coarse start and the timings")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="uav-pyomo",
         description="Coupled design and trajectory optimization of a small electric UAV.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser(
         "run", help="solve a problem and write its results folder",
         description="Solve DP (design), TP (trajectory) or DTP (both) for an objective and write "
-        "tables, figures and a summary. Exit code 0 optimal, 1 not optimal, 2 bad input.",
+        "tables, figures and a summary. Exit code 0 optimal, 1 not optimal or failed (folder "
+        "written and flagged), 2 bad input (nothing written), 130/143 interrupted.",
     )
-    run.add_argument("--problem", required=True, choices=PROBLEM_CHOICES,
-                     help="dp: design, baseline trajectory; tp: trajectory, baseline aircraft; "
-                     "dtp: both free")
-    run.add_argument("--objective", required=True, choices=OBJECTIVE_CHOICES,
-                     help="min-energy (climb), min-time (climb; not dp), max-range (cruise)")
-    run.add_argument("--out", required=True, metavar="DIR", help="results folder to create")
-    run.add_argument("--config", metavar="DATA_DIR",
-                     help="folder with baseline.toml, propulsion.toml, materials.toml, "
-                     "mission.toml (default: the repository's data/)")
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
-                     help="override one configuration value, e.g. --set battery.mass_kg=1.4 "
-                     "(repeatable)")
-    run.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
-    run.add_argument("--nfe", type=int, help="finite elements per trajectory phase")
-    run.add_argument("--mesh", type=int, nargs=2, metavar=("NX", "NY"),
-                     help="wing mesh: chordwise nodes and (odd) full-span spanwise nodes")
-    run.add_argument("--start", choices=START_CHOICES, default="auto",
-                     help="initialization's start: coarse (the same problem solved first at the "
-                     "default mesh and grid), polar (the polar aircraft's trajectory optimum), "
-                     "auto (default: coarse when the wing mesh is finer than the default)")
-    run.add_argument("--compare", action="store_true",
-                     help="solve DP, TP and DTP for the objective and write a comparison table")
-    run.add_argument("--quiet", action="store_true", help="no per-iteration progress lines")
+    _add_run_arguments(run)
+    config = commands.add_parser(
+        "config", help="list every configuration key with its units, value and allowed range",
+        description="List the configuration keys (for --set) with units, the value the data "
+        "give (after --set overrides) and the allowed range.")
+    config.add_argument("--config", metavar="DATA_DIR", help="data folder (default: shipped data)")
+    config.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        dest="overrides", help="override a value first (repeatable)")
     return parser
 
 
@@ -119,156 +140,205 @@ def _overrides(texts: Sequence[str]) -> dict:
     return overrides
 
 
-class _Progress:
-    """Prints one line per IPOPT iteration."""
+class _Printer:
+    """Progress lines: one per stage as it ends and one per IPOPT iteration."""
 
-    def __init__(self, label: str, units: str, stream) -> None:
-        self._stream = stream
-        units_note = f" [{units}]" if units else ""
-        print(f"{label}: iter  objective{units_note:<14} inf_pr    inf_du    lg(mu)",
-              file=stream)
-        self._indent = " " * len(label)
+    def __init__(self, stream, quiet: bool, verbose: bool) -> None:
+        self.stream, self.quiet, self.verbose = stream, quiet, verbose
+        self.label = ""
+        self._header_done = False
 
-    def __call__(self, row: dict) -> None:
+    def line(self, text: str) -> None:
+        print(text, file=self.stream, flush=True)
+
+    def start(self, label: str) -> None:
+        self.label = label
+        self._header_done = False
+
+    def stage(self, name: str, seconds: float) -> None:
+        if self.quiet or (name.startswith("coarse ") and name != "coarse solve"
+                          and not self.verbose):
+            return
+        self.line(f"{self.label}: {name:<24} {seconds:8.2f} s")
+
+    def iteration(self, row: dict) -> None:
+        if self.quiet:
+            return
+        if not self._header_done:
+            self.line(f"{self.label}: iter  objective          inf_pr    inf_du    lg(mu)")
+            self._header_done = True
         mu = row["barrier_parameter"]
         lg_mu = math.log10(mu) if mu > 0 else float("-inf")
         mark = "r" if row["restoration_phase"] else " "
-        print(f"{self._indent}  {row['iteration']:4d}{mark} {row['objective']: .10e}  "
-              f"{row['primal_infeasibility']:.2e}  {row['dual_infeasibility']:.2e}  {lg_mu:5.1f}",
-              file=self._stream, flush=True)
+        indent = " " * len(self.label)
+        self.line(f"{indent}  {row['iteration']:4d}{mark} {row['objective']: .10e}  "
+                  f"{row['primal_infeasibility']:.2e}  {row['dual_infeasibility']:.2e}  "
+                  f"{lg_mu:5.1f}")
 
 
-def _solve_one(builder, config, options: RunOptions, label: str, quiet: bool, stream):
-    """Build, solve and report one problem: (file content, summary, sensitivity table or None)."""
-    start = time.perf_counter()
-    try:
-        problem = builder(config, options)
-    except ConfigError as err:
-        raise BadInput(f"{label}: {err}") from None
-    except InitializationError as err:  # not optimal, and nothing to write
-        raise NotSolved(f"{label}: {err}") from None
-    build_time = time.perf_counter() - start
-    model = problem.model
-    f_units = objective_units(model)
-    progress = None if quiet else _Progress(label, f_units, stream)
-    results = problem.solve(progress=progress)
-    optimal = bool(pyo.check_optimal_termination(results))
-
-    report_start = time.perf_counter()
-    if not results.solution_loaded:
-        # Report the final iterate (tables, KKT residuals, violations) rather than the start.
-        for var, value in results.final_point.items():
-            var.set_value(value, skip_validation=True)
-    certificate = kkt_certificate(model, results)
-    kkt_residuals, kkt_worst = kkt_tables(certificate)
-    history = history_table(results, f_units)
-    content: dict[str, object] = {f"{name}.csv": table for name, table in problem.tables().items()}
-    figures = getattr(problem, "figures", None)
-    if figures is not None:
-        content.update({f"{name}.png": figure for name, figure in figures().items()})
-    clash = sorted(set(content) & set(RESERVED_FILES))
-    if clash:
-        raise ValueError(f"{label}: the problem's tables or figures {clash} would replace files "
-                         "the command line writes itself; rename them")
-    content.update({
-        "ipopt_history.csv": history,
-        "convergence.png": convergence_figure(history),
-        "kkt_certificate.csv": kkt_residuals,
-        "kkt_worst.csv": kkt_worst,
-    })
-    if optimal:
-        requirements = getattr(problem, "requirements", None)
-        parameters = requirements() if requirements is not None else []
-        content["sensitivities.csv"] = sensitivity_table(model, results, parameters)
-    else:
-        content["constraint_violations.csv"] = constraint_violations(model, top=50, tol=1e-8)
-    timings = {"build": build_time, "report": time.perf_counter() - report_start,
-               "total": time.perf_counter() - start}
-    summary = run_summary(model, results, configuration=config.to_dict(), timings=timings,
-                          kkt=certificate, details=problem.summary())
-    # The resolution is not part of the configuration (nor of its hash): record it too.
-    summary["run_options"] = {"nfe": options.nfe, "mesh": options.mesh, "start": options.start}
-    content["summary.json"] = summary
-    content["configuration.json"] = config.to_dict()
-    return content, summary, content.get("sensitivities.csv")
-
-
-def _print_summary(summary: dict, label: str, sensitivities, stream) -> None:
-    objective = summary["objective"] or {}
+def _print_summary(record, printer: _Printer) -> None:
+    summary = record.summary
     status = summary["status"]
-    kkt = summary.get("kkt", {})
-    timings = summary["timings_s"]
-    lines = [
-        ("problem", label),
-        ("status", "optimal" if status["optimal"]
-         else f"NOT optimal: {status['termination_condition']} ({status['message']})"),
-        ("objective", "not evaluable" if objective.get("value") is None
-         else f"{objective['value']:.10g} {objective['units']}".strip()),
-        ("iterations", status["iterations"]),
-        ("KKT certificate", "passed" if kkt.get("passed") else "FAILED"),
-        ("wall time", f"{timings['total']:.3g} s (build {timings['build']:.3g} s, IPOPT "
-                      f"{timings.get('solver_ipopt', float('nan')):.3g} s)"),
-    ]
-    if sensitivities is not None:
-        for row in sensitivities.head(3).itertuples(index=False):
+    objective = summary.get("objective") or {}
+    timings = summary.get("timings_s", {})
+    if record.outcome == "optimal":
+        state = "optimal"
+    elif record.outcome == "not optimal":
+        state = f"NOT optimal: {status['termination_condition']} ({status['message']})"
+    elif record.outcome == "failed":
+        state = f"FAILED in stage '{status['stage']}': {status['message']}"
+    else:
+        state = f"INTERRUPTED ({status.get('signal')}) in stage '{status.get('stage') or 'solve'}'"
+    lines = [("problem", record.label), ("status", state)]
+    if record.outcome in ("optimal", "not optimal") or objective.get("value") is not None:
+        lines.append(("objective", "not evaluable" if objective.get("value") is None
+                      else f"{objective['value']:.10g} {objective['units']}".strip()))
+    if "iterations" in status:
+        lines.append(("iterations", status["iterations"]))
+    if "kkt" in summary:
+        lines.append(("KKT certificate", "passed" if summary["kkt"].get("passed") else "FAILED"))
+    lines.append(("wall time", f"{timings.get('total', float('nan')):.3g} s (build "
+                               f"{timings.get('build', float('nan')):.3g} s, IPOPT "
+                               f"{timings.get('solver_ipopt', float('nan')):.3g} s)"))
+    if printer.verbose:
+        lines.extend((f"  {key}", f"{value:.3g} s") for key, value in timings.items()
+                     if isinstance(value, float))
+    if record.sensitivities is not None:
+        for row in record.sensitivities.head(3).itertuples(index=False):
             what = row.name if row.kind == "requirement" else f"{row.name} ({row.kind})"
             lines.append((f"d objective / d {what}",
                           f"{row.d_objective_d_parameter:.4g} {row.sensitivity_units}".strip()))
     width = max(len(key) for key, _ in lines)
     for key, value in lines:
-        print(f"  {key:<{width}}  {value}", file=stream)
+        printer.line(f"  {key:<{width}}  {value}")
 
 
-def _run(args, registry: ProblemRegistry, stream) -> int:
+def _resource_check(options: RunOptions, objective: str, force: bool, printer: _Printer) -> None:
+    from uav_pyomo.scenarios.problems import ScenarioOptions
+    from uav_pyomo.scenarios.resolution import available_memory_GB
+
+    estimate = ScenarioOptions.from_run_options(options).estimate(objective)
+    available = available_memory_GB()
+    if not printer.quiet:
+        printer.line(f"uav-pyomo: {estimate.text()}"
+                     + (f" ({available:.3g} GB available)" if available is not None else ""))
+    if available is not None and estimate.memory_GB > available and not force:
+        raise BadInput(f"--mesh/--nfe: {estimate.text()}, more than the {available:.3g} GB "
+                       "available; choose a coarser mesh or grid, or pass --force to try anyway")
+
+
+def _prepare(args) -> tuple[list, dict, dict, RunOptions, str]:
+    """Everything checked before a build: (problems, builders, configs, options, objective)."""
+    from uav_pyomo.scenarios.registry import default_registry
+
+    registry = args.registry if args.registry is not None else default_registry()
+    options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
+                         start=args.start)
+    problem, objective = canonical_names(args.problem, args.objective)
+    if args.compare:
+        problems = [p for p in PROBLEMS if (p, objective) != ("DP", "min_time")]
+    else:
+        problems = [problem]
+    builders = {p: registry.get(p, objective) for p in problems}
+    overrides = _overrides(args.overrides)
+    configs = {
+        p: load_config(args.config, overrides={**overrides, "mission.problem": p,
+                                               "mission.objective": objective})
+        for p in problems
+    }
+    return problems, builders, configs, options, objective
+
+
+def _run(args, stream) -> int:
+    from uav_pyomo.results.files import ResultsFolderError, ResultsLock, check_target, write_results
+    from uav_pyomo.scenarios.run import InterruptGuard, run_problem
+
+    printer = _Printer(stream, args.quiet, args.verbose)
     try:
-        options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
-                             start=args.start)
-        problem, objective = canonical_names(args.problem, args.objective)
-        if args.compare:
-            problems = [p for p in PROBLEMS if (p, objective) != ("DP", "min_time")]
-        else:
-            problems = [problem]
-        builders = {p: registry.get(p, objective) for p in problems}
-        overrides = _overrides(args.overrides)
-        configs = {
-            p: load_config(args.config, overrides={**overrides, "mission.problem": p,
-                                                   "mission.objective": objective})
-            for p in problems
-        }
+        problems, builders, configs, options, objective = _prepare(args)
+        _resource_check(options, objective, args.force, printer)
         target = check_target(args.out, args.overwrite)
+        lock = ResultsLock(target)
     except ConfigError as err:
         field = {"nfe": "--nfe", "mesh": "--mesh"}.get(err.field.split(".")[0], err.field)
         raise BadInput(f"{field}: {err}" if field != err.field else str(err)) from None
-    except (FileNotFoundError, FileExistsError) as err:
+    except (ResultsFolderError, FileNotFoundError) as err:
         raise BadInput(str(err)) from None
     except ValueError as err:  # unreadable TOML: the message names the file
         raise BadInput(str(err)) from None
 
-    content: dict[str, object] = {}
-    summaries = {}
-    for p in problems:
-        label = f"{p} {objective}"
-        run_content, summary, sensitivities = _solve_one(
-            builders[p], configs[p], options, label, args.quiet, stream)
-        summaries[p] = summary
-        prefix = f"{p.lower()}/" if args.compare else ""
-        content.update({prefix + name: item for name, item in run_content.items()})
-        _print_summary(summary, label, sensitivities, stream)
-    if args.compare:
-        table = comparison_table(summaries)
-        content["comparison.csv"] = table
-        content["comparison.md"] = markdown_table(table)
-        print(markdown_table(table), file=stream)
-    try:
+    with lock, InterruptGuard() as guard:
+        content: dict[str, object] = {}
+        records = {}
+        for p in problems:
+            label = f"{p} {objective}"
+            printer.start(label)
+            try:
+                record = run_problem(builders[p], configs[p], options, label=label,
+                                     progress=printer.iteration, log=printer.stage, guard=guard)
+            except ConfigError as err:  # the builder rejected its input: nothing written
+                raise BadInput(f"{label}: {err}") from None
+            records[p] = record
+            prefix = f"{p.lower()}/" if args.compare else ""
+            content.update({prefix + name: item for name, item in record.content.items()})
+            _print_summary(record, printer)
+            if record.outcome == "interrupted":
+                break
+        if args.compare and len(records) == len(problems) and all(
+                r.outcome in ("optimal", "not optimal") for r in records.values()):
+            from uav_pyomo.results.tables import comparison_table, markdown_table
+
+            table = comparison_table({p: r.summary for p, r in records.items()})
+            content["comparison.csv"] = table
+            content["comparison.md"] = markdown_table(table)
+            printer.line(markdown_table(table))
         written = write_results(target, content, overwrite=args.overwrite)
-    except FileExistsError as err:  # created by someone else while solving
+        printer.line(f"  results written to {written}")
+    if guard.signum is not None:
+        return guard.exit_code
+    return EXIT_OPTIMAL if all(r.outcome == "optimal" for r in records.values()) \
+        else EXIT_NOT_OPTIMAL
+
+
+def _config_listing(args, stream) -> int:
+    from uav_pyomo.config import describe_fields
+
+    try:
+        config = load_config(args.config, overrides=_overrides(args.overrides))
+    except (ConfigError, FileNotFoundError, ValueError) as err:
         raise BadInput(str(err)) from None
-    print(f"  results written to {written}", file=stream)
-    all_optimal = all(s["status"]["optimal"] for s in summaries.values())
-    return EXIT_OPTIMAL if all_optimal else EXIT_NOT_OPTIMAL
+    rows = describe_fields(config)
+    widths = [max(len(row[i]) for row in rows) for i in range(3)]
+    header = ("key", "units", "value")
+    widths = [max(w, len(h)) for w, h in zip(widths, header)]
+    print("  ".join(h.ljust(w) for h, w in zip(header, widths)) + "  allowed", file=stream)
+    for key, unit, value, allowed in rows:
+        print(f"{key.ljust(widths[0])}  {unit.ljust(widths[1])}  {value.ljust(widths[2])}  "
+              f"{allowed}", file=stream)
+    return EXIT_OPTIMAL
 
 
-def main(argv: Sequence[str] | None = None, registry: ProblemRegistry | None = None) -> int:
+def _dispatch(args, stream) -> int:
+    try:
+        if args.command == "config":
+            return _config_listing(args, stream)
+        return _run(args, stream)
+    except BadInput as err:
+        print(f"uav-pyomo: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # before the guard was installed, or after it was removed
+        print("uav-pyomo: interrupted", file=sys.stderr)
+        return 130
+    except BaseException as err:
+        from uav_pyomo.scenarios.run import RunInterrupted
+
+        if isinstance(err, RunInterrupted):  # while writing: nothing was left behind
+            print(f"uav-pyomo: {err}; no results folder written", file=sys.stderr)
+            return 128 + err.signum
+        raise
+
+
+def main(argv: Sequence[str] | None = None, registry=None) -> int:
     """Entry point of the ``uav-pyomo`` console script; returns the exit code.
 
     ``registry`` replaces the package's problem registry (for tests and extensions).
@@ -276,16 +346,30 @@ def main(argv: Sequence[str] | None = None, registry: ProblemRegistry | None = N
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exit_:  # argparse has printed the usage and the error
+    except SystemExit as exit_:  # argparse has printed the usage, the error or the version
         return int(exit_.code) if exit_.code is not None else EXIT_OPTIMAL
+    args.registry = registry
+    return _dispatch(args, sys.stdout)
+
+
+def objective_script(objective: str, argv: Sequence[str] | None = None, registry=None) -> int:
+    """``python -m uav_pyomo.scenarios.<objective>``: ``uav-pyomo run --objective <objective>``
+    with DP, TP and DTP compared unless ``--problem`` names one, and ``--out`` defaulting to
+    ``results/<objective>``. Every option form of ``run`` is accepted (``--out=DIR`` too)."""
+    parser = argparse.ArgumentParser(
+        prog=f"python -m uav_pyomo.scenarios.{objective.replace('-', '_')}",
+        description=f"{objective}: DP, TP and DTP compared (or --problem alone); options as "
+        "`uav-pyomo run`.", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    _add_run_arguments(parser, script=objective)
     try:
-        return _run(args, registry if registry is not None else default_registry(), sys.stdout)
-    except BadInput as err:
-        print(f"uav-pyomo: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except NotSolved as err:
-        print(f"uav-pyomo: not solved: {err}", file=sys.stderr)
-        return EXIT_NOT_OPTIMAL
+        args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    except SystemExit as exit_:
+        return int(exit_.code) if exit_.code is not None else EXIT_OPTIMAL
+    args.command, args.objective, args.registry = "run", objective, registry
+    args.compare = args.problem is None
+    if args.compare:
+        args.problem = "dtp"
+    return _dispatch(args, sys.stdout)
 
 
 if __name__ == "__main__":

@@ -36,8 +36,11 @@ OBJECTIVES = ("min_energy", "min_time", "max_range")
 
 
 def default_data_dir() -> Path:
-    """The repository's ``data/`` folder (next to the ``uav_pyomo`` package)."""
-    return Path(__file__).resolve().parents[1] / "data"
+    """The data shipped with the package (package ``uav_pyomo.data``: the repository's ``data/``
+    folder, installed inside the package by a wheel)."""
+    import importlib.resources
+
+    return Path(str(importlib.resources.files("uav_pyomo.data")))
 
 
 class ConfigError(ValueError):
@@ -613,12 +616,12 @@ def parse_override(text: str) -> tuple[str, object]:
 
 
 def read_data_files(data_dir: str | Path | None = None) -> dict:
-    """Merged content of the TOML files in ``data_dir`` (default: the repository's ``data/``)."""
+    """Merged content of the TOML files in ``data_dir`` (default: :func:`default_data_dir`)."""
     directory = Path(data_dir) if data_dir is not None else default_data_dir()
     if not directory.is_dir():
         raise FileNotFoundError(
             f"data directory {directory} not found; pass data_dir= pointing at a folder with "
-            f"{', '.join(DATA_FILES)} (the repository's data/ is used by default)")
+            f"{', '.join(DATA_FILES)} (the data shipped with the package is used by default)")
     merged: dict = {}
     for name in DATA_FILES:
         file = directory / name
@@ -651,7 +654,7 @@ def load_config(
     ----------
     data_dir
         Folder with ``baseline.toml``, ``propulsion.toml``, ``materials.toml``, ``mission.toml``;
-        default the repository's ``data/``.
+        default the data shipped with the package (:func:`default_data_dir`).
     overrides
         Dotted paths to values, e.g. ``{"battery.mass_kg": 1.4, "wing.twist_cp_deg": [-3, 0]}``.
     **keyword_overrides
@@ -660,3 +663,35 @@ def load_config(
     everything = dict(overrides or {})
     everything.update({key.replace("__", "."): v for key, v in keyword_overrides.items()})
     return config_from_dict(apply_overrides(read_data_files(data_dir), everything))
+
+
+def describe_fields(config: UavConfig) -> list[tuple[str, str, str, str]]:
+    """Every configuration key (the dotted path ``--set`` takes) as ``(key, units, value,
+    allowed)`` text, in the order of the data files; ``allowed`` is the range checked on
+    loading (constraints between keys, such as bounds in order, are checked too)."""
+    rows: list[tuple[str, str, str, str]] = []
+
+    def walk(node, path: str) -> None:
+        if isinstance(node, Mapping):
+            for key, item in node.items():
+                walk(item, f"{path}.{key}")
+            return
+        for f in dataclasses.fields(node):
+            value, key = getattr(node, f.name), f"{path}.{f.name}" if path else f.name
+            if dataclasses.is_dataclass(value) or isinstance(value, Mapping):
+                walk(value, key)
+                continue
+            spec = f.metadata
+            unit = spec.get("unit", "") if spec.get("unit") not in (None, "-") else ""
+            if isinstance(value, str):
+                allowed = "text"
+            elif "gt" in spec:
+                allowed = _range_text(spec).removeprefix("allowed range ")
+            else:
+                allowed = "see the data file's comments"
+            shown = ", ".join(f"{v:g}" for v in value) if isinstance(value, tuple) else (
+                f"{value:g}" if isinstance(value, float) else str(value))
+            rows.append((key, unit, f"[{shown}]" if isinstance(value, tuple) else shown, allowed))
+
+    walk(config, "")
+    return rows

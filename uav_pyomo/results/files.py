@@ -1,10 +1,14 @@
 """Result folders written atomically: CSV tables, a JSON summary, PNG figures, text.
 
-A results folder is assembled in a temporary sibling folder (``.<name>.partial-XXXX`` next to the
-target) and renamed into place only when every file has been written, so a reader never sees a
-half-written folder and an error leaves nothing behind. An existing folder is never replaced
-unless ``overwrite=True``; it is then swapped out by renames and deleted only after the new folder
-is in place (on an error the old folder is put back).
+A results folder is assembled in a temporary sibling folder (``.<name>.partial-<pid>-XXXX`` next
+to the target) and renamed into place only when every file has been written, so a reader never
+sees a half-written folder and an error leaves nothing behind; a staging folder that a killed
+run left is removed by the next write into the same parent. Every folder gets a manifest
+(:data:`MANIFEST_NAME`) listing the files written. An existing folder is never replaced unless
+``overwrite=True``, and then only when it is empty or holds nothing but what its manifest lists
+(a user's own files are never deleted); it is swapped out by renames and deleted only after the
+new folder is in place (on an error the old folder is put back). :class:`ResultsLock` keeps two
+runs from writing the same folder.
 
 Content is a mapping of relative file names to objects; the extension says the format:
 
@@ -95,30 +99,243 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
+#: File that marks a folder as written by this tool and lists what it wrote (the only files
+#: ``overwrite`` may delete).
+MANIFEST_NAME = "uav_pyomo_manifest.json"
+#: The manifest's ``generator`` value.
+GENERATOR = "uav-pyomo"
+#: Version of the manifest's layout.
+MANIFEST_FORMAT = 1
+_STAGING_KINDS = ("partial", "old")
+
+
+class ResultsFolderError(OSError):
+    """The results folder cannot be written or replaced; the message says why and what to do."""
+
+
+class ResultsFolderExists(ResultsFolderError, FileExistsError):
+    """The results folder exists and may not be replaced."""
+
+
+class ResultsFolderLocked(ResultsFolderError):
+    """Another process is writing the same results folder."""
+
+
+def _manifest(path: Path) -> dict | None:
+    """The folder's manifest, or ``None`` when it has none that this tool wrote."""
+    try:
+        data = json.loads((path / MANIFEST_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or data.get("generator") != GENERATOR:
+        return None
+    files = data.get("files")
+    return data if isinstance(files, list) and all(isinstance(f, str) for f in files) else None
+
+
+def foreign_entries(path: str | Path) -> list[str]:
+    """Entries of folder ``path`` (relative, recursive) that this tool did not write there.
+
+    Empty for an empty folder and for a results folder holding only the files its manifest
+    lists (and the folders they are in); everything else is someone else's.
+    """
+    path = Path(path)
+    manifest = _manifest(path)
+    written = set(manifest["files"]) if manifest else set()
+    folders = {str(PurePosixPath(f).parents[i]) for f in written
+               for i in range(len(PurePosixPath(f).parents) - 1)}
+    allowed = written | folders | ({MANIFEST_NAME} if manifest else set())
+    entries = []
+    for root, dirs, names in os.walk(path):
+        for name in dirs + names:
+            relative = Path(root, name).relative_to(path).as_posix()
+            if relative not in allowed:
+                entries.append(relative)
+    return sorted(entries)
+
+
+def _protected_reason(target: Path) -> str | None:
+    cwd = Path.cwd().absolute()
+    if target == cwd or target in cwd.parents:
+        return "it is (or contains) the current directory"
+    if target == Path.home().absolute() or target in Path.home().absolute().parents:
+        return "it is (or contains) the home directory"
+    if target.parent == target:
+        return "it is the root of the file system"
+    return None
+
+
+def _nearest_existing(path: Path) -> Path:
+    probe = path
+    while not (probe.exists() or probe.is_symlink()):
+        probe = probe.parent
+    return probe
+
+
+def _check_creatable(target: Path) -> None:
+    """Raise unless the parent folders of ``target`` exist or can be made, and are writable.
+
+    The writability is probed by making (and removing) a folder in the nearest existing one,
+    since permission bits say nothing for the root user or a read-only file system.
+    """
+    existing = _nearest_existing(target.parent)
+    if not existing.is_dir():
+        raise ResultsFolderError(f"results folder {target} cannot be created: {existing} is a "
+                                 "file, not a folder")
+    try:
+        Path(tempfile.mkdtemp(prefix=".uav_pyomo-write-test-", dir=existing)).rmdir()
+    except OSError as err:
+        raise ResultsFolderError(f"results folder {target} cannot be created: {existing} is not "
+                                 f"writable ({err.strerror or err})") from None
+
+
 def check_target(directory: str | Path, overwrite: bool = False) -> Path:
-    """The absolute target folder, after checking it may be written.
+    """The absolute target folder, after checking that it may be written (nothing is changed).
+
+    The folder may be written when it does not exist and its parents can be made and written,
+    or, with ``overwrite``, when it is empty or holds only what this tool wrote there (its
+    :data:`MANIFEST_NAME` lists every file). The current directory, the home directory and
+    their ancestors are never replaced.
 
     Raises
     ------
-    FileExistsError
-        If ``directory`` exists and ``overwrite`` is false, or exists and is not a folder.
+    ResultsFolderExists
+        If ``directory`` exists and may not be replaced (the message says why).
+    ResultsFolderError
+        If it cannot be created (a parent is a file, or not writable).
     """
     target = Path(directory).absolute()
     if target.exists() or target.is_symlink():
-        if not target.is_dir():
-            raise FileExistsError(f"results path {target} exists and is not a folder")
+        if not target.is_dir() or target.is_symlink():
+            raise ResultsFolderExists(f"results path {target} exists and is not a folder")
         if not overwrite:
-            raise FileExistsError(
+            raise ResultsFolderExists(
                 f"results folder {target} already exists; choose another folder or allow "
-                "overwriting it (overwrite=True, command line --overwrite)"
-            )
+                "overwriting it (overwrite=True, command line --overwrite)")
+        reason = _protected_reason(target)
+        foreign = foreign_entries(target)
+        if reason is None and foreign:
+            shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5
+                                              else "")
+            reason = f"it holds files this tool did not write ({shown})"
+        if reason is not None:
+            raise ResultsFolderExists(
+                f"results folder {target} will not be overwritten: {reason}; --overwrite only "
+                "replaces an empty folder or a results folder of uav-pyomo holding nothing "
+                "else; choose another folder")
+    _check_creatable(target)
     return target
+
+
+def _staging_prefix(target: Path, kind: str) -> str:
+    return f".{target.name}.{kind}-{os.getpid()}-"
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    return True
+
+
+def remove_stale_staging(parent: str | Path) -> list[Path]:
+    """Remove the staging folders (``.<name>.partial-<pid>-*``, ``.<name>.old-<pid>-*``) that
+    runs killed while writing left in ``parent``; those of live processes are kept. Returns
+    the folders removed."""
+    parent = Path(parent)
+    removed = []
+    if not parent.is_dir():
+        return removed
+    for entry in parent.iterdir():
+        name = entry.name
+        if not (name.startswith(".") and entry.is_dir()):
+            continue
+        for kind in _STAGING_KINDS:
+            marker = f".{kind}-"
+            head, sep, tail = name.rpartition(marker)
+            pid_text = tail.split("-", 1)[0]
+            if sep and head and pid_text.isdigit() and not _process_alive(int(pid_text)):
+                shutil.rmtree(entry, ignore_errors=True)
+                removed.append(entry)
+                break
+    return removed
+
+
+class ResultsLock:
+    """An exclusive lock on a results folder for the life of a run (``.<name>.lock`` beside it).
+
+    The lock is an advisory ``flock`` on the file, so it is released by the operating system
+    when its process ends, however it ends; :meth:`release` also removes the file, and the
+    parent folders the lock had to create if nothing was written in them.
+
+    Raises
+    ------
+    ResultsFolderLocked
+        If another process holds the lock of the same folder.
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        import fcntl
+
+        self.target = Path(directory).absolute()
+        parent = self.target.parent
+        missing = []
+        probe = parent
+        while not probe.exists():
+            missing.append(probe)
+            probe = probe.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        self._created = missing
+        self.path = parent / f".{self.target.name}.lock"
+        self._file = open(self.path, "a+", encoding="utf-8")
+        try:
+            fcntl.flock(self._file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._file.close()
+            self._remove_created()
+            raise ResultsFolderLocked(
+                f"results folder {self.target} is being written by another run (lock "
+                f"{self.path}); wait for it to end or choose another folder") from None
+        self._file.seek(0)
+        self._file.truncate()
+        self._file.write(f"{os.getpid()}\n")
+        self._file.flush()
+        remove_stale_staging(parent)
+
+    def _remove_created(self) -> None:
+        for folder in self._created:  # innermost first
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+
+    def release(self) -> None:
+        """Remove the lock file and release the lock (idempotent)."""
+        if self._file.closed:
+            return
+        try:
+            self.path.unlink()
+        except FileNotFoundError:
+            pass
+        self._file.close()
+        self._remove_created()
+
+    def __enter__(self) -> "ResultsLock":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
 
 
 def _relative_path(name: str) -> PurePosixPath:
     path = PurePosixPath(name)
     if path.is_absolute() or not path.parts or ".." in path.parts:
         raise ValueError(f"result file name {name!r} must be a relative path inside the folder")
+    if str(path) == MANIFEST_NAME:
+        raise ValueError(f"result file name {name!r} is reserved for the folder's manifest")
     return path
 
 
@@ -164,8 +381,12 @@ def write_results(
     content
         Relative file names (extension gives the format) to DataFrames, mappings, Figures, text.
     overwrite
-        Replace an existing folder. Without it an existing folder raises ``FileExistsError``
+        Replace an existing folder if it is empty or holds only what this tool wrote there
+        (:func:`check_target`). Without it an existing folder raises ``FileExistsError``
         before anything is written.
+
+    The folder gets a :data:`MANIFEST_NAME` listing the files written. Staging folders that
+    runs killed while writing left beside the target are removed (:func:`remove_stale_staging`).
 
     Returns
     -------
@@ -175,16 +396,21 @@ def write_results(
     target = check_target(directory, overwrite)
     items = [(_relative_path(name), item) for name, item in content.items()]
     target.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
+    remove_stale_staging(target.parent)
+    staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(target, "partial"), dir=target.parent))
     try:
         for relative, item in items:
             _write_item(staging.joinpath(*relative.parts), item)
+        _write_item(staging / MANIFEST_NAME, {
+            "generator": GENERATOR, "format_version": MANIFEST_FORMAT,
+            "files": sorted(str(relative) for relative, _ in items)})
         umask = os.umask(0)
         os.umask(umask)
         staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; give it normal permissions
         if target.exists():
             check_target(target, overwrite)
-            retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+            retired = Path(tempfile.mkdtemp(prefix=_staging_prefix(target, "old"),
+                                            dir=target.parent))
             os.replace(target, retired)  # retired is an empty folder: replaced by the old results
             try:
                 os.replace(staging, target)

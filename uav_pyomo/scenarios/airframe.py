@@ -47,6 +47,7 @@ from uav_pyomo.blocks.viscous import viscous_drag_coefficient
 from uav_pyomo.blocks.vlm import influence_matrices, rotate_panel_vectors, solve_vlm_numpy, wake_leg_direction
 from uav_pyomo.config import ConfigError, UavConfig
 from uav_pyomo.dae.performance import ElectricPropulsion, FlightConditions, Forces
+from uav_pyomo.scenarios.resolution import check_wing_mesh
 
 u = pyo.units
 
@@ -70,7 +71,9 @@ class AirframeOptions:
     Attributes
     ----------
     wing_mesh : tuple of int
-        Wing ``(num_x, num_y)``: chordwise nodes (>= 2) and odd full-span nodes (>= 5).
+        Wing ``(num_x, num_y)``: chordwise nodes and odd full-span nodes, within
+        :data:`~uav_pyomo.scenarios.resolution.WING_NUM_X_RANGE` and
+        :data:`~uav_pyomo.scenarios.resolution.WING_NUM_Y_RANGE`.
     tail_mesh : tuple of int or None
         Tail mesh; None: a third of the wing's panels in each direction.
     coupling : str
@@ -88,10 +91,7 @@ class AirframeOptions:
     design_battery: bool = False
 
     def __post_init__(self):
-        num_x, num_y = self.wing_mesh
-        if num_x < 2 or num_y < 5 or num_y % 2 == 0:
-            raise ConfigError("mesh", self.wing_mesh,
-                              "wing mesh needs num_x >= 2 and an odd num_y >= 5")
+        object.__setattr__(self, "wing_mesh", check_wing_mesh(tuple(self.wing_mesh)))
         if self.coupling not in ("linear", "nonlinear"):
             raise ConfigError("coupling", self.coupling, "allowed: 'linear', 'nonlinear'")
 

@@ -17,12 +17,12 @@
    are inactive in this stage only).
 8. ``scaling``: scaling factors of the trajectory's variables and equations.
 
-Started from a coarse solution (:attr:`ScenarioOptions.start
-<uav_pyomo.scenarios.problems.ScenarioOptions>`; :data:`COARSE_START_STAGES`), a ``coarse solve``
-stage first solves the same problem and objective at the default mesh and grid (or takes the
-solved scenario given as ``start``); stage 1 then starts from that optimum's design, stage 3
+Started from a solved scenario (``start``: the same problem and objective at another mesh and
+grid; :data:`COARSE_START_STAGES`), stage 1 starts from that optimum's design, stage 3
 (``coarse trajectory``) takes its trajectory interpolated to this grid instead of a polar
-optimum, and stage 5 its sizing airspeed. The other stages are the same.
+optimum, and stage 5 its sizing airspeed. The other stages are the same. The start is composed
+outside the stages: :func:`uav_pyomo.scenarios.run.initialize` solves the default resolution
+first (stage ``coarse solve``) when the options ask for a coarse start.
 
 The full NLP then starts from a point that satisfies every equation, but for a cruise whose
 trimmed flight needed more than its energy budget: it is shortened into the budget after the
@@ -35,6 +35,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -223,7 +224,11 @@ def _trim_path(phase, craft) -> None:
     phase.initialize_aircraft()
 
 
-def _stage(name: str, timings: dict, function):
+#: Called when a stage ends, with its name and its seconds (e.g. to print a progress line).
+StageLog = Callable[[str, float], None]
+
+
+def _stage(name: str, timings: dict, function, log: StageLog | None = None):
     start = time.perf_counter()
     try:
         result = function()
@@ -231,8 +236,16 @@ def _stage(name: str, timings: dict, function):
         raise
     except Exception as err:  # a stage's own numerical failure: name the stage
         raise InitializationError(name, f"{type(err).__name__}: {err}") from err
-    timings[f"initialization_{name.replace(' ', '_')}"] = time.perf_counter() - start
+    seconds = time.perf_counter() - start
+    timings[stage_timing_key(name)] = seconds
+    if log is not None:
+        log(name, seconds)
     return result
+
+
+def stage_timing_key(name: str) -> str:
+    """The key of stage ``name``'s seconds in a scenario's timings (``initialization_<name>``)."""
+    return f"initialization_{name.replace(' ', '_')}"
 
 
 def _solve_polar_trajectory(scenario, polar):
@@ -370,52 +383,38 @@ def _copy_design(source, target) -> None:
                           math.inf if high is None else high))
 
 
-def _solve_coarse(scenario):
-    """The scenario's problem and objective at the default mesh and grid, solved to optimality."""
-    from uav_pyomo.scenarios.problems import Scenario
-
-    try:
-        coarse = Scenario(scenario.config, scenario.problem, scenario.objective,
-                          scenario.options.coarse())
-    except InitializationError as err:  # one of the coarse scenario's own stages
-        raise InitializationError("coarse solve", str(err)) from err
-    results = coarse.solve()
-    if not check_optimal_termination(results):
-        raise InitializationError("coarse solve", f"IPOPT ended with "
-                                  f"{results.solver.termination_condition} at the default resolution")
-    return coarse
-
-
-def initialize_scenario(scenario, start=None) -> dict:
+def initialize_scenario(scenario, start=None, log: StageLog | None = None) -> dict:
     """Run the stages on a built scenario; returns the seconds per stage, their sum
     (``initialization``) and the ``nlp`` stage's split (``nlp_conversion``, ``nlp_derivatives``).
     Leaves the converted NLP in ``scenario.nlp``.
 
     ``start``: a solved scenario of the same problem and objective (any mesh and grid) whose
-    design, trajectory and sizing airspeed are the guess; None: the scenario's options decide
-    (``options.starts_from_coarse``; see the module docstring).
+    design, trajectory and sizing airspeed are the guess (composed outside, e.g. by
+    :func:`uav_pyomo.scenarios.run.initialize`); None: the polar aircraft's trajectory.
+    ``log(stage, seconds)`` is called as each stage ends.
     """
+    from uav_pyomo.solver import CasadiNLP
+
     timings: dict[str, float] = {}
     airframe = scenario.airframe
     mission = scenario.config.mission
-    if start is None and scenario.options.starts_from_coarse():
-        start = _stage("coarse solve", timings, lambda: _solve_coarse(scenario))
     if start is not None:
         _copy_design(start.airframe, airframe)
         scenario.coarse_objective = start.objective_value()
-    _stage("design", timings, airframe.initialize_design)
+    _stage("design", timings, airframe.initialize_design, log)
     if scenario.phase_name == "climb":
         altitude = 0.5 * (mission.initial_state.altitude_m + mission.climb.target_altitude_m)
         speed = mission.initial_state.airspeed_m_per_s
     else:
         altitude, speed = mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s
-    polar = _stage("polar", timings, lambda: fit_polar(airframe, altitude, speed))
+    polar = _stage("polar", timings, lambda: fit_polar(airframe, altitude, speed), log)
     scenario.polar = polar
     if start is None:
-        _stage("polar trajectory", timings, lambda: _solve_polar_trajectory(scenario, polar))
+        _stage("polar trajectory", timings, lambda: _solve_polar_trajectory(scenario, polar), log)
     else:
-        _stage("coarse trajectory", timings, lambda: transfer_solution(start.phase, scenario.phase))
-    _stage("propulsion", timings, scenario.phase.initialize_aircraft)
+        _stage("coarse trajectory", timings,
+               lambda: transfer_solution(start.phase, scenario.phase), log)
+    _stage("propulsion", timings, scenario.phase.initialize_aircraft, log)
 
     def aerostructure():
         airframe.copy_flight_conditions()
@@ -423,12 +422,10 @@ def initialize_scenario(scenario, start=None) -> dict:
             airframe.set_sizing_airspeed(pyo.value(start.airframe.block.aero.vlm.airspeed[SIZING]))
         airframe.initialize_aerostructure()
 
-    _stage("aerostructure", timings, aerostructure)
-    from uav_pyomo.solver import CasadiNLP
-
-    scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(scenario.model))
-    _stage("trimmed flight", timings, lambda: _trimmed_flight(scenario))
-    _stage("scaling", timings, lambda: _scale_trajectory(scenario))
+    _stage("aerostructure", timings, aerostructure, log)
+    scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(scenario.model), log)
+    _stage("trimmed flight", timings, lambda: _trimmed_flight(scenario), log)
+    _stage("scaling", timings, lambda: _scale_trajectory(scenario), log)
     timings["initialization"] = sum(timings.values())
     # the split of the nlp stage (the final solve reuses that NLP: it reports no conversion)
     timings["nlp_conversion"] = scenario.nlp.times.conversion

@@ -21,7 +21,10 @@ DP they follow from the prescribed path), the aircraft is trimmed, stresses are 
 allowable, and the sizing manoeuvre (:mod:`uav_pyomo.scenarios.airframe`) holds. The battery state
 of charge stays above its minimum and the current below the C-rate limit.
 
-The model is initialised by :mod:`uav_pyomo.scenarios.initialization` before it is returned.
+Building a :class:`Scenario` only declares its model; :meth:`Scenario.initialize` runs the staged
+initialization (:mod:`uav_pyomo.scenarios.initialization`), :meth:`Scenario.solve` solves it.
+:mod:`uav_pyomo.scenarios.run` composes build, initialization (with a coarse start where the
+options ask for one), solve, certificate and report.
 """
 
 from __future__ import annotations
@@ -38,7 +41,9 @@ from uav_pyomo.dae.phase import PathLimits, PhaseConfig
 from uav_pyomo.dae.trajectory import Trajectory
 from uav_pyomo.dae.transcription import TranscriptionConfig
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, Airframe, AirframeOptions
+from uav_pyomo.scenarios.initialization import StageLog, initialize_scenario
 from uav_pyomo.scenarios.registry import FIXED_TIME_MESSAGE, START_CHOICES, RunOptions, register_problem
+from uav_pyomo.scenarios.resolution import ResourceEstimate, check_nfe, estimate_resources
 
 u = pyo.units
 
@@ -144,8 +149,8 @@ class ScenarioOptions:
     start: str = "auto"
 
     def __post_init__(self):
-        if self.nfe is not None and (not isinstance(self.nfe, int) or self.nfe < 2):
-            raise ConfigError("nfe", self.nfe, "must be an integer >= 2")
+        if self.nfe is not None:
+            check_nfe(self.nfe)
         if not isinstance(self.ncp, int) or not 1 <= self.ncp <= 5:
             raise ConfigError("ncp", self.ncp, "must be an integer in [1, 5]")
         if self.start not in START_CHOICES:
@@ -164,6 +169,14 @@ class ScenarioOptions:
             return any(n > d for n, d in zip(self.airframe.wing_mesh, DEFAULT_WING_MESH))
         return self.start == "coarse"
 
+    def estimate(self, objective: str) -> ResourceEstimate:
+        """Memory and time estimate of a scenario of ``objective`` at this resolution (its
+        coarse start, smaller, runs first and is not counted)."""
+        phase = "cruise" if objective == "max_range" else "climb"
+        conditions = (self.nfe or DEFAULT_NFE[phase]) * self.ncp + 1  # nodes and the sizing point
+        return estimate_resources(self.airframe.wing_mesh, self.airframe.resolved_tail_mesh,
+                                  conditions)
+
     def coarse(self) -> "ScenarioOptions":
         """These options at the default wing mesh (tail mesh derived from it) and grid, started
         from the polar trajectory."""
@@ -172,7 +185,8 @@ class ScenarioOptions:
 
 
 class Scenario:
-    """One of DP, TP, DTP for one objective, built, initialised and ready to solve.
+    """One of DP, TP, DTP for one objective: built by the constructor (components only), then
+    :meth:`initialize`, then :meth:`solve`.
 
     Attributes
     ----------
@@ -183,7 +197,9 @@ class Scenario:
     trajectory : Trajectory
     phase : uav_pyomo.dae.phase.Phase
     timings : dict
-        Seconds spent in ``build`` and ``initialization`` (and per stage).
+        Seconds spent in ``build`` and, once initialised, ``initialization`` (and per stage).
+    initialized : bool
+        Whether :meth:`initialize` has run.
     nlp : uav_pyomo.solver.CasadiNLP or None
         The full NLP converted by the initialization, shared by its trimmed-flight stage and
         :meth:`solve` (``nlp.times`` splits its conversion and derivative construction);
@@ -197,20 +213,12 @@ class Scenario:
     problem, objective : str
         Configuration names (``DTP``, ``min_energy``).
     options : ScenarioOptions, optional
-    start : Scenario, optional
-        A solved scenario of the same problem and objective (any mesh and grid) to start from
-        instead of what ``options.start`` says.
     """
 
     def __init__(self, config: UavConfig, problem: str, objective: str,
-                 options: ScenarioOptions | None = None, start: "Scenario | None" = None):
-        from uav_pyomo.scenarios.initialization import initialize_scenario
-
+                 options: ScenarioOptions | None = None):
         if (problem, objective) == ("DP", "min_time"):
             raise ConfigError("objective", objective, FIXED_TIME_MESSAGE)
-        if start is not None and (start.problem, start.objective) != (problem, objective):
-            raise ValueError(f"start: a {start.problem} {start.objective} scenario cannot start "
-                             f"a {problem} {objective} one")
         self.config, self.problem, self.objective = config, problem, objective
         self.options = options or ScenarioOptions()
         self.results = None
@@ -233,7 +241,28 @@ class Scenario:
             self._fix_baseline_path()
         self._objective()
         self.timings = {"build": time.perf_counter() - began}
-        self.timings.update(initialize_scenario(self, start))
+        self.initialized = False
+
+    def initialize(self, start: "Scenario | None" = None, log: StageLog | None = None) -> dict:
+        """Run the staged initialization; returns (and adds to :attr:`timings`) its seconds.
+
+        Parameters
+        ----------
+        start : Scenario, optional
+            A solved scenario of the same problem and objective (any mesh and grid) whose
+            design, trajectory and sizing airspeed start this one; None: the polar aircraft's
+            trajectory (:func:`uav_pyomo.scenarios.run.initialize` composes the coarse start
+            that ``options.start`` may ask for).
+        log : callable, optional
+            ``log(stage, seconds)`` as each stage ends.
+        """
+        if start is not None and (start.problem, start.objective) != (self.problem, self.objective):
+            raise ValueError(f"start: a {start.problem} {start.objective} scenario cannot start "
+                             f"a {self.problem} {self.objective} one")
+        timings = initialize_scenario(self, start, log)
+        self.timings.update(timings)
+        self.initialized = True
+        return timings
 
     # ------------------------------------------------------------------ set-up
     def _phase_config(self) -> PhaseConfig:
@@ -314,6 +343,9 @@ class Scenario:
         """
         from uav_pyomo.solver import solve
 
+        if not self.initialized:
+            raise RuntimeError(f"{self.problem} {self.objective}: initialize() the scenario "
+                               "before solving it")
         # The NLP converted during the initialization, unless the model has changed since.
         nlp = self.nlp if self.nlp is not None and self.nlp.stale_reason() is None else None
         self.nlp = None  # released: the results hold what is needed

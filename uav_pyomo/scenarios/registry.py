@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from uav_pyomo.config import OBJECTIVES, PROBLEMS, ConfigError
+from uav_pyomo.scenarios.resolution import check_nfe, check_wing_mesh
 
 #: Modules that register the package's own problems when imported (by :func:`default_registry`).
 SCENARIO_MODULES: tuple[str, ...] = ("uav_pyomo.scenarios.problems",)
@@ -71,10 +72,12 @@ class RunOptions:
     Attributes
     ----------
     nfe : int or None
-        Finite elements per trajectory phase (>= 1).
+        Finite elements per trajectory phase, in :data:`~uav_pyomo.scenarios.resolution.NFE_RANGE`.
     mesh : tuple of int or None
-        Wing mesh ``(num_x, num_y)``: chordwise nodes (>= 2) and full-span spanwise nodes (odd,
-        >= 3), as OpenAeroStruct counts them.
+        Wing mesh ``(num_x, num_y)``: chordwise nodes and odd full-span spanwise nodes, as
+        OpenAeroStruct counts them, within
+        :data:`~uav_pyomo.scenarios.resolution.WING_NUM_X_RANGE` and
+        :data:`~uav_pyomo.scenarios.resolution.WING_NUM_Y_RANGE`.
     start : str
         The initialization's start, one of :data:`START_CHOICES` (see
         :class:`uav_pyomo.scenarios.problems.ScenarioOptions`).
@@ -85,22 +88,10 @@ class RunOptions:
     start: str = "auto"
 
     def __post_init__(self):
-        if self.nfe is not None and (
-            isinstance(self.nfe, bool) or not isinstance(self.nfe, int) or self.nfe < 1
-        ):
-            raise ConfigError("nfe", self.nfe, "must be an integer >= 1")
+        if self.nfe is not None:
+            check_nfe(self.nfe)
         if self.mesh is not None:
-            if len(self.mesh) != 2 or not all(
-                isinstance(n, int) and not isinstance(n, bool) for n in self.mesh
-            ):
-                raise ConfigError("mesh", self.mesh, "must be two integers (num_x, num_y)")
-            num_x, num_y = self.mesh
-            if num_x < 2:
-                raise ConfigError("mesh.num_x", num_x, "chordwise nodes: must be an integer >= 2")
-            if num_y < 3 or num_y % 2 == 0:
-                raise ConfigError("mesh.num_y", num_y,
-                                  "full-span spanwise nodes: must be an odd integer >= 3")
-            object.__setattr__(self, "mesh", (num_x, num_y))
+            object.__setattr__(self, "mesh", check_wing_mesh(self.mesh))
         if self.start not in START_CHOICES:
             raise ConfigError("start", self.start, f"allowed: {', '.join(START_CHOICES)}")
 

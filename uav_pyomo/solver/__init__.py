@@ -18,6 +18,7 @@ from uav_pyomo.solver.diagnostics import (
     degrees_of_freedom,
     structural_analysis,
 )
+from uav_pyomo.solver.interruption import ipopt_running, stop_when
 from uav_pyomo.solver.kkt import KKTReport, assert_kkt, kkt_certificate
 from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem
 
@@ -34,7 +35,9 @@ __all__ = [
     "assert_kkt",
     "constraint_violations",
     "degrees_of_freedom",
+    "ipopt_running",
     "kkt_certificate",
     "solve",
+    "stop_when",
     "structural_analysis",
 ]

@@ -36,6 +36,7 @@ from pyomo.common.collections import ComponentMap
 from pyomo.core.base.suffix import SuffixFinder
 from pyomo.opt import SolverFactory, SolverResults, SolverStatus, TerminationCondition
 
+from uav_pyomo.solver.interruption import running_ipopt, stop_requested
 from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem, check_min_template_size
 from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
 
@@ -183,7 +184,7 @@ class _Callbacks:
         self._history.append(row)
         if self._progress is not None:
             self._progress(dict(zip(HISTORY_COLUMNS, row)))
-        return True
+        return not stop_requested()  # False: IPOPT stops after this iteration
 
 
 class _CallbacksWithHessian(_Callbacks):
@@ -346,11 +347,12 @@ def solve(
         problem.add_option(key, val)
 
     start = time.perf_counter()
-    if multipliers0 is None:
-        x, info = problem.solve(nlp.initial_point())
-    else:
-        lam0, zl0, zu0 = multipliers0
-        x, info = problem.solve(nlp.initial_point(), lagrange=lam0, zl=zl0, zu=zu0)
+    with running_ipopt():
+        if multipliers0 is None:
+            x, info = problem.solve(nlp.initial_point())
+        else:
+            lam0, zl0, zu0 = multipliers0
+            x, info = problem.solve(nlp.initial_point(), lagrange=lam0, zl=zl0, zu=zu0)
     results._timing["ipopt"] = time.perf_counter() - start
 
     status = int(info["status"])
