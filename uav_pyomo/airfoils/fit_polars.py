@@ -140,7 +140,7 @@ class FitOptions:
     alpha_step_deg: float = 0.25
     reynolds_count: int = 25
     log10_reynolds_reference: float = 5.5
-    cl_max_degree: int = 2
+    cl_max_degree: int = 3
     drag_cl_degree: int = 6
     drag_log_reynolds_degree: int = 3
     negative_drag_rise_factor: float = 3.0
@@ -549,6 +549,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{fit.errors['profile_drag']['max_rel']:.3f} (working band "
           f"{fit.errors['profile_drag_working_band']['max_rel']:.3f}), cl_max max error "
           f"{fit.errors['cl_max']['max_abs']:.4f}")
+    scaled_reynolds = np.linspace(*np.log10(reynolds_range), 200) - options.log10_reynolds_reference
+    if np.any(np.diff(_polyval_ascending(fit.cl_max, scaled_reynolds)) <= 0.0):
+        print("warning: the fitted cl_max does not increase with Re over the whole range; "
+              "try another --cl-max-degree", file=sys.stderr)
     if args.samples_out is not None:
         write_samples(args.samples_out, airfoil, geometry, reynolds_range, options, args.samples,
                       args.seed, _command(argv, ()))
