@@ -27,7 +27,8 @@ after the drag has risen; there the branch ends where cd first exceeds ``negativ
 times the minimum drag. A symmetric section keeps the lift minimum, so its limits mirror each other.
 The drag fit covers the whole branch, the drag rise approaching the lift maximum included, by least
 squares on the relative error; the errors are reported over the whole branch and over the working
-band ``cl <= cl_max - working_band_below_cl_max``, where the optimizer flies with a stall margin.
+band ``cl_min + b <= cl <= cl_max - b`` (``b = working_band_inside_limits``), where the optimizer
+flies with a stall margin.
 """
 
 from __future__ import annotations
@@ -130,8 +131,8 @@ class FitOptions:
     negative_drag_rise_factor : float
         A cambered section's attached branch ends at negative lift where cd exceeds this multiple of
         the minimum cd, in (1, 20].
-    working_band_below_cl_max : float
-        The working band for the reported errors ends this far below cl_max, in [0, 0.5].
+    working_band_inside_limits : float
+        The working band for the reported errors ends this far inside cl_min and cl_max, in [0, 0.5].
     """
 
     n_crit: float = 9.0
@@ -144,7 +145,7 @@ class FitOptions:
     drag_cl_degree: int = 6
     drag_log_reynolds_degree: int = 3
     negative_drag_rise_factor: float = 3.0
-    working_band_below_cl_max: float = 0.1
+    working_band_inside_limits: float = 0.1
 
     def __post_init__(self):
         require_in_range("n_crit", self.n_crit, 0.0, 20.0, low_open=True)
@@ -159,7 +160,7 @@ class FitOptions:
         require_in_range("drag_log_reynolds_degree", self.drag_log_reynolds_degree, 0, 4)
         require_in_range("negative_drag_rise_factor", self.negative_drag_rise_factor, 1.0, 20.0,
                          low_open=True)
-        require_in_range("working_band_below_cl_max", self.working_band_below_cl_max, 0.0, 0.5)
+        require_in_range("working_band_inside_limits", self.working_band_inside_limits, 0.0, 0.5)
 
     def alpha_grid_deg(self) -> np.ndarray:
         low, high = self.alpha_range_deg
@@ -310,7 +311,7 @@ def fit_section_polar(sweep: PolarSweep, options: FitOptions, symmetric: bool) -
     """Fit cl_max, cl_min, cd(cl, Re) and the linear lift and moment of the attached branch."""
     x_per_reynolds = np.log10(sweep.reynolds) - options.log10_reynolds_reference
     cl_max, cl_min, zero_lift_angle, slope, moment = [], [], [], [], []
-    points = []  # x, cl, cd, confidence, cl_max at that Re
+    points = []  # x, cl, cd, confidence, and cl_min, cl_max at that Re
     for row, x in enumerate(x_per_reynolds):
         cl, cd, cm = sweep.cl[row], sweep.cd[row], sweep.cm[row]
         first, last, low, high = attached_branch(cl, cd, symmetric, options.negative_drag_rise_factor)
@@ -319,7 +320,7 @@ def fit_section_polar(sweep: PolarSweep, options: FitOptions, symmetric: bool) -
         cl_min.append(low)
         cl_max.append(high)
         branch = slice(first, last + 1)
-        points.extend((x, c, d, q, high) for c, d, q in
+        points.extend((x, c, d, q, low, high) for c, d, q in
                       zip(cl[branch], cd[branch], sweep.confidence[row, branch]))
         span = high - low
         middle = (cl[branch] >= low + 0.25 * span) & (cl[branch] <= high - 0.25 * span)
@@ -330,7 +331,7 @@ def fit_section_polar(sweep: PolarSweep, options: FitOptions, symmetric: bool) -
         moment.append(0.0 if symmetric else np.interp(0.0, cl[branch], cm[branch]))
     cl_max, cl_min = np.array(cl_max), np.array(cl_min)
 
-    x, cl, cd, confidence, cl_max_here = np.array(points).T
+    x, cl, cd, confidence, cl_min_here, cl_max_here = np.array(points).T
     # A symmetric section's drag is even in cl: its odd terms are left out, so they are exactly zero.
     drag_terms = [(i, j) for i in range(0, options.drag_cl_degree + 1, 2 if symmetric else 1)
                   for j in range(options.drag_log_reynolds_degree + 1)]
@@ -344,7 +345,8 @@ def fit_section_polar(sweep: PolarSweep, options: FitOptions, symmetric: bool) -
     cl_max_fit = _polyfit_ascending(x_per_reynolds, cl_max, options.cl_max_degree)
     cl_min_fit = _polyfit_ascending(x_per_reynolds, cl_min, options.cl_max_degree)
     drag_error = drag_polynomial(drag, cl, x) - cd
-    working = cl <= cl_max_here - options.working_band_below_cl_max
+    band = options.working_band_inside_limits
+    working = (cl >= cl_min_here + band) & (cl <= cl_max_here - band)
     errors = {
         "cl_max": _error_summary(_polyval_ascending(cl_max_fit, x_per_reynolds) - cl_max, cl_max),
         "cl_min": _error_summary(_polyval_ascending(cl_min_fit, x_per_reynolds) - cl_min, cl_min),
@@ -438,7 +440,7 @@ def write_fit_toml(path: Path, fit: SectionPolarFit, geometry: AirfoilGeometry, 
         "",
         "[fit_error]",
         "# fit - NeuralFoil on the grid's attached-branch points; rel = (fit - NeuralFoil) / NeuralFoil.",
-        f"# The working band is cl <= cl_max(Re) - {_toml_number(options.working_band_below_cl_max)}.",
+        f"# The working band is cl_min(Re) + b <= cl <= cl_max(Re) - b, b = {_toml_number(options.working_band_inside_limits)}.",
         f"points = {e['points']}",
         f"working_band_points = {e['working_band_points']}",
         f"min_neuralfoil_confidence = {_toml_number(e['min_confidence'])}",
