@@ -39,7 +39,7 @@ import math
 import re
 import shlex
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +48,9 @@ from uav_pyomo.blocks.atmosphere import isa_troposphere
 from uav_pyomo.blocks.block_tools import require_in_range, require_ordered
 
 __all__ = ["ReynoldsEnvelope", "FitOptions", "PolarSweep", "SectionPolarFit", "AirfoilGeometry",
-           "evaluate_neuralfoil", "attached_branch", "fit_section_polar", "write_fit_toml", "main"]
+           "round_outward", "load_airfoil", "airfoil_geometry", "evaluate_neuralfoil", "sweep_polars",
+           "attached_branch", "drag_polynomial", "fit_section_polar", "write_fit_toml",
+           "write_samples", "main"]
 
 NEURALFOIL_MODEL_SIZES = ("xxsmall", "xsmall", "small", "medium", "large", "xlarge", "xxlarge",
                           "xxxlarge")
@@ -72,9 +74,9 @@ class ReynoldsEnvelope:
     Attributes
     ----------
     chord_m : (float, float)
-        Smallest and largest strip chord (m), in (0, 5].
+        Smallest and largest strip chord (m), in [0.001, 5].
     airspeed_m_per_s : (float, float)
-        Slowest and fastest true airspeed (m/s), in (0, 100].
+        Slowest and fastest true airspeed (m/s), in [0.1, 100].
     altitude_m : (float, float)
         Lowest and highest altitude (m), ISA troposphere [-500, 11000].
     """
@@ -89,7 +91,8 @@ class ReynoldsEnvelope:
         _require_interval("altitude_m", self.altitude_m, -500.0, 11000.0)
 
     def reynolds_range(self) -> tuple[float, float]:
-        """Smallest and largest chord Reynolds number ``V c / nu`` (ISA kinematic viscosity)."""
+        """Smallest and largest chord Reynolds number ``V c / nu`` (ISA kinematic viscosity, which
+        grows monotonically with altitude in the troposphere, so the altitude limits bound it)."""
         atmosphere = isa_troposphere(np.array(self.altitude_m, dtype=float))
         kinematic_viscosity = atmosphere.dynamic_viscosity_Pa_s / atmosphere.density_kg_m3
         lowest = self.chord_m[0] * self.airspeed_m_per_s[0] / kinematic_viscosity.max()
@@ -169,7 +172,19 @@ class FitOptions:
 
 @dataclass(frozen=True)
 class AirfoilGeometry:
-    """What the structure and the designer need to know of the section's shape."""
+    """What the structure and the designer need to know of the section's shape.
+
+    Attributes
+    ----------
+    name : str
+        Airfoil name.
+    thickness_to_chord, max_thickness_chord_fraction : float
+        Maximum thickness / chord and its chordwise station / chord.
+    thickness_to_chord_at_spar : float
+        Thickness / chord at 30 % chord, the baseline spar station.
+    max_camber_to_chord : float
+        Maximum camber / chord (below 0.1 % the section counts as symmetric).
+    """
 
     name: str
     thickness_to_chord: float
@@ -196,7 +211,12 @@ class PolarSweep:
 
 @dataclass(frozen=True)
 class SectionPolarFit:
-    """Fitted coefficients (ascending powers; ``profile_drag[i][j]`` multiplies cl^i x^j) and errors."""
+    """Fitted coefficients and their errors against NeuralFoil.
+
+    Coefficient arrays are in ascending powers of ``x = log10(Re) - log10_reynolds_reference``;
+    ``profile_drag[i, j]`` multiplies cl^i x^j. ``errors`` holds max/RMS, absolute/relative errors
+    per fitted quantity (see ``write_fit_toml``); ``cl_range`` the extremes of the attached branch.
+    """
 
     log10_reynolds_reference: float
     reynolds_range: tuple[float, float]
@@ -206,8 +226,8 @@ class SectionPolarFit:
     zero_lift_angle_deg: np.ndarray
     lift_curve_slope_per_rad: np.ndarray
     zero_lift_moment: np.ndarray
-    errors: dict = field(default_factory=dict)
-    cl_range: tuple[float, float] = (0.0, 0.0)
+    errors: dict
+    cl_range: tuple[float, float]
 
 
 def load_airfoil(name: str, coordinates: Path | None = None):

@@ -128,9 +128,15 @@ class SectionPolarConfig:
         self._require_range("thickness_to_chord", 0.0, 0.5, open_ends=True)
         self._require_range("log10_reynolds_reference", 3.0, 8.0)
         self._require_range("stall_margin", 0.0, 0.5)
-        low, high = self.reynolds_range
+        if not isinstance(self.enforce_negative_stall, bool):
+            raise ConfigError("enforce_negative_stall", self.enforce_negative_stall, "must be True or False")
+        try:
+            low, high = (float(v) for v in self.reynolds_range)
+        except (TypeError, ValueError):
+            raise ConfigError("reynolds_range", self.reynolds_range, "must be a (low, high) pair") from None
         if not 0.0 < low < high <= 1e8:
             raise ConfigError("reynolds_range", self.reynolds_range, "must satisfy 0 < low < high <= 1e8")
+        object.__setattr__(self, "reynolds_range", (low, high))
         object.__setattr__(self, "cl_max_coefficients",
                            _check_coefficients("cl_max_coefficients", self.cl_max_coefficients))
         object.__setattr__(self, "cl_min_coefficients",
@@ -145,8 +151,8 @@ class SectionPolarConfig:
 
     def _require_range(self, name: str, low: float, high: float, open_ends: bool = False) -> None:
         value = getattr(self, name)
-        inside = (low < value < high) if open_ends else (low <= value <= high)
-        if not (isinstance(value, (int, float)) and inside):
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not (number and ((low < value < high) if open_ends else (low <= value <= high))):
             left, right = ("(", ")") if open_ends else ("[", "]")
             raise ConfigError(name, value, f"must be in {left}{low}, {high}{right}")
 
