@@ -4,6 +4,7 @@ an analytic polar (NeuralFoil is not needed to run these tests)."""
 
 import json
 import math
+import subprocess
 import sys
 from pathlib import Path
 
@@ -206,4 +207,27 @@ def test_fitting_tool_recovers_an_analytic_polar_and_round_trips_through_toml(tm
     assert config.reynolds_range == pytest.approx((5e4, 5e5))
     assert section_cd_numpy(config, 0.5, 2e5) == pytest.approx(
         0.008 - 0.002 * (math.log10(2e5) - 5.5) + 0.02 * 0.25, rel=1e-8)
-    assert "neuralfoil" not in sys.modules
+
+
+def test_package_imports_neither_neuralfoil_nor_aerosandbox():
+    code = ("import sys, uav_pyomo.airfoils.fit_polars, uav_pyomo.blocks.section_polar; "
+            "print(sorted({'neuralfoil', 'aerosandbox'} & set(sys.modules)))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("name", AIRFOILS)
+def test_stored_command_regenerates_the_shipped_fit(name, tmp_path):
+    """Only where the optional NeuralFoil is installed: the TOML's command reproduces its fit."""
+    pytest.importorskip("neuralfoil")
+    import shlex
+    import tomllib
+
+    shipped_path = ROOT / "data" / "airfoils" / f"{name}.toml"
+    shipped = tomllib.loads(shipped_path.read_text())
+    arguments = shlex.split(shipped["generation"]["command"])[3:]  # after "python -m <module>"
+    arguments[arguments.index("--out") + 1] = str(tmp_path / f"{name}.toml")
+    assert fit_polars.main(arguments) == 0
+    regenerated = tomllib.loads((tmp_path / f"{name}.toml").read_text())
+    assert regenerated["fit"] == shipped["fit"]
+    assert regenerated["fit_error"] == shipped["fit_error"]
