@@ -349,7 +349,19 @@ def main(argv: Sequence[str] | None = None, registry=None) -> int:
     except SystemExit as exit_:  # argparse has printed the usage, the error or the version
         return int(exit_.code) if exit_.code is not None else EXIT_OPTIMAL
     args.registry = registry
-    return _dispatch(args, sys.stdout)
+    return _guard_pipe(lambda: _dispatch(args, sys.stdout))
+
+
+def _guard_pipe(function) -> int:
+    """Run ``function``; a reader that closed our standard output (``| head``) ends the printing,
+    not the run's exit code."""
+    try:
+        return function()
+    except BrokenPipeError:
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OPTIMAL
 
 
 def objective_script(objective: str, argv: Sequence[str] | None = None, registry=None) -> int:
@@ -369,7 +381,7 @@ def objective_script(objective: str, argv: Sequence[str] | None = None, registry
     args.compare = args.problem is None
     if args.compare:
         args.problem = "dtp"
-    return _dispatch(args, sys.stdout)
+    return _guard_pipe(lambda: _dispatch(args, sys.stdout))
 
 
 if __name__ == "__main__":
