@@ -27,7 +27,7 @@ from uav_pyomo.dae.simulate import exact_tau, resimulate, state_jacobian
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, SIZING, AirframeOptions
 from uav_pyomo.dae import PolarAircraft, build_range_problem
 from uav_pyomo.scenarios.initialization import (BUDGET_START_FRACTION, COARSE_START_STAGES,
-                                               _fit_energy_budget, load_solution, save_solution)
+                                               fit_energy_budget, load_solution, save_solution)
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.run import prepare
 from uav_pyomo.solver import assert_kkt, degrees_of_freedom
@@ -346,15 +346,15 @@ def test_a_cruise_start_past_its_energy_budget_is_shortened_into_it():
     b = phase.block
     final_energy = phase.final("battery_energy_used")
     used, duration = final_energy.value, b.duration.value
-    assert not _fit_energy_budget(phase)  # no budget on this phase (the descent's): nothing to do
+    assert not fit_energy_budget(phase)  # no budget on this phase (the descent's): nothing to do
     final_energy.setub(used)
-    assert not _fit_energy_budget(phase)  # ends at its budget: nothing to do
+    assert not fit_energy_budget(phase)  # ends at its budget: nothing to do
     budget = 0.9 * used
     final_energy.setub(budget)
     linear_in_duration = [b.distance_kinematics, b.battery_energy_balance,
                           b.d_distance_disc_eq, b.d_battery_energy_used_disc_eq]
     before = [[pyo.value(con.body) for con in component.values()] for component in linear_in_duration]
-    assert _fit_energy_budget(phase)
+    assert fit_energy_budget(phase)
     k = BUDGET_START_FRACTION * budget / used
     assert b.duration.value == pytest.approx(k * duration, rel=1e-14)
     assert final_energy.value == pytest.approx(BUDGET_START_FRACTION * budget, rel=1e-14)
@@ -365,7 +365,7 @@ def test_a_cruise_start_past_its_energy_budget_is_shortened_into_it():
     for component, residuals in zip(linear_in_duration, before):
         after = [pyo.value(con.body) for con in component.values()]
         assert after == pytest.approx([k * r for r in residuals], rel=1e-12, abs=1e-7), component.name
-    assert not _fit_energy_budget(phase)
+    assert not fit_energy_budget(phase)
 
 
 def _solve_certified(*scenarios):

@@ -44,7 +44,7 @@ from collections.abc import Sequence
 
 from uav_pyomo import __version__
 from uav_pyomo.config import OBJECTIVES, PROBLEMS, ConfigError, load_config, parse_override
-from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names
+from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names, posable_problems
 from uav_pyomo.scenarios.resolution import NFE_RANGE, WING_NUM_X_RANGE, WING_NUM_Y_RANGE
 
 EXIT_OPTIMAL, EXIT_NOT_OPTIMAL, EXIT_BAD_INPUT = 0, 1, 2
@@ -236,7 +236,7 @@ def _prepare(args) -> tuple[list, dict, dict, RunOptions, str]:
                          start=args.start)
     problem, objective = canonical_names(args.problem, args.objective)
     if args.compare:
-        problems = [p for p in PROBLEMS if (p, objective) != ("DP", "min_time")]
+        problems = posable_problems(objective)
     else:
         problems = [problem]
     builders = {p: registry.get(p, objective) for p in problems}

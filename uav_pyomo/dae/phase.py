@@ -375,12 +375,14 @@ class Phase:
             for t, value in zip(self.block.tau, slope):
                 derivative[t].set_value(float(value))
 
-    def set_scaling(self) -> None:
-        """``scaling_factor`` Suffix of the phase's Vars from the current profile (1 / magnitude).
+    def set_scaling(self, equations: bool = False) -> None:
+        """``scaling_factor`` Suffix of the phase's Vars from the current profile (1 / magnitude);
+        with ``equations``, each state's ODE and collocation equations get its state's factor.
 
         Not applied by default: the solver switches IPOPT to user scaling whenever such a Suffix
         exists, and on these problems IPOPT's gradient-based scaling converges in fewer iterations
-        (measured on the polar climb at nfe = 20: 23 against 27-50).
+        (measured on the polar climb at nfe = 20: 23 against 27-50). A model whose other blocks
+        bring scaling factors (so IPOPT uses user scaling anyway) needs the phase's too.
         """
         b = self.block
         if b.component("scaling_factor") is None:
@@ -393,3 +395,10 @@ class Phase:
             if name in STATE_NAMES:
                 b.scaling_factor[b.component(f"d_{name}")] = 1.0 / magnitude
         b.scaling_factor[b.duration] = 1.0 / max(pyo.value(b.duration), 1.0)
+        if equations:
+            for name in STATE_NAMES:
+                scale = b.scaling_factor[self.state(name)]
+                for component in (b.component(_ODE_NAMES[name]), b.component(f"d_{name}_disc_eq")):
+                    if component is not None:
+                        for con in component.values():
+                            b.scaling_factor[con] = scale

@@ -26,7 +26,7 @@ first (stage ``coarse solve``) when the options ask for a coarse start.
 
 The full NLP then starts from a point that satisfies every equation, but for a cruise whose
 trimmed flight needed more than its energy budget: it is shortened into the budget after the
-trimmed-flight solve (:func:`_fit_energy_budget`). :func:`save_solution`
+trimmed-flight solve (:func:`fit_energy_budget`). :func:`save_solution`
 and :func:`load_solution` store and restore every variable value (a warm start).
 """
 
@@ -291,7 +291,7 @@ def _trimmed_flight(scenario) -> None:
     square = FeasibilityProblem(scenario.nlp, hold=hold, relax=relax)
     _solve_trimmed_flight(scenario, square)
     if duration_held:
-        _fit_energy_budget(phase)
+        fit_energy_budget(phase)
 
 
 def _solve_trimmed_flight(scenario, square) -> None:
@@ -319,7 +319,7 @@ def _solve_trimmed_flight(scenario, square) -> None:
 BUDGET_START_FRACTION = 0.995
 
 
-def _fit_energy_budget(phase) -> bool:
+def fit_energy_budget(phase) -> bool:
     """Shorten a held-duration phase whose trimmed flight needs more than its energy budget.
 
     The finer aircraft of a coarse start (or the full aircraft after the polar one) has more
@@ -358,19 +358,7 @@ def _scale_trajectory(scenario) -> None:
     scaling, so the trajectory's (a 5e4 m range, a 3.6e5 J energy) must be given too. The
     objective keeps its physical size, so that IPOPT's tolerance on the scaled stationarity is
     also tight in physical terms (the independent KKT certificate checks it unscaled)."""
-    from uav_pyomo.dae.dynamics import STATE_NAMES
-    from uav_pyomo.dae.phase import _ODE_NAMES
-
-    phase = scenario.phase
-    b = phase.block
-    phase.set_scaling()
-    sf = b.scaling_factor
-    for name in STATE_NAMES:
-        scale = sf[phase.state(name)]
-        for component in (b.component(_ODE_NAMES[name]), b.component(f"d_{name}_disc_eq")):
-            if component is not None:
-                for con in component.values():
-                    sf[con] = scale
+    scenario.phase.set_scaling(equations=True)
 
 
 def _copy_design(source, target) -> None:

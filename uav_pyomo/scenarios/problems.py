@@ -42,76 +42,32 @@ from uav_pyomo.dae.trajectory import Trajectory
 from uav_pyomo.dae.transcription import TranscriptionConfig
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, Airframe, AirframeOptions
 from uav_pyomo.scenarios.initialization import StageLog, initialize_scenario
-from uav_pyomo.scenarios.registry import FIXED_TIME_MESSAGE, START_CHOICES, RunOptions, register_problem
+from uav_pyomo.scenarios.registry import (
+    START_CHOICES,
+    RunOptions,
+    canonical_names,
+    posable_problems,
+    register_problem,
+)
 from uav_pyomo.scenarios.resolution import ResourceEstimate, check_nfe, estimate_resources
 
 u = pyo.units
 
 #: Finite elements per phase at the default resolution, graded geometrically from both phase
-#: ends by :data:`GRID_GROWTH` (:meth:`TranscriptionConfig.graded`). The cruise's 10 do not
-#: resolve its phugoid transients (below); 30 do on cruises of 10-15 minutes, but the default
-#: two-hour cruise would need more still, and DP's 100 Wh range did not converge on 30 (1,000
-#: iterations, where 10 elements converge): the default stays at 10.
+#: ends by :data:`GRID_GROWTH` (:meth:`TranscriptionConfig.graded`); the cruise's 10 do not
+#: resolve its phugoid transients (measurements: benchmarks/TUNING.md, "Grids").
 DEFAULT_NFE = {"climb": 8, "cruise": 10}
-#: Growth of the elements from both phase ends towards the middle.
-#:
-#: The cruise: its optimum has a transient at each end that excites the phugoid (period
-#: 2 pi V / (sqrt(2) g) = 5.4-5.8 s at the best-range airspeeds, lightly damped) when the flight
-#: path angle is integrated freely between the nodes, as the re-simulation does. At the start it
-#: slows from the initial 15 m/s to the best-range airspeed (TP 12.8 m/s; DTP 12.0 m/s, where it
-#: reaches the alpha limit after 13 s); at the end, the final airspeed being free, TP trades its
-#: kinetic energy for distance over the last 15 s and reaches the alpha limit at the final time
-#: (a corner in the last element, whatever its size). Graded from the start only, the end is not
-#: resolved (30 elements at 1.3: TP's re-simulation misses 1.6 % of the airspeed's range and it
-#: flies 7 m less). Measured on the 10 Wh test cruises (TP 655 s, DTP 981 s; largest difference
-#: in percent of the airspeed's range, TP / DTP): 10 elements at 1.4 (first 4.6 % of the cruise,
-#: 30 / 45 s) 2.9 / 17; 20 at 1.6 (1.8 / 2.7 s) 0.68 / 0.77; 30 at 1.45 (0.56 / 0.84 s) 0.08 /
-#: 0.37, DTP's corner at 13 s inside a 5.4 s element; 30 at 1.4 (first and last elements 0.13 %
-#: of the cruise, 0.85 / 1.3 s, a seventh and a quarter of the phugoid period; 1.8-3.5 s up to
-#: 9 s into the cruise) 0.29 / 0.17. The elements scale with the cruise's duration: the default
-#: 100 Wh cruise (two hours) has 9 s end elements, more elements resolve it.
+#: Growth of the elements from both phase ends towards the middle: the optima's transients sit at
+#: both ends (benchmarks/TUNING.md, "Grids").
 GRID_GROWTH = {"climb": 1.5, "cruise": 1.4}
-#: IPOPT options of the scenarios. The monotone barrier update converged on every problem and
-#: objective where the adaptive one stalled on some (DP max-range, DTP min-energy at nfe = 4).
+#: IPOPT options of the scenarios: the monotone barrier update converged where the adaptive one
+#: stalled on some problems (benchmarks/TUNING.md, "IPOPT options").
 IPOPT_OPTIONS = {"tol": 1e-8, "mu_strategy": "monotone", "max_iter": 1000}
 #: Added, per phase, for a scenario started from a coarse solution, which is close to its
-#: optimum. The climb:
-#:
-#: - ``mu_init``: the default initial barrier parameter, 0.1, pulls a 13 s minimum time far from
-#:   that start (to 19.8 s, 154 iterations, wing 4 x 15 started from 3 x 11); 1e-4 keeps it
-#:   within 0.1 % (16 iterations; DTP min-energy 20 -> 15), the same optima to 1e-11.
-#: - ``neg_curv_test_tol``: IPOPT's inertia-free curvature test (Chiang and Zavala 2014) instead
-#:   of MUMPS's inertia count decides when the Hessian needs a correction. Near the optimum of
-#:   the published mesh, whose KKT matrices MUMPS factorises with thousands of delayed pivots,
-#:   the inertia test asked for a correction of about 1e-2 at most iterations from the first
-#:   small barrier parameter on: the DTP climb started from the default mesh's optimum took 45
-#:   iterations with it, 24 with the curvature test (same optimum to 4e-14; both with the
-#:   default ``mu_init``). Not for every start: on the range tests' 30-element cruise (wing
-#:   2 x 7) DTP did not converge in 1,000 iterations with it (at the default resolution DTP
-#:   min-energy 30 / 30 iterations, min-time 39 / 30, max-range 53 / 35, TP min-energy 14 / 13,
-#:   DP min-energy 38 / 39).
-#:
-#: The cruise:
-#:
-#: - ``bound_mult_init_method`` ``mu-based``: each bound multiplier starts at mu / slack instead
-#:   of 1. At the range optimum both trim controls sit at their limits at almost every condition
-#:   (at wing 4 x 15, 58 of 60 nodes fly at the 12 deg alpha limit with the tail incidence at its
-#:   -15 deg limit), and so do the wing span, the tail chord and the root spar radius. Started
-#:   from the coarse optimum these are at their bounds, and with multipliers of 1 the first steps
-#:   pointed through them: the fraction-to-the-boundary rule cut IPOPT's steps to 1e-4 to 1e-8
-#:   while the constraint multipliers (scaled 1e5: the range is 1e5 m) stayed near their start.
-#: - ``mu_init`` 1e-2 and ``bound_push``, ``bound_frac`` 1e-3: a start within 0.1 % of the
-#:   bounds, inside the budget fit's 0.5 % (IPOPT's default push of 1e-2 would move the final
-#:   energy 1 % of the budget into the interior, a defect in the last element).
-#:
-#: DTP's range at the published mesh (wing 7 x 31, 20 elements) started from the default mesh's
-#: optimum: 41 iterations to a certified optimum; with a barrier parameter of 1e-4, a push of
-#: 1e-6 and multipliers of 1, it had not converged after 17 iterations in 10 min (steps of 1e-4
-#: to 1e-7), nor after 75 from an optimum at wing 4 x 15. At wing 4 x 15: 24 iterations, against
-#: 33 with those options and 513 with IPOPT's defaults and no budget fit.
-#:
-#: The curvature test is not used for the cruise: on the range tests' cruise it did not converge
-#: (above).
+#: optimum: a small initial barrier parameter keeps it there; the climb uses IPOPT's inertia-free
+#: curvature test (MUMPS's delayed pivots at the published mesh asked for corrections at most
+#: iterations); the cruise starts its bound multipliers at mu / slack, its optimum having both
+#: trim controls at their limits (benchmarks/TUNING.md, "Coarse start").
 COARSE_START_IPOPT_OPTIONS = {
     "climb": {"mu_init": 1e-4, "neg_curv_test_tol": 1e-11},
     "cruise": {"mu_init": 1e-2, "bound_push": 1e-3, "bound_frac": 1e-3,
@@ -136,11 +92,8 @@ class ScenarioOptions:
         ``polar``, the polar aircraft's trajectory optimum; ``coarse``, the same problem solved
         at the default mesh and grid (:meth:`coarse`), whose design, trajectory and sizing
         airspeed start this one; ``auto`` (default), ``coarse`` when the wing mesh is finer
-        than the default in either direction, else ``polar``. At the published mesh (wing
-        7 x 31) the DTP climb started from its polar trajectory needed an inertia correction at
-        almost every iteration and 81 iterations when it converged at all, and the DTP range did
-        not converge; started from the default mesh's optimum they converge in 23 and 41
-        (:data:`COARSE_START_IPOPT_OPTIONS`).
+        than the default in either direction, else ``polar`` (why: benchmarks/TUNING.md,
+        "Coarse start").
     """
 
     nfe: int | None = None
@@ -217,8 +170,7 @@ class Scenario:
 
     def __init__(self, config: UavConfig, problem: str, objective: str,
                  options: ScenarioOptions | None = None):
-        if (problem, objective) == ("DP", "min_time"):
-            raise ConfigError("objective", objective, FIXED_TIME_MESSAGE)
+        canonical_names(problem, objective)  # unknown names and pairs that cannot be posed
         self.config, self.problem, self.objective = config, problem, objective
         self.options = options or ScenarioOptions()
         self.results = None
@@ -395,13 +347,11 @@ def _builder(problem: str, objective: str):
 
 def register_scenarios() -> None:
     """Register every meaningful (problem, objective) pair in the package's registry."""
-    from uav_pyomo.config import OBJECTIVES, PROBLEMS
+    from uav_pyomo.config import OBJECTIVES
     from uav_pyomo.scenarios.registry import DEFAULT_REGISTRY
 
-    for problem in PROBLEMS:
-        for objective in OBJECTIVES:
-            if (problem, objective) == ("DP", "min_time"):
-                continue
+    for objective in OBJECTIVES:
+        for problem in posable_problems(objective):
             if (problem, objective) not in DEFAULT_REGISTRY:
                 register_problem(problem, objective)(_builder(problem, objective))
 

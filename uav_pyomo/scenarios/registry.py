@@ -48,6 +48,13 @@ FIXED_TIME_MESSAGE = (
     "DP flies the baseline trajectory, so its flight time is fixed and cannot be minimised; "
     "minimum time to climb is posed for TP and DTP"
 )
+#: (problem, objective) pairs that cannot be posed, with the reason: the one source of the rule.
+EXCLUDED_PAIRS = {("DP", "min_time"): FIXED_TIME_MESSAGE}
+
+
+def posable_problems(objective: str) -> list[str]:
+    """The problems (in the order of ``PROBLEMS``) that can be posed for ``objective``."""
+    return [p for p in PROBLEMS if (p, objective) not in EXCLUDED_PAIRS]
 
 
 class Problem(Protocol):
@@ -111,8 +118,8 @@ def canonical_names(problem: str, objective: str) -> tuple[str, str]:
     if goal not in OBJECTIVES:
         raise ConfigError("objective", objective,
                           f"unknown objective; allowed: {', '.join(OBJECTIVES)}")
-    if (name, goal) == ("DP", "min_time"):
-        raise ConfigError("objective", objective, FIXED_TIME_MESSAGE)
+    if (name, goal) in EXCLUDED_PAIRS:
+        raise ConfigError("objective", objective, EXCLUDED_PAIRS[name, goal])
     return name, goal
 
 
