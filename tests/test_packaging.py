@@ -39,3 +39,14 @@ def test_the_wheel_carries_the_data(tmp_path):
              "airfoils/sd7037.toml", "airfoils/naca0009.toml")}
     assert data <= names
     assert "uav_pyomo/cli.py" in names and "uav_pyomo/scenarios/run.py" in names
+
+
+def test_importing_the_package_loads_no_modelling_stack():
+    """``import uav_pyomo`` (and the command line's module, for --help) stay light: the heavy
+    modules load where they are first used (measured: benchmarks/bench_imports.py)."""
+    code = ("import sys, uav_pyomo, uav_pyomo.cli; "
+            "print(sorted(m for m in ('casadi', 'cyipopt', 'pandas', 'pyomo.environ', 'matplotlib')"
+            " if m in sys.modules))")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    assert loaded == "[]"
