@@ -18,7 +18,7 @@ def test_every_subpackage_is_listed_for_the_wheel():
     found = {".".join(init.parent.relative_to(ROOT).parts)
              for init in (ROOT / "uav_pyomo").rglob("__init__.py")}
     assert found <= listed, f"add {sorted(found - listed)} to pyproject's [tool.setuptools] packages"
-    assert "uav_pyomo.data" in listed
+    assert {"uav_pyomo.data", "uav_pyomo.data.airfoils"} <= listed
 
 
 def test_the_default_data_is_read_from_the_package():

@@ -67,7 +67,7 @@ def solved(config):
 
 
 def test_dtp_model_is_consistent_and_has_the_design_freedom(config):
-    scenario = prepare(config, "DTP", "min_energy", COARSE)
+    scenario = Scenario(config, "DTP", "min_energy", COARSE)  # built, not initialised
     m = scenario.model
     # Units: the scenario's own links and the phase (each discipline block checks its own units in
     # its tests; walking the symbolic influence coefficients of the whole VLM again takes minutes)
@@ -83,6 +83,15 @@ def test_dtp_model_is_consistent_and_has_the_design_freedom(config):
     assert scenario.airframe.block.aero.vlm.wake == "body_fixed"
     design = scenario.airframe.design_variables()
     assert all(not var.fixed for _, var, _ in design)
+    assert not scenario.initialized and "initialization" not in scenario.timings
+    with pytest.raises(RuntimeError, match="initialize"):
+        scenario.solve()
+
+
+@pytest.mark.slow
+def test_the_initialization_leaves_the_aircraft_trimmed_at_every_node(config):
+    scenario = prepare(config, "DTP", "min_energy", COARSE)
+    m = scenario.model
     # every stage ran, and the trimmed-flight stage left the aircraft trimmed and flying the
     # dynamics' lift at every node (residuals of equations between Vars, cheap to evaluate)
     from uav_pyomo.scenarios.initialization import STAGES
@@ -281,9 +290,10 @@ def test_the_start_follows_the_wing_mesh_unless_chosen():
         ScenarioOptions(start="warm")
 
 
-def test_a_start_of_another_problem_is_refused(solved, config):
+def test_a_start_of_another_problem_is_refused(config):
+    target = Scenario(config, "DTP", "min_energy", COARSE)
     with pytest.raises(ValueError, match="start: a TP min_energy scenario cannot start a DTP"):
-        prepare(config, "DTP", "min_energy", COARSE, start=solved("TP", "min_energy"))
+        target.initialize(start=Scenario(config, "TP", "min_energy", COARSE))
 
 
 @pytest.mark.slow
@@ -396,6 +406,7 @@ def _assert_trimmed_and_sized(scenario, config):
     assert 0.0 < used <= (1.0 - config.battery.min_state_of_charge) * capacity * (1 + 1e-8)
 
 
+@pytest.mark.slow
 def test_a_failed_coarse_solve_names_its_stage(config, monkeypatch):
     from uav_pyomo.scenarios import problems
     from uav_pyomo.scenarios.initialization import InitializationError

@@ -36,11 +36,15 @@ OBJECTIVES = ("min_energy", "min_time", "max_range")
 
 
 def default_data_dir() -> Path:
-    """The data shipped with the package (package ``uav_pyomo.data``: the repository's ``data/``
-    folder, installed inside the package by a wheel)."""
+    """The data shipped with the package: ``uav_pyomo/data`` of an installed wheel (the
+    repository's ``data/`` folder, which ``pyproject.toml`` maps into the package), else the
+    ``data/`` folder of the source checkout the package is imported from (an editable install)."""
     import importlib.resources
 
-    return Path(str(importlib.resources.files("uav_pyomo.data")))
+    packaged = importlib.resources.files("uav_pyomo") / "data"
+    if packaged.is_dir():
+        return Path(str(packaged))
+    return Path(__file__).resolve().parents[1] / "data"
 
 
 class ConfigError(ValueError):

@@ -371,7 +371,8 @@ def _copy_design(source, target) -> None:
                           math.inf if high is None else high))
 
 
-def initialize_scenario(scenario, start=None, log: StageLog | None = None) -> dict:
+def initialize_scenario(scenario, start=None, log: StageLog | None = None,
+                        adjust_guess: Callable[[object], None] | None = None) -> dict:
     """Run the stages on a built scenario; returns the seconds per stage, their sum
     (``initialization``) and the ``nlp`` stage's split (``nlp_conversion``, ``nlp_derivatives``).
     Leaves the converted NLP in ``scenario.nlp``.
@@ -379,7 +380,10 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None) -> di
     ``start``: a solved scenario of the same problem and objective (any mesh and grid) whose
     design, trajectory and sizing airspeed are the guess (composed outside, e.g. by
     :func:`uav_pyomo.scenarios.run.initialize`); None: the polar aircraft's trajectory.
-    ``log(stage, seconds)`` is called as each stage ends.
+    ``log(stage, seconds)`` is called as each stage ends. ``adjust_guess(scenario)``, if given,
+    may change the design and trajectory guess after the trajectory stage (``polar trajectory``
+    or ``coarse trajectory``); the later stages make the point consistent again (e.g.
+    ``benchmarks/bench_robustness.py`` perturbs it).
     """
     from uav_pyomo.solver import CasadiNLP
 
@@ -402,6 +406,8 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None) -> di
     else:
         _stage("coarse trajectory", timings,
                lambda: transfer_solution(start.phase, scenario.phase), log)
+    if adjust_guess is not None:
+        _stage("adjusted guess", timings, lambda: adjust_guess(scenario), log)
     _stage("propulsion", timings, scenario.phase.initialize_aircraft, log)
 
     def aerostructure():

@@ -195,7 +195,8 @@ class Scenario:
         self.timings = {"build": time.perf_counter() - began}
         self.initialized = False
 
-    def initialize(self, start: "Scenario | None" = None, log: StageLog | None = None) -> dict:
+    def initialize(self, start: "Scenario | None" = None, log: StageLog | None = None,
+                   adjust_guess=None) -> dict:
         """Run the staged initialization; returns (and adds to :attr:`timings`) its seconds.
 
         Parameters
@@ -207,11 +208,14 @@ class Scenario:
             that ``options.start`` may ask for).
         log : callable, optional
             ``log(stage, seconds)`` as each stage ends.
+        adjust_guess : callable, optional
+            ``adjust_guess(scenario)`` may change the design and trajectory guess after the
+            trajectory stage (:func:`~uav_pyomo.scenarios.initialization.initialize_scenario`).
         """
         if start is not None and (start.problem, start.objective) != (self.problem, self.objective):
             raise ValueError(f"start: a {start.problem} {start.objective} scenario cannot start "
                              f"a {self.problem} {self.objective} one")
-        timings = initialize_scenario(self, start, log)
+        timings = initialize_scenario(self, start, log, adjust_guess)
         self.timings.update(timings)
         self.initialized = True
         return timings
