@@ -4,17 +4,26 @@ Tables (file stem -> DataFrame):
 
 - ``design``: one row per design variable: value, units, bounds, at-bound flag, baseline value
   (angles in degrees), plus the battery mass; fixed entries are the baseline (TP);
-- ``trajectory``: one row per collocation node in time order: ``time_s``, states
-  (``distance_m``, ``altitude_m``, ``airspeed_m_per_s``, ``flight_path_angle_deg``,
-  ``battery_energy_used_W_h``, ``state_of_charge``), controls (``alpha_deg``, ``throttle``,
-  ``tail_incidence_deg``), ``CL``, ``CD``, ``lift_to_drag``, ``lift_N``, ``drag_N``,
-  ``thrust_N``, ``battery_power_W``, ``battery_current_A``, ``propulsive_efficiency`` (T V / P_batt),
-  ``load_factor`` (L / W);
+- ``trajectory``: the initial state at ``time_s`` = 0 (``point`` = ``initial state``), then one
+  row per collocation point in time order (``point`` = ``collocation``, ``node`` its flight
+  condition): states (``distance_m``, ``altitude_m``, ``airspeed_m_per_s``,
+  ``flight_path_angle_deg``, ``battery_energy_used_Wh``, ``state_of_charge``), controls
+  (``alpha_deg``, ``throttle``, ``tail_incidence_deg``), ``CL``, ``CD``, ``lift_to_drag``,
+  ``lift_N``, ``drag_N``, ``thrust_N``, ``battery_power_W``, ``battery_current_A``,
+  ``propulsive_efficiency`` (T V / P_batt), ``load_factor`` (L / W). Radau collocation has no
+  equations at t = 0, so the initial row has states only (controls and forces left empty);
 - ``spanwise``: one row per (condition, wing strip): ``node`` (condition name), ``y_m`` (strip
-  centre), ``lift_per_span_N_per_m`` (both chordwise panels of the strip, per unit span),
-  ``sectional_cl``, ``twist_deg`` (strip mean), ``spar_radius_m``, ``spar_wall_thickness_m`` and
-  ``von_mises_over_allowable`` (largest of the element's two ends; <= 1 is safe);
-- ``planform``: baseline and optimum leading and trailing edges of the half wing.
+  centre), ``strip_width_m``, ``lift_per_span_N_per_m`` (both chordwise panels of the strip, per
+  unit span), ``sectional_cl``, ``twist_deg`` (strip mean), ``spar_radius_m``,
+  ``spar_wall_thickness_m`` and ``von_mises_over_allowable`` (largest of the element's two ends;
+  <= 1 is safe);
+- ``planform``: leading and trailing edges, full span, of the wing and the horizontal tail of
+  the baseline and of the optimum (``design``, ``surface``, ``y_m``, ``x_leading_edge_m``,
+  ``x_trailing_edge_m``).
+
+For the run pipeline: :func:`scenario_run_options` (the resolution as used) and
+:func:`scenario_stage_times` (build and initialization stages, each once) give what
+:func:`uav_pyomo.results.files.run_summary` records besides the solve itself.
 """
 
 from __future__ import annotations
@@ -23,7 +32,9 @@ import math
 
 import numpy as np
 import pandas as pd
+import pyomo.environ as pyo
 
+from uav_pyomo.blocks.geometry import mesh_values, surface_mesh
 from uav_pyomo.results.plots import (
     controls_figure,
     planform_figure,
@@ -33,9 +44,13 @@ from uav_pyomo.results.plots import (
 )
 from uav_pyomo.results.tables import design_table
 from uav_pyomo.scenarios.airframe import SIZING
+from uav_pyomo.scenarios.problems import OBJECTIVE_UNITS
 from uav_pyomo.solver.pyomo_ad import ReverseTape
 
 JOULE_PER_WH = 3600.0
+#: How the figure titles name the objectives.
+OBJECTIVE_TITLES = {"min_energy": "minimum climb energy", "min_time": "minimum time to climb",
+                    "max_range": "maximum range"}
 
 
 class _Values:
@@ -75,6 +90,7 @@ def baseline_values(scenario) -> dict:
 
 
 def trajectory_table(scenario, values: _Values | None = None) -> pd.DataFrame:
+    """The initial state, then every collocation point (see the module docstring)."""
     value = values or _Values()
     phase = scenario.phase
     b = phase.block
@@ -85,18 +101,24 @@ def trajectory_table(scenario, values: _Values | None = None) -> pd.DataFrame:
     soc0 = scenario.config.mission.initial_state.state_of_charge
     weight = value(airframe.block.mass.weight)
     duration = value(b.duration)
-    rows = []
-    for c, (_, n) in airframe.conditions.items():
+
+    def states(n) -> dict:
         energy = value(b.battery_energy_used[n])
+        return {
+            "time_s": n * duration, "distance_m": value(b.distance[n]),
+            "altitude_m": value(b.altitude[n]), "airspeed_m_per_s": value(b.airspeed[n]),
+            "flight_path_angle_deg": math.degrees(value(b.flight_path_angle[n])),
+            "battery_energy_used_Wh": energy / JOULE_PER_WH,
+            "state_of_charge": soc0 - energy / capacity,
+        }
+
+    rows = [{"point": "initial state", "node": "", **states(b.tau.first())}]
+    for c, (_, n) in airframe.conditions.items():
         speed = value(b.airspeed[n])
         thrust, power = value(craft.thrust[n]), value(craft.battery_power[n])
         lift, drag = value(craft.lift[n]), value(craft.drag[n])
         rows.append({
-            "node": c, "time_s": n * duration, "distance_m": value(b.distance[n]),
-            "altitude_m": value(b.altitude[n]), "airspeed_m_per_s": speed,
-            "flight_path_angle_deg": math.degrees(value(b.flight_path_angle[n])),
-            "battery_energy_used_W_h": energy / JOULE_PER_WH,
-            "state_of_charge": soc0 - energy / capacity,
+            "point": "collocation", "node": c, **states(n),
             "alpha_deg": math.degrees(value(b.angle_of_attack[n])), "throttle": value(b.throttle[n]),
             "tail_incidence_deg": math.degrees(value(airframe.block.aero.tail_incidence[c])),
             "CL": value(vlm.CL[c]), "CD": value(vlm.CD[c]), "lift_to_drag": lift / drag,
@@ -115,7 +137,7 @@ def spanwise_table(scenario, values: _Values | None = None) -> pd.DataFrame:
     surface = vlm.surface["wing"]
     allowable = value(spar.allowable_stress)
     strips = list(surface.strips)
-    mesh = _mesh(wing)
+    mesh = mesh_values(wing)
     y_centre = 0.5 * (mesh[0, :-1, 1] + mesh[0, 1:, 1])
     rows = []
     for c in aero.vlm.conditions:
@@ -124,9 +146,10 @@ def spanwise_table(scenario, values: _Values | None = None) -> pd.DataFrame:
             lift = sum(-value(surface.panel_force[c, i, j, 0]) * math.sin(alpha)
                        + value(surface.panel_force[c, i, j, 2]) * math.cos(alpha) for i in surface.chordwise_panels)
             stress = max(value(spar.von_mises_stress[c, j, end]) for end in spar.ends)
+            width = value(wing.strip_width[j])
             rows.append({
-                "node": c, "strip": j, "y_m": y_centre[j],
-                "lift_per_span_N_per_m": lift / value(wing.strip_width[j]),
+                "node": c, "strip": j, "y_m": y_centre[j], "strip_width_m": width,
+                "lift_per_span_N_per_m": lift / width,
                 "sectional_cl": value(surface.sectional_cl[c, j]),
                 "twist_deg": math.degrees(0.5 * (value(wing.twist[j]) + value(wing.twist[j + 1]))),
                 "spar_radius_m": value(spar.radius[j]), "spar_wall_thickness_m": value(spar.thickness[j]),
@@ -135,34 +158,32 @@ def spanwise_table(scenario, values: _Values | None = None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _mesh(surface) -> np.ndarray:
-    from uav_pyomo.blocks.geometry import mesh_values
-
-    return mesh_values(surface)
-
-
-def _planform(config) -> pd.DataFrame:
-    """Half-wing leading and trailing edge of a configuration's wing (numpy geometry)."""
-    from uav_pyomo.blocks.geometry import surface_mesh
-
-    wing = config.wing
-    ny = 11
-    twist = np.zeros(ny)
-    mesh = surface_mesh(2, ny, wing.span_m, wing.root_chord_m, wing.taper, math.radians(wing.sweep_deg),
-                        math.radians(wing.dihedral_deg), twist, wing.root_leading_edge_x_m,
-                        wing.root_leading_edge_z_m)
-    return pd.DataFrame({"y_m": mesh[0, :, 1], "x_leading_edge_m": mesh[0, :, 0],
-                         "x_trailing_edge_m": mesh[-1, :, 0]})
+def _outline(span, root_chord, taper, sweep, x_offset) -> pd.DataFrame:
+    """Leading and trailing edge of a surface seen from above, tip to tip (numpy geometry;
+    twist and dihedral do not change the top view of the untwisted planform)."""
+    half = surface_mesh(2, 2, span, root_chord, taper, sweep, 0.0, np.zeros(2), x_offset)
+    y = np.concatenate([half[0, :, 1], -half[0, -2::-1, 1]])  # left tip, root, right tip
+    return pd.DataFrame({
+        "y_m": y,
+        "x_leading_edge_m": np.concatenate([half[0, :, 0], half[0, -2::-1, 0]]),
+        "x_trailing_edge_m": np.concatenate([half[-1, :, 0], half[-1, -2::-1, 0]]),
+    })
 
 
 def planform_table(scenario) -> pd.DataFrame:
+    """Full-span outlines of wing and tail, baseline (configuration) and optimum (model)."""
     aero = scenario.airframe.block.aero
-    mesh = _mesh(aero.wing)
-    optimum = pd.DataFrame({"y_m": mesh[0, :, 1], "x_leading_edge_m": mesh[0, :, 0],
-                            "x_trailing_edge_m": mesh[-1, :, 0]})
-    baseline = _planform(scenario.config)
-    return pd.concat([baseline.assign(design="baseline"), optimum.assign(design="optimum")],
-                     ignore_index=True)
+    frames = []
+    for surface, data in (("wing", scenario.config.wing), ("tail", scenario.config.tail)):
+        block = aero.component(surface)
+        baseline = _outline(data.span_m, data.root_chord_m, data.taper, math.radians(data.sweep_deg),
+                            data.root_leading_edge_x_m)
+        optimum = _outline(*(pyo.value(var) for var in (block.span, block.root_chord, block.taper,
+                                                        block.sweep, block.x_offset)))
+        frames += [baseline.assign(design="baseline", surface=surface),
+                   optimum.assign(design="optimum", surface=surface)]
+    columns = ["design", "surface", "y_m", "x_leading_edge_m", "x_trailing_edge_m"]
+    return pd.concat(frames, ignore_index=True)[columns]
 
 
 def scenario_tables(scenario) -> dict:
@@ -179,43 +200,107 @@ def scenario_tables(scenario) -> dict:
     }
 
 
+def figure_title(scenario, what: str) -> str:
+    """``"DTP, minimum climb energy: <what>"``: the problem and objective a figure shows."""
+    return f"{scenario.problem}, {OBJECTIVE_TITLES[scenario.objective]}: {what}"
+
+
+def _spanwise_node_labels(scenario, trajectory: pd.DataFrame) -> dict:
+    """The first, the middle and the sizing condition, each said in an engineer's words."""
+    nodes = trajectory[trajectory["point"] == "collocation"]
+    labels = {}
+    for row in (nodes.iloc[0], nodes.iloc[len(nodes) // 2]):
+        labels[row["node"]] = (f"{row['node']} (t = {row['time_s']:.1f} s, "
+                               f"{row['airspeed_m_per_s']:.1f} m/s)")
+    vlm = scenario.airframe.block.aero.vlm
+    labels[SIZING] = (f"sizing pull-up (n = {pyo.value(scenario.airframe.block.sizing_load_factor):g}, "
+                      f"{pyo.value(vlm.airspeed[SIZING]):.1f} m/s)")
+    return labels
+
+
 def scenario_figures(scenario) -> dict:
+    """Figures of the solved scenario (file stem -> Figure), each titled with problem and
+    objective; the planform shows the baseline beside the optimum."""
     values = _Values()
     trajectory = trajectory_table(scenario, values)
     spanwise = spanwise_table(scenario, values)
-    nodes = [trajectory["node"].iloc[0], trajectory["node"].iloc[len(trajectory) // 2], SIZING]
-    planform = planform_table(scenario)
+    semi_span = 0.5 * values(scenario.airframe.block.aero.wing.span)
     return {
-        "trajectory_plot": trajectory_figure(trajectory),
-        "controls_plot": controls_figure(trajectory),
-        "power_energy_plot": power_energy_figure(trajectory),
-        "spanwise_lift_plot": spanwise_figure(spanwise, nodes=nodes),
-        "planform_plot": planform_figure({name: group for name, group in planform.groupby("design")}),
+        "trajectory_plot": trajectory_figure(trajectory, figure_title(scenario, "flight path")),
+        "controls_plot": controls_figure(trajectory, figure_title(scenario, "controls")),
+        "power_energy_plot": power_energy_figure(trajectory,
+                                                 figure_title(scenario, "battery power and energy")),
+        "spanwise_lift_plot": spanwise_figure(
+            spanwise, semi_span, figure_title(scenario, "wing lift per span"),
+            node_labels=_spanwise_node_labels(scenario, trajectory)),
+        "planform_plot": planform_figure(planform_table(scenario),
+                                         figure_title(scenario, "planform, wing and tail")),
     }
 
 
 def scenario_summary(scenario) -> dict:
+    """Problem-specific summary entries (``details`` of the run summary)."""
     airframe = scenario.airframe
     mass = airframe.block.mass
     phase = scenario.phase
     value = _Values()
     spanwise = spanwise_table(scenario, value)
     trajectory = trajectory_table(scenario, value)
-    return {
+    summary = {
         "problem": scenario.problem, "objective_name": scenario.objective,
         "phase": scenario.phase_name, "duration_s": value(phase.block.duration),
-        "battery_energy_used_W_h": value(phase.final("battery_energy_used")) / JOULE_PER_WH,
+        "battery_energy_used_Wh": value(phase.final("battery_energy_used")) / JOULE_PER_WH,
         "final_distance_m": value(phase.final("distance")),
         "total_mass_kg": value(mass.total_mass), "spar_mass_kg": value(mass.spar_mass),
         "battery_mass_kg": value(mass.battery_mass), "cg_x_m": value(mass.cg_x),
         "wing_span_m": value(airframe.block.aero.wing.span),
         "max_von_mises_over_allowable": float(spanwise["von_mises_over_allowable"].max()),
         "min_state_of_charge": float(trajectory["state_of_charge"].min()),
-        "conditions": len(airframe.block.conditions),
-        "wing_mesh": list(airframe.options.wing_mesh),
-        "tail_mesh": list(airframe.options.resolved_tail_mesh),
-        "nfe": phase.config.transcription.nfe, "ncp": phase.config.transcription.ncp,
-        # where the initialization started: the coarse optimum's objective, or None (polar)
-        "coarse_start_objective": scenario.coarse_objective,
-        "timings_s": dict(scenario.timings),
+        "flight_conditions": len(airframe.block.conditions),
     }
+    if scenario.coarse_objective is not None:
+        summary["coarse_start_objective"] = {"value": scenario.coarse_objective,
+                                             "units": OBJECTIVE_UNITS[scenario.objective]}
+    return summary
+
+
+def scenario_run_options(scenario) -> dict:
+    """The resolution the scenario was built and started with, every value resolved (no None):
+    finite elements and collocation points per phase, wing and tail meshes (nodes chordwise,
+    full-span spanwise), the aeroelastic coupling, which optional design variables are free, and
+    where the initialization started (``polar``, ``coarse``, or ``given`` for a solved scenario
+    passed as the start)."""
+    transcription = scenario.phase.config.transcription
+    airframe = scenario.airframe.options
+    if scenario.coarse_objective is None:
+        start = "polar"
+    else:
+        start = "coarse" if "initialization_coarse_solve" in scenario.timings else "given"
+    return {
+        "nfe": {scenario.phase_name: transcription.nfe},
+        "ncp": {scenario.phase_name: transcription.ncp},
+        "wing_mesh": list(airframe.wing_mesh), "tail_mesh": list(airframe.resolved_tail_mesh),
+        "aeroelastic_coupling": airframe.coupling,
+        "design_sweep": airframe.design_sweep, "design_battery": airframe.design_battery,
+        "start": start,
+    }
+
+
+def scenario_stage_times(scenario) -> dict:
+    """Seconds of each stage of building and initializing the scenario, each counted once.
+
+    ``build``, then ``initialization_<stage>`` in the order run, with the ``nlp`` stage given as
+    its two parts ``initialization_nlp_conversion`` (Pyomo to CasADi) and
+    ``initialization_nlp_derivatives`` (exact Jacobian and Hessian); the sum over the stages is
+    left out. The solve that reuses that NLP converts nothing, so the solver's own conversion
+    and derivative times are not stages of a scenario run.
+    """
+    timings = scenario.timings
+    stages = {}
+    for name, seconds in timings.items():
+        if name == "initialization_nlp":
+            stages["initialization_nlp_conversion"] = timings["nlp_conversion"]
+            stages["initialization_nlp_derivatives"] = timings["nlp_derivatives"]
+        elif name not in ("initialization", "nlp_conversion", "nlp_derivatives"):
+            stages[name] = seconds
+    return stages
