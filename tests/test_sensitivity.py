@@ -7,6 +7,7 @@ import pytest
 
 from uav_pyomo.results.sensitivity import (
     COLUMNS,
+    Requirement,
     finite_difference_sensitivity,
     requirement_gradient,
     sensitivity_table,
@@ -126,15 +127,17 @@ def test_bound_multiplier_is_the_sensitivity_to_the_bound():
         row["d_objective_d_parameter"], rel=1e-6)
 
 
-def test_table_sorted_by_importance_with_units():
-    # f* = (b - a)^2 / 2 with a = 1 m, b = 3 m: |df/da| |a| = 2, |df/db| |b| = 6.
+def test_table_sorted_by_the_effect_of_a_1_percent_change_with_units():
+    # f* = (b - a)^2 / 2 with a = 1 m, b = 3 m: d f*/d a = -2, d f*/d b = 2 (m);
+    # 1 % of a moves f* by -2 * 0.01, 1 % of b by 2 * 0.03.
     m = shifted_paraboloid(1.0, 3.0)
     results = _solve(m)
     table = sensitivity_table(m, results, [m.a, m.b])
+    assert list(table.columns) == COLUMNS
     assert list(table["name"]) == ["b", "a"]
-    assert list(table["importance"]) == pytest.approx([6.0, 2.0], rel=1e-7)
-    assert set(table["units"]) == {"m"}
-    assert set(table["kind"]) == {"requirement"}
+    assert list(table["objective_change_for_1_percent"]) == pytest.approx([0.06, -0.02], rel=1e-7)
+    assert set(table["units"]) == {"m"} and set(table["configuration_key"]) == {""}
+    assert set(table["kind"]) == {"requirement"} and list(table["component"]) == ["b", "a"]
 
 
 def test_angle_requirement_shown_per_degree():
@@ -155,7 +158,7 @@ def test_angle_requirement_shown_per_degree():
     assert row["units"] == "deg" and row["sensitivity_units"] == "1/deg"
     assert row["value"] == pytest.approx(math.degrees(theta), rel=1e-12)
     assert row["d_objective_d_parameter"] == pytest.approx(per_rad * math.pi / 180, rel=1e-7)
-    assert row["importance"] == pytest.approx(abs(per_rad) * theta, rel=1e-7)
+    assert row["objective_change_for_1_percent"] == pytest.approx(0.01 * per_rad * theta, rel=1e-7)
 
 
 def test_rejects_free_variables_and_immutable_params():
@@ -187,3 +190,70 @@ def test_indexed_requirements_one_row_per_entry():
     expected_b = [2 * max(bi - ai, 0.0) for ai, bi in zip(a, b)]
     assert list(gradient.iloc[:3]) == pytest.approx(expected_b, rel=1e-6, abs=1e-7)
     assert list(gradient.iloc[3:]) == pytest.approx([-g for g in expected_b], rel=1e-6, abs=1e-7)
+
+
+def test_requirement_in_user_units_setting_two_components():
+    # min (x - a1)^2 + (y - a2)^2 s.t. x + y >= b, a1 = a2 = a set by one key "a_km" (model m):
+    # x = y = b / 2 for b > 2 a, f* = 2 (b/2 - a)^2, d f*/d a = -2 (b - 2 a) per m.
+    a, b = 1.0, 5.0
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(initialize=0.0, units=u.m)
+    m.y = pyo.Var(initialize=0.0, units=u.m)
+    m.a1 = pyo.Var(initialize=a, units=u.m)
+    m.a2 = pyo.Var(initialize=a, units=u.m)
+    m.a1.fix()
+    m.a2.fix()
+    m.demand = pyo.Constraint(expr=m.x + m.y >= b * u.m, doc="sum at least b")
+    m.cost = pyo.Objective(expr=(m.x - m.a1) ** 2 + (m.y - m.a2) ** 2)
+    results = _solve(m)
+    offset = Requirement((m.a1, m.a2), "geometry.offset_km", "offset of both targets", u.km)
+    row = sensitivity_table(m, results, [offset], include_bounds=False).iloc[0]
+    per_km = -2 * (b - 2 * a) * 1000.0  # m**2 per km
+    assert (row["configuration_key"], row["name"], row["kind"]) == (
+        "geometry.offset_km", "offset of both targets", "requirement")
+    assert row["value"] == pytest.approx(a / 1000.0) and row["units"] == "km"
+    assert row["d_objective_d_parameter"] == pytest.approx(per_km, rel=1e-7)
+    assert row["sensitivity_units"] == "m**2/km"
+    assert row["objective_change_for_1_percent"] == pytest.approx(0.01 * a / 1000.0 * per_km,
+                                                                  rel=1e-7)
+    assert row["component"] == "a1, a2"
+    # Moving the key moves both components: the finite difference agrees, per km.
+    assert finite_difference_sensitivity(m, offset, _solve, relative_step=1e-4) == pytest.approx(
+        per_km, rel=1e-6)
+    assert m.a1.value == a and m.a2.value == a
+
+
+@pytest.mark.parametrize("sense", [pyo.minimize, pyo.maximize])
+def test_bound_requirement_is_its_multiplier_in_user_units(sense):
+    # min (x - 5)^2, x <= ub (or max -(x - 5)^2) with ub = 2 m stated in cm:
+    # f* = +-(ub - 5)^2, d f*/d ub = +-2 (ub - 5) per m.
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(initialize=0.0, bounds=(None, 2.0), units=u.m)
+    sign = 1.0 if sense == pyo.minimize else -1.0
+    m.cost = pyo.Objective(expr=sign * (m.x - 5.0 * u.m) ** 2, sense=sense)
+    results = _solve(m)
+    cap = Requirement((m.x,), "limits.x_max_cm", "largest x", u.cm, bound="upper")
+    table = sensitivity_table(m, results, [cap])
+    assert len(table) == 1  # the bound is the requirement, not listed twice
+    row = table.iloc[0]
+    per_cm = sign * 2 * (2.0 - 5.0) / 100.0
+    assert row["kind"] == "upper bound" and row["value"] == pytest.approx(200.0)
+    assert row["d_objective_d_parameter"] == pytest.approx(per_cm, rel=1e-6)
+    assert finite_difference_sensitivity(m, cap, _solve) == pytest.approx(per_cm, rel=1e-6)
+    assert m.x.ub == 2.0
+
+
+def test_requirement_validation_names_the_field():
+    m = shifted_paraboloid()
+    with pytest.raises(ValueError, match="Requirement.bound = 'upper bound'"):
+        Requirement((m.a,), "k", "a", u.m, bound="upper bound")
+    with pytest.raises(ValueError, match="Requirement.units .* not convertible"):
+        Requirement((m.a,), "k", "a", u.s)
+    with pytest.raises(ValueError, match="Requirement.name"):
+        Requirement((m.a,), "k", " ", u.m)
+    with pytest.raises(ValueError, match="Requirement.components .* empty"):
+        Requirement((), "k", "a", u.m)
+    with pytest.raises(ValueError, match="exactly one free variable"):
+        Requirement((m.a,), "k", "a", u.m, bound="lower")
+    with pytest.raises(ValueError, match="x is a free variable"):
+        Requirement((m.x,), "k", "x", u.m)

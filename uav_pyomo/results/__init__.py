@@ -3,13 +3,15 @@
 - :mod:`uav_pyomo.results.tables`: design, time-series, IPOPT-history and KKT tables, with the
   units in the column names (``airspeed_m_per_s``);
 - :mod:`uav_pyomo.results.sensitivity`: post-optimal sensitivities of the optimal objective to
-  requirements and active bounds, from the multipliers;
+  requirements (stated as the user states them: :class:`Requirement`) and active bounds, from
+  the multipliers;
 - :mod:`uav_pyomo.results.files`: atomic results folders (CSV, JSON summary, PNG);
 - :mod:`uav_pyomo.results.plots`: matplotlib figures of the tables (imported on demand).
 """
 
 from uav_pyomo.results.files import config_hash, package_versions, run_summary, write_results
 from uav_pyomo.results.sensitivity import (
+    Requirement,
     finite_difference_sensitivity,
     requirement_gradient,
     sensitivity_table,
@@ -23,6 +25,7 @@ from uav_pyomo.results.tables import (
 )
 
 __all__ = [
+    "Requirement",
     "column_name",
     "config_hash",
     "design_table",
