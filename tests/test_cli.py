@@ -142,8 +142,9 @@ def test_optimal_run_exit_0_with_documented_files(registry, tmp_path, capsys):
     assert list(kkt.columns) == ["residual", "value"] and "stationarity" in set(kkt["residual"])
     assert (out / "convergence.png").stat().st_size > 0
     assert not (out / "constraint_violations.csv").exists()
-    assert list(sens.columns) == ["name", "kind", "value", "units", "d_objective_d_parameter",
-                                  "sensitivity_units", "importance", "objective_units"]
+    assert list(sens.columns) == ["configuration_key", "name", "kind", "value", "units",
+                                  "d_objective_d_parameter", "sensitivity_units",
+                                  "objective_change_for_1_percent", "objective_units", "component"]
     # One progress line per IPOPT iteration, and the closing summary.
     iteration_lines = [line for line in printed.splitlines()
                        if line.strip().split(" ")[0].rstrip("r").isdigit()]

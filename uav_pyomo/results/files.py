@@ -200,6 +200,14 @@ def write_results(
     return target
 
 
+#: Version of the layout of ``summary.json`` written by :func:`run_summary`; raised when a key
+#: is renamed, moved or removed. 2: ``format_version``, ``generator``, ``run_options``; the
+#: stage times each once (no ``solver_total``).
+SUMMARY_FORMAT_VERSION = 2
+#: Value of the ``generator`` key of every summary this package writes.
+SUMMARY_GENERATOR = "uav-pyomo"
+
+
 def run_summary(
     model,
     results,
@@ -207,9 +215,11 @@ def run_summary(
     configuration: Mapping | None = None,
     timings: Mapping[str, float] | None = None,
     kkt=None,
+    run_options: Mapping | None = None,
     details: Mapping | None = None,
 ) -> dict:
-    """The JSON summary of a solve: status, objective with units, timings, versions, config hash.
+    """The JSON summary of a run: status, objective with units, stage times, options as used,
+    versions, configuration hash.
 
     Parameters
     ----------
@@ -220,12 +230,29 @@ def run_summary(
     configuration : mapping, optional
         The configuration as a plain dict; its sha256 is stored as ``configuration_hash``.
     timings : mapping, optional
-        Extra wall times in seconds (e.g. ``build``); the solver's own timings are added as
-        ``solver_<name>``.
+        Wall time in seconds of each stage the caller ran around the solve, each once and none
+        inside another (e.g. ``build``, ``initialization_<stage>``, ``certificate``,
+        ``reporting``), and optionally ``total``, the whole run. The solve's own stages are added
+        as ``solver_ipopt`` and, when the solve converted the model itself rather than reusing
+        a converted NLP, ``solver_conversion`` and ``solver_derivatives``.
     kkt : KKTReport, optional
         Certificate of the point; its residuals and ``passed()`` are stored under ``kkt``.
+    run_options : mapping, optional
+        The options the run used, resolved (the values, never None for "the default"), stored
+        under ``run_options``: they are not part of the configuration (nor of its hash).
     details : mapping, optional
         Problem-specific entries, stored under ``details``.
+
+    Returns
+    -------
+    dict
+        With ``format_version`` (:data:`SUMMARY_FORMAT_VERSION`) and ``generator``
+        (:data:`SUMMARY_GENERATOR`) at the top level.
+
+    Raises
+    ------
+    ValueError
+        If a run option is None, or a timing names one of the solver's own stages.
     """
     import pyomo.environ as pyo
 
@@ -251,19 +278,35 @@ def run_summary(
         "iterations": int(solver.iterations) if solver.iterations is not None else None,
         "solution_loaded": bool(getattr(results, "solution_loaded", False)),
     }
-    all_timings = dict(timings or {})
-    all_timings.update({f"solver_{k}": v for k, v in getattr(results, "timing", {}).items()})
+    solver_times = getattr(results, "timing", {})
+    solver_stages = {"solver_ipopt": solver_times.get("ipopt", 0.0)}
+    for stage in ("conversion", "derivatives"):
+        if solver_times.get(stage, 0.0) > 0.0:  # 0: the solve reused an NLP converted earlier
+            solver_stages[f"solver_{stage}"] = solver_times[stage]
+    stage_times = dict(timings or {})
+    clash = sorted(key for key in stage_times if key.startswith("solver_"))
+    if clash:
+        raise ValueError(f"timings {clash}: the solver's own stages are taken from the results")
+    stage_times.update(solver_stages)
+    options = dict(run_options or {})
+    unresolved = sorted(key for key, value in options.items() if value is None)
+    if unresolved:
+        raise ValueError(f"run_options {unresolved} are None: give the values the run used")
     summary = {
+        "format_version": SUMMARY_FORMAT_VERSION,
+        "generator": SUMMARY_GENERATOR,
         "status": status,
         "objective": objective,
         "problem_size": {
             "variables": results.problem.number_of_variables,
             "constraints": results.problem.number_of_constraints,
         },
-        "timings_s": all_timings,
+        "timings_s": stage_times,
         "package_versions": package_versions(),
         "configuration_hash": None if configuration is None else config_hash(configuration),
     }
+    if options:
+        summary["run_options"] = options
     if kkt is not None:
         summary["kkt"] = {"passed": bool(kkt.passed()), **kkt.to_frame()["value"].to_dict()}
     if details:

@@ -328,13 +328,41 @@ class Scenario:
 
     # ------------------------------------------------------------------ results
     def requirements(self) -> list:
-        """Fixed Vars stating the requirements (sensitivities are reported for them)."""
-        mission_phase = self.phase
-        out = [mission_phase.initial("airspeed")]
+        """The requirements sensitivities are reported for, as the configuration states them.
+
+        Returns
+        -------
+        list of uav_pyomo.results.sensitivity.Requirement
+            Climb: the target altitude and the airspeed at launch and arrival (one key sets
+            both; DP holds it along the whole path). Cruise: the energy budget (the bound on the
+            energy used) and the airspeed at the start of the cruise. Both: the battery mass,
+            unless the problem designs it. Requirements a configuration key also sets elsewhere
+            as a number baked into the model (the initial altitude: the altitude floor and the
+            sizing air density) are left out: the sensitivity would miss those effects.
+        """
+        from uav_pyomo.results.sensitivity import Requirement
+
+        phase = self.phase
+        airspeed = phase.state("airspeed")
+        fixed_airspeeds = tuple(airspeed[t] for t in phase.block.tau if airspeed[t].fixed)
         if self.phase_name == "climb":
-            out.append(mission_phase.final("altitude"))
-        out.append(self.airframe.block.mass.battery_mass)
-        return [v for v in out if v.fixed]
+            requirements = [
+                Requirement((phase.final("altitude"),), "mission.climb.target_altitude_m",
+                            "target altitude", u.m),
+                Requirement(fixed_airspeeds, "mission.initial_state.airspeed_m_per_s",
+                            "airspeed at launch and arrival", u.m / u.s),
+            ]
+        else:
+            requirements = [
+                Requirement((phase.final("battery_energy_used"),), "mission.cruise.energy_budget_Wh",
+                            "energy budget", u.W * u.hour, bound="upper"),
+                Requirement(fixed_airspeeds, "mission.baseline_trajectory.cruise_airspeed_m_per_s",
+                            "airspeed at the start of the cruise", u.m / u.s),
+            ]
+        battery = self.airframe.block.mass.battery_mass
+        if battery.fixed:
+            requirements.append(Requirement((battery,), "battery.mass_kg", "battery mass", u.kg))
+        return requirements
 
     def tables(self) -> dict:
         from uav_pyomo.scenarios.reporting import scenario_tables
