@@ -272,7 +272,16 @@ def test_history_and_kkt_tables(solved):
 def test_run_summary_fields(solved):
     m, results = solved
     summary = run_summary(m, results, configuration={"a": 1}, timings={"build": 0.5},
-                          kkt=kkt_certificate(m, results), details={"nodes": 4})
+                          kkt=kkt_certificate(m, results), details={"nodes": 4},
+                          run_options={"nfe": {"climb": 4}, "start": "polar"})
+    assert summary["format_version"] == files.SUMMARY_FORMAT_VERSION == 2
+    assert summary["generator"] == "uav-pyomo"
+    assert summary["run_options"] == {"nfe": {"climb": 4}, "start": "polar"}
+    # Each stage once: this solve converted the model itself, so its conversion is a stage;
+    # the solver's total (a sum of its stages) is not.
+    assert set(summary["timings_s"]) == {"build", "solver_conversion", "solver_derivatives",
+                                         "solver_ipopt"}
+    assert summary["timings_s"]["solver_ipopt"] == results.timing["ipopt"]
     assert summary["status"]["optimal"] and summary["status"]["termination_condition"] == "optimal"
     assert summary["objective"] == {"name": "cost", "sense": "minimize",
                                     "value": pyo.value(m.cost), "units": "m**2/s**2"}
@@ -281,6 +290,10 @@ def test_run_summary_fields(solved):
     assert summary["kkt"]["passed"] and summary["details"] == {"nodes": 4}
     assert summary["problem_size"]["variables"] == results.problem.number_of_variables
     json.dumps(files.to_jsonable(summary), allow_nan=False)
+    with pytest.raises(ValueError, match=r"run_options \['mesh'\] are None"):
+        run_summary(m, results, run_options={"nfe": 4, "mesh": None})
+    with pytest.raises(ValueError, match="solver's own stages"):
+        run_summary(m, results, timings={"solver_ipopt": 1.0})
 
 
 def summary_of(value, units="J"):
@@ -310,16 +323,34 @@ def test_comparison_table_and_markdown():
 def trajectory():
     time = np.linspace(0.0, 60.0, 7)
     return pd.DataFrame({
-        "time_s": time, "altitude_m": 100.0 * time / 60.0, "airspeed_m_per_s": 12.0 + 0.05 * time,
+        "time_s": time, "distance_m": 15.0 * time, "altitude_m": 100.0 * time / 60.0,
+        "airspeed_m_per_s": 12.0 + 0.05 * time,
         "flight_path_angle_deg": np.full(7, 5.0), "alpha_deg": np.full(7, 4.0),
         "throttle": np.linspace(0.9, 0.7, 7), "tail_incidence_deg": np.full(7, -1.0),
-        "battery_power_W": np.full(7, 150.0), "battery_energy_used_W_h": 150.0 * time / 3600.0,
+        "battery_power_W": np.full(7, 150.0), "battery_energy_used_Wh": 150.0 * time / 3600.0,
         "state_of_charge": 1.0 - 0.01 * time / 60.0,
     })
 
 
+def assert_readable(fig, title):
+    """Titled, units on every axis (an x axis shared with the panel below shows neither ticks
+    nor label), one legend (if any) below every axes: outside the data."""
+    assert fig.get_suptitle() == title
+    fig.canvas.draw()
+    for ax in fig.axes:
+        assert ax.get_legend() is None
+        labels = [ax.get_ylabel()]
+        if any(tick.get_visible() and tick.get_text() for tick in ax.get_xticklabels()):
+            labels.append(ax.get_xlabel())
+        for label in labels:
+            assert label.endswith("]") and "[" in label, label
+    renderer = fig.canvas.get_renderer()
+    for legend in fig.legends:
+        top = legend.get_window_extent(renderer).y1
+        assert all(top <= ax.get_window_extent(renderer).y0 for ax in fig.axes)
+
+
 @pytest.mark.parametrize("function, columns, first_label", [
-    (plots.trajectory_figure, plots.TRAJECTORY_COLUMNS, "altitude [m]"),
     (plots.controls_figure, plots.CONTROL_COLUMNS, "alpha [deg]"),
     (plots.power_energy_figure, plots.POWER_COLUMNS, "battery power [W]"),
 ])
@@ -327,76 +358,113 @@ def test_time_figures_hold_the_data_and_write_png(tmp_path, trajectory, function
                                                   first_label):
     path = tmp_path / "fig.png"
     fig = function({"baseline": trajectory, "optimum": trajectory.assign(
-        altitude_m=trajectory["altitude_m"] * 1.1)}, path=path)
+        altitude_m=trajectory["altitude_m"] * 1.1)}, "DTP: what it shows", path=path)
     assert isinstance(fig, Figure) and path.stat().st_size > 1000
+    assert_readable(fig, "DTP: what it shows")
     axes = fig.axes
     assert len(axes) == len(columns)
     for ax, column in zip(axes, columns):
-        baseline_line = ax.get_lines()[0]
+        baseline_line, optimum_line = ax.get_lines()
         assert np.array_equal(baseline_line.get_xdata(), trajectory["time_s"].to_numpy())
         assert np.array_equal(baseline_line.get_ydata(), trajectory[column].to_numpy())
-        assert len(ax.get_lines()) == 2
+        assert baseline_line.get_linestyle() == "--" and optimum_line.get_linestyle() == "-"
     assert axes[0].get_ylabel() == first_label
+    assert axes[1].get_ylabel() in ("throttle [-]", "battery energy used [Wh]")
     assert axes[-1].get_xlabel() == "time [s]"
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["baseline", "optimum"]
+
+
+def test_trajectory_figure_is_the_flight_path(trajectory):
+    fig = plots.trajectory_figure(trajectory, "TP: flight path")
+    assert_readable(fig, "TP: flight path")
+    path_ax, speed_ax, angle_ax = fig.axes
+    assert (path_ax.get_xlabel(), path_ax.get_ylabel()) == ("distance [m]", "altitude [m]")
+    assert np.array_equal(path_ax.get_lines()[0].get_xdata(), trajectory["distance_m"].to_numpy())
+    assert (speed_ax.get_xlabel(), speed_ax.get_ylabel()) == ("time [s]", "airspeed [m/s]")
+    assert angle_ax.get_ylabel() == "flight path angle [deg]"
+    assert not fig.legends  # one table: nothing to tell apart
 
 
 def test_figures_name_missing_columns(trajectory):
     with pytest.raises(KeyError, match="altitude_m"):
-        plots.trajectory_figure(trajectory.drop(columns=["altitude_m"]))
+        plots.trajectory_figure(trajectory.drop(columns=["altitude_m"]), "title")
 
 
 def test_spanwise_figure_against_an_ellipse_of_the_same_total(tmp_path):
     semi_span = 1.0
-    y = -np.linspace(0.0, semi_span, 41)  # left half wing, as the mesh convention orders it
+    edges = -np.linspace(0.0, semi_span, 41)  # left half wing, as the mesh convention orders it
+    y = 0.5 * (edges[1:] + edges[:-1])
+    width = np.abs(np.diff(edges))
     elliptic = plots.elliptic_distribution(y, semi_span, total=20.0)
-    # The elliptic load integrates to its total (1 % for the trapezoid at the tip singularity).
-    assert np.trapezoid(elliptic, -y) == pytest.approx(20.0, rel=1e-2)
+    # The elliptic load integrates to its total (midpoint rule, 0.3 % short at the tip).
+    assert np.sum(elliptic * width) == pytest.approx(20.0, rel=5e-3)
     df = pd.DataFrame({
-        "node": np.repeat([0, 1], y.size), "y_m": np.tile(y, 2),
-        "lift_per_span_N_per_m": np.concatenate([elliptic, 1.5 * np.full(y.size, 10.0)]),
+        "node": np.repeat(["climb_000", "sizing"], y.size), "y_m": np.tile(y, 2),
+        "strip_width_m": np.tile(width, 2),
+        "lift_per_span_N_per_m": np.concatenate([elliptic, np.full(y.size, 15.0)]),
     })
     path = tmp_path / "span.png"
-    fig = plots.spanwise_figure(df, nodes=[0, 1], semi_span=semi_span, path=path)
+    labels = {"climb_000": "first node", "sizing": "sizing pull-up, n = 3"}
+    fig = plots.spanwise_figure(df, semi_span, "DTP: lift", node_labels=labels, path=path)
     assert path.stat().st_size > 1000
-    lines = fig.axes[0].get_lines()
-    assert len(lines) == 4  # computed + ellipse per node
-    # Node 0 is elliptic already: its ellipse of the same total lies on it.
-    computed, ellipse = lines[0], lines[1]
-    assert np.interp(0.5, ellipse.get_xdata(), ellipse.get_ydata()) == pytest.approx(
-        np.interp(0.5, computed.get_xdata(), computed.get_ydata()), rel=2e-2)
+    assert_readable(fig, "DTP: lift")
+    computed, ellipse, uniform, ellipse1 = fig.axes[0].get_lines()[:4]
+    # The ellipse ends at the tip of the wing, beyond the outermost strip centre.
+    assert ellipse.get_xdata()[-1] == pytest.approx(semi_span) and ellipse.get_ydata()[-1] == 0.0
+    assert computed.get_xdata().max() < semi_span
     # Node 1 is uniform 15 N/m over 1 m: its ellipse has the same 15 N total.
-    ellipse1 = lines[3]
-    assert np.trapezoid(ellipse1.get_ydata(), ellipse1.get_xdata()) == pytest.approx(15.0, rel=1e-2)
-    with pytest.raises(ValueError, match="none of the nodes"):
-        plots.spanwise_figure(df, nodes=[7])
+    assert np.trapezoid(ellipse1.get_ydata(), ellipse1.get_xdata()) == pytest.approx(15.0, rel=1e-3)
+    # An elliptic load is its own reference.
+    assert np.interp(0.5, ellipse.get_xdata(), ellipse.get_ydata()) == pytest.approx(
+        np.interp(0.5, computed.get_xdata(), computed.get_ydata()), rel=5e-3)
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[:2] == ["first node", "sizing pull-up, n = 3"]
+    with pytest.raises(ValueError, match="not in column"):
+        plots.spanwise_figure(df, semi_span, "t", node_labels={"climb_007": "x"})
+    with pytest.raises(ValueError, match="semi_span"):
+        plots.spanwise_figure(df, 0.0, "t")
 
 
 def test_planform_and_convergence_figures(tmp_path, solved):
-    half_span = np.linspace(0.0, 1.0, 5)
-    baseline = pd.DataFrame({"y_m": half_span, "x_leading_edge_m": 0.05 * half_span,
-                             "x_trailing_edge_m": 0.3 - 0.1 * half_span})
-    optimum = baseline.assign(x_trailing_edge_m=0.35 - 0.2 * half_span)
+    y = np.array([-1.0, 0.0, 1.0])
+    baseline = pd.DataFrame({"y_m": y, "x_leading_edge_m": 0.05 * np.abs(y),
+                             "x_trailing_edge_m": 0.3 - 0.1 * np.abs(y)})
+    tail = pd.DataFrame({"y_m": 0.3 * y, "x_leading_edge_m": np.full(3, 0.8),
+                         "x_trailing_edge_m": np.full(3, 0.95)})
+    table = pd.concat([baseline.assign(design="baseline", surface="wing"),
+                       tail.assign(design="baseline", surface="tail"),
+                       baseline.assign(design="optimum", surface="wing", y_m=0.8 * y),
+                       tail.assign(design="optimum", surface="tail")])
     path = tmp_path / "planform.png"
-    fig = plots.planform_figure({"baseline": baseline, "optimum": optimum}, path=path)
+    fig = plots.planform_figure(table, "DTP: planform", path=path)
     assert path.stat().st_size > 1000
-    outline = fig.axes[0].get_lines()[0]
+    assert_readable(fig, "DTP: planform")
+    lines = fig.axes[0].get_lines()
+    assert len(lines) == 4  # wing and tail of both designs
+    outline = lines[0]
     assert outline.get_xdata()[0] == outline.get_xdata()[-1]  # closed
-    assert set(outline.get_ydata()) == set(baseline["x_leading_edge_m"]) | set(
-        baseline["x_trailing_edge_m"])
+    assert (min(outline.get_xdata()), max(outline.get_xdata())) == (-1.0, 1.0)  # full span
+    assert [line.get_linestyle() for line in lines] == ["--", "--", "-", "-"]
+    assert lines[0].get_color() == lines[1].get_color() != lines[2].get_color()
     assert fig.axes[0].yaxis_inverted()
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["baseline", "optimum"]
 
-    _, results = solved
-    history = history_table(results)
+    m, results = solved
+    history = history_table(results, "m**2/s**2")
     path = tmp_path / "convergence.png"
-    fig = plots.convergence_figure(history, path=path)
+    fig = plots.convergence_figure(history, "toy: convergence", path=path)
     assert path.stat().st_size > 1000
-    ax = fig.axes[0]
-    assert ax.get_yscale() == "log"
-    primal = ax.get_lines()[0]
+    assert_readable(fig, "toy: convergence")
+    objective_ax, infeasibility_ax = fig.axes
+    assert objective_ax.get_ylabel() == "objective [m2/s2]"
+    assert objective_ax.get_lines()[0].get_ydata()[-1] == pytest.approx(pyo.value(m.cost))
+    assert infeasibility_ax.get_yscale() == "log"
+    primal = infeasibility_ax.get_lines()[0]
     assert np.array_equal(primal.get_xdata(), history["iteration"].to_numpy())
     assert (primal.get_ydata() > 0).all()
 
 
 def test_figures_are_written_by_write_results(tmp_path, trajectory):
-    out = write_results(tmp_path / "run", {"trajectory.png": plots.trajectory_figure(trajectory)})
+    figure = plots.trajectory_figure(trajectory, "title")
+    out = write_results(tmp_path / "run", {"trajectory.png": figure})
     assert (out / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -244,7 +244,7 @@ def convergence_figure(history: pd.DataFrame, title: str = "IPOPT convergence",
                        path: str | Path | None = None) -> Figure:
     """IPOPT's objective (top) and its primal and dual infeasibility (bottom, log scale) per
     iteration, from :func:`uav_pyomo.results.tables.history_table` (the objective column is the
-    one whose name starts with ``objective``; its units slug gives the axis units)."""
+    one whose name starts with ``objective``; the rest of its name is its units slug)."""
     objective = [c for c in history.columns if c.startswith("objective")]
     if len(objective) != 1:
         raise KeyError(f"need one objective column, found {objective} in {list(history.columns)}")
@@ -254,7 +254,8 @@ def convergence_figure(history: pd.DataFrame, title: str = "IPOPT convergence",
     iteration = history["iteration"].to_numpy()
     objective_ax.plot(iteration, history[objective[0]].to_numpy(dtype=float), marker=".",
                       color="k")
-    objective_ax.set_ylabel(axis_label(objective[0]))
+    slug = objective[0].removeprefix("objective").removeprefix("_")
+    objective_ax.set_ylabel(f"objective [{slug.replace('_per_', '/').replace('_', ' ') or '-'}]")
     for column in ("primal_infeasibility", "dual_infeasibility"):
         # Zero infeasibility cannot be drawn on a log axis; show it at the smallest positive value.
         values = history[column].to_numpy(dtype=float)
