@@ -468,3 +468,166 @@ def test_figures_are_written_by_write_results(tmp_path, trajectory):
     figure = plots.trajectory_figure(trajectory, "title")
     out = write_results(tmp_path / "run", {"trajectory.png": figure})
     assert (out / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --- a solved scenario's results folder, read the way a user reads it --------------------------
+
+PLOTS = ("trajectory_plot", "controls_plot", "power_energy_plot", "spanwise_lift_plot",
+         "planform_plot", "convergence")
+
+
+@pytest.fixture(scope="module")
+def results_folder(tmp_path_factory):
+    """DTP minimum energy on a coarse wing and grid, written as the run pipeline writes it.
+
+    Returns the folder, the configuration and the figures (the PNGs cannot be read back)."""
+    import time
+
+    from uav_pyomo.config import load_config
+    from uav_pyomo.results.sensitivity import sensitivity_table
+    from uav_pyomo.results.tables import objective_units
+    from uav_pyomo.scenarios import reporting
+    from uav_pyomo.scenarios.airframe import AirframeOptions
+    from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
+
+    config = load_config()
+    began = time.perf_counter()
+    scenario = Scenario(config, "DTP", "min_energy",
+                        ScenarioOptions(nfe=4, airframe=AirframeOptions(wing_mesh=(2, 7))))
+    results = scenario.solve()
+    assert pyo.check_optimal_termination(results)
+    reporting_began = time.perf_counter()
+    figures = {f"{name}.png": figure for name, figure in scenario.figures().items()}
+    history = history_table(results, objective_units(scenario.model))
+    figures["convergence.png"] = plots.convergence_figure(
+        history, reporting.figure_title(scenario, "IPOPT convergence"))
+    content = {f"{name}.csv": table for name, table in scenario.tables().items()}
+    content.update(figures)
+    content["sensitivities.csv"] = sensitivity_table(scenario.model, results,
+                                                     scenario.requirements())
+    timings = {**reporting.scenario_stage_times(scenario),
+               "reporting": time.perf_counter() - reporting_began}
+    timings["total"] = time.perf_counter() - began
+    content["summary.json"] = run_summary(
+        scenario.model, results, configuration=config.to_dict(), timings=timings,
+        run_options=reporting.scenario_run_options(scenario), details=scenario.summary())
+    return write_results(tmp_path_factory.mktemp("run") / "dtp", content), config, figures
+
+
+def design_value(folder, name):
+    design = pd.read_csv(folder / "design.csv")
+    return float(design.loc[design["name"] == name, "value"].iloc[0])
+
+
+def test_trajectory_csv_starts_with_the_launch_state(results_folder):
+    folder, config, _ = results_folder
+    trajectory = pd.read_csv(folder / "trajectory.csv")
+    launch = config.mission.initial_state
+    first = trajectory.iloc[0]
+    assert first["point"] == "initial state" and first["time_s"] == 0.0
+    assert (first["distance_m"], first["altitude_m"]) == (launch.x_m, launch.altitude_m)
+    assert first["airspeed_m_per_s"] == launch.airspeed_m_per_s
+    assert first["flight_path_angle_deg"] == pytest.approx(launch.flight_path_angle_deg, abs=1e-12)
+    assert first["battery_energy_used_Wh"] == 0.0
+    assert first["state_of_charge"] == launch.state_of_charge
+    assert math.isnan(first["alpha_deg"]) and math.isnan(first["thrust_N"])  # no equations at t = 0
+    points = trajectory.iloc[1:]
+    assert set(points["point"]) == {"collocation"}
+    assert len(points) == 4 * 3  # 4 Radau elements of 3 points, the last one at the final time
+    assert points["time_s"].is_monotonic_increasing and points["time_s"].iloc[0] > 0.0
+    assert points["altitude_m"].iloc[-1] == pytest.approx(config.mission.climb.target_altitude_m)
+    assert not points[["alpha_deg", "throttle", "thrust_N"]].isna().any().any()
+    for column in ("time_s", "altitude_m", "airspeed_m_per_s", "flight_path_angle_deg",
+                   "battery_energy_used_Wh", "battery_power_W", "battery_current_A", "thrust_N"):
+        assert column in trajectory.columns, column
+
+
+def test_elliptic_reference_ends_at_the_wing_tip(results_folder):
+    folder, _, figures = results_folder
+    semi_span = 0.5 * design_value(folder, "airframe.aero.wing.span")
+    outermost_strip = pd.read_csv(folder / "spanwise.csv")["y_m"].abs().max()
+    lines = figures["spanwise_lift_plot.png"].axes[0].get_lines()
+    ellipses = [line for line in lines if line.get_linestyle() == "--" and len(line.get_xdata())]
+    assert len(ellipses) == 3  # first, middle and sizing conditions
+    for ellipse in ellipses:
+        assert ellipse.get_xdata()[-1] == pytest.approx(semi_span, rel=1e-12)
+        assert ellipse.get_ydata()[-1] == 0.0
+    assert outermost_strip < 0.95 * semi_span
+
+
+def test_planform_csv_is_the_full_span_of_wing_and_tail(results_folder):
+    folder, config, _ = results_folder
+    planform = pd.read_csv(folder / "planform.csv")
+    spans = {
+        ("baseline", "wing"): config.wing.span_m, ("baseline", "tail"): config.tail.span_m,
+        ("optimum", "wing"): design_value(folder, "airframe.aero.wing.span"),
+        ("optimum", "tail"): design_value(folder, "airframe.aero.tail.span"),
+    }
+    for (design, surface), span in spans.items():
+        outline = planform[(planform["design"] == design) & (planform["surface"] == surface)]
+        assert outline["y_m"].min() == pytest.approx(-span / 2, rel=1e-12)
+        assert outline["y_m"].max() == pytest.approx(span / 2, rel=1e-12)
+        assert (outline["x_trailing_edge_m"] > outline["x_leading_edge_m"]).all()
+    root = planform[(planform["design"] == "baseline") & (planform["surface"] == "wing")
+                    & (planform["y_m"] == 0.0)].iloc[0]
+    assert root["x_trailing_edge_m"] - root["x_leading_edge_m"] == pytest.approx(
+        config.wing.root_chord_m)
+
+
+def test_every_plot_is_written_titled_and_not_empty(results_folder):
+    folder, _, figures = results_folder
+    assert sorted(p.stem for p in folder.glob("*.png")) == sorted(PLOTS)
+    for stem in PLOTS:
+        data = (folder / f"{stem}.png").read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, stem
+        assert figures[f"{stem}.png"].get_suptitle().startswith("DTP, minimum climb energy: ")
+
+
+def test_summary_json_reads_as_sentences(results_folder):
+    folder, _, _ = results_folder
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["format_version"] == 2 and summary["generator"] == "uav-pyomo"
+    options = summary["run_options"]
+    assert options["nfe"] == {"climb": 4} and options["ncp"] == {"climb": 3}
+    assert options["wing_mesh"] == [2, 7] and options["start"] == "polar"
+    assert all(isinstance(n, int) and n >= 2 for n in options["tail_mesh"])
+    assert None not in options.values()
+    timings = summary["timings_s"]
+    stages = {name: seconds for name, seconds in timings.items() if name != "total"}
+    # each stage once: the nlp stage by its parts, no sums, no conversion by the solve itself
+    assert {"build", "initialization_polar_trajectory", "initialization_nlp_conversion",
+            "initialization_nlp_derivatives", "initialization_trimmed_flight", "solver_ipopt",
+            "reporting"} <= set(stages)
+    assert not {"initialization", "initialization_nlp", "solver_conversion",
+                "solver_total"} & set(stages)
+    assert sum(stages.values()) <= timings["total"]
+    details = summary["details"]
+    trajectory = pd.read_csv(folder / "trajectory.csv")
+    energy_Wh = trajectory["battery_energy_used_Wh"].iloc[-1]
+    assert details["battery_energy_used_Wh"] == pytest.approx(energy_Wh, rel=1e-12)
+    assert summary["objective"]["units"] == "J"
+    assert summary["objective"]["value"] == pytest.approx(3600.0 * energy_Wh, rel=1e-12)
+
+
+def test_sensitivities_csv_names_requirements_by_configuration_key(results_folder):
+    folder, config, _ = results_folder
+    sensitivities = pd.read_csv(folder / "sensitivities.csv", keep_default_na=False)
+    requirements = sensitivities[sensitivities["kind"] == "requirement"].set_index(
+        "configuration_key")
+    assert set(requirements.index) == {"mission.climb.target_altitude_m",
+                                       "mission.initial_state.airspeed_m_per_s", "battery.mass_kg"}
+    target = requirements.loc["mission.climb.target_altitude_m"]
+    assert target["name"] == "target altitude" and target["units"] == "m"
+    assert target["value"] == config.mission.climb.target_altitude_m
+    assert target["sensitivity_units"] == "J/m" and target["objective_units"] == "J"
+    # climbing a metre higher costs more battery energy than the potential energy m g gained
+    mass_kg = json.loads((folder / "summary.json").read_text())["details"]["total_mass_kg"]
+    assert target["d_objective_d_parameter"] > 9.80665 * mass_kg
+    assert target["objective_change_for_1_percent"] == pytest.approx(
+        0.01 * target["value"] * target["d_objective_d_parameter"], rel=1e-12)
+    battery = requirements.loc["battery.mass_kg"]
+    assert battery["value"] == config.battery.mass_kg and battery["sensitivity_units"] == "J/kg"
+    airspeed = requirements.loc["mission.initial_state.airspeed_m_per_s"]
+    assert airspeed["component"] == "climb.airspeed[0.0], climb.airspeed[1.0]"
+    changes = sensitivities["objective_change_for_1_percent"].abs().to_numpy()
+    assert (np.diff(changes) <= 0).all()  # largest effect first
