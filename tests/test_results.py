@@ -519,6 +519,7 @@ def design_value(folder, name):
     return float(design.loc[design["name"] == name, "value"].iloc[0])
 
 
+@pytest.mark.slow
 def test_trajectory_csv_starts_with_the_launch_state(results_folder):
     folder, config, _ = results_folder
     trajectory = pd.read_csv(folder / "trajectory.csv")
@@ -542,6 +543,7 @@ def test_trajectory_csv_starts_with_the_launch_state(results_folder):
         assert column in trajectory.columns, column
 
 
+@pytest.mark.slow
 def test_elliptic_reference_ends_at_the_wing_tip(results_folder):
     folder, _, figures = results_folder
     semi_span = 0.5 * design_value(folder, "airframe.aero.wing.span")
@@ -555,6 +557,7 @@ def test_elliptic_reference_ends_at_the_wing_tip(results_folder):
     assert outermost_strip < 0.95 * semi_span
 
 
+@pytest.mark.slow
 def test_planform_csv_is_the_full_span_of_wing_and_tail(results_folder):
     folder, config, _ = results_folder
     planform = pd.read_csv(folder / "planform.csv")
@@ -574,6 +577,7 @@ def test_planform_csv_is_the_full_span_of_wing_and_tail(results_folder):
         config.wing.root_chord_m)
 
 
+@pytest.mark.slow
 def test_every_plot_is_written_titled_and_not_empty(results_folder):
     folder, _, figures = results_folder
     assert sorted(p.stem for p in folder.glob("*.png")) == sorted(PLOTS)
@@ -583,6 +587,7 @@ def test_every_plot_is_written_titled_and_not_empty(results_folder):
         assert figures[f"{stem}.png"].get_suptitle().startswith("DTP, minimum climb energy: ")
 
 
+@pytest.mark.slow
 def test_summary_json_reads_as_sentences(results_folder):
     folder, _, _ = results_folder
     summary = json.loads((folder / "summary.json").read_text())
@@ -609,6 +614,7 @@ def test_summary_json_reads_as_sentences(results_folder):
     assert summary["objective"]["value"] == pytest.approx(3600.0 * energy_Wh, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_sensitivities_csv_names_requirements_by_configuration_key(results_folder):
     folder, config, _ = results_folder
     sensitivities = pd.read_csv(folder / "sensitivities.csv", keep_default_na=False)

@@ -257,3 +257,30 @@ def test_requirement_validation_names_the_field():
         Requirement((m.a,), "k", "a", u.m, bound="lower")
     with pytest.raises(ValueError, match="x is a free variable"):
         Requirement((m.x,), "k", "x", u.m)
+
+
+@pytest.mark.slow
+def test_scenario_sensitivities_match_finite_difference_resolves():
+    """DTP minimum climb energy (coarse wing and grid): d E*/d target altitude and d E*/d battery
+    mass from the multipliers against central differences of re-solves (1e-3 relative steps)."""
+    from uav_pyomo.config import load_config
+    from uav_pyomo.scenarios.airframe import AirframeOptions
+    from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
+
+    scenario = Scenario(load_config(), "DTP", "min_energy",
+                        ScenarioOptions(nfe=4, airframe=AirframeOptions(wing_mesh=(2, 7))))
+    results = scenario.solve()
+    assert pyo.check_optimal_termination(results)
+    requirements = {r.config_key: r for r in scenario.requirements()}
+    table = sensitivity_table(scenario.model, results, requirements.values()).set_index(
+        "configuration_key")
+
+    def resolve(model):
+        # from the optimum, a small barrier parameter keeps IPOPT near it
+        return scenario.solve(options={"mu_init": 1e-6})
+
+    for key in ("mission.climb.target_altitude_m", "battery.mass_kg"):
+        fd = finite_difference_sensitivity(scenario.model, requirements[key], resolve,
+                                           relative_step=1e-3)
+        # IPOPT's tolerance 1e-8 on the re-solves; the step's O(h^2) error is smaller
+        assert table.loc[key, "d_objective_d_parameter"] == pytest.approx(fd, rel=1e-5), key
