@@ -279,9 +279,12 @@ def test_run_summary_fields(solved):
     assert summary["run_options"] == {"nfe": {"climb": 4}, "start": "polar"}
     # Each stage once: this solve converted the model itself, so its conversion is a stage;
     # the solver's total (a sum of its stages) is not.
-    assert set(summary["timings_s"]) == {"build", "solver_conversion", "solver_derivatives",
-                                         "solver_ipopt"}
-    assert summary["timings_s"]["solver_ipopt"] == results.timing["ipopt"]
+    timings = summary["timings_s"]
+    assert set(timings) == {"build", "solver_conversion", "solver_derivatives", "solver_ipopt",
+                            "solver_setup_and_loading"}
+    assert timings["solver_ipopt"] == results.timing["ipopt"]
+    solver_stages = [seconds for name, seconds in timings.items() if name.startswith("solver_")]
+    assert sum(solver_stages) == pytest.approx(results.timing["total"], rel=1e-12)
     assert summary["status"]["optimal"] and summary["status"]["termination_condition"] == "optimal"
     assert summary["objective"] == {"name": "cost", "sense": "minimize",
                                     "value": pyo.value(m.cost), "units": "m**2/s**2"}
@@ -602,7 +605,7 @@ def test_summary_json_reads_as_sentences(results_folder):
     # each stage once: the nlp stage by its parts, no sums, no conversion by the solve itself
     assert {"build", "initialization_polar_trajectory", "initialization_nlp_conversion",
             "initialization_nlp_derivatives", "initialization_trimmed_flight", "solver_ipopt",
-            "reporting"} <= set(stages)
+            "solver_setup_and_loading", "reporting"} <= set(stages)
     assert not {"initialization", "initialization_nlp", "solver_conversion",
                 "solver_total"} & set(stages)
     assert sum(stages.values()) <= timings["total"]

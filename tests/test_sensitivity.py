@@ -253,16 +253,22 @@ def test_requirement_validation_names_the_field():
         Requirement((m.a,), "k", " ", u.m)
     with pytest.raises(ValueError, match="Requirement.components .* empty"):
         Requirement((), "k", "a", u.m)
-    with pytest.raises(ValueError, match="exactly one free variable"):
+    with pytest.raises(ValueError, match="a bound of free variables"):
         Requirement((m.a,), "k", "a", u.m, bound="lower")
+    m.x.setlb(0.0)
+    m.y.setlb(1.0)
+    with pytest.raises(ValueError, match="bounds .* differ"):
+        Requirement((m.x, m.y), "k", "floor", u.m, bound="lower")
     with pytest.raises(ValueError, match="x is a free variable"):
         Requirement((m.x,), "k", "x", u.m)
 
 
 @pytest.mark.slow
 def test_scenario_sensitivities_match_finite_difference_resolves():
-    """DTP minimum climb energy (coarse wing and grid): d E*/d target altitude and d E*/d battery
-    mass from the multipliers against central differences of re-solves (1e-3 relative steps)."""
+    """DTP minimum climb energy (coarse wing and grid): d E*/d target altitude, d E*/d battery
+    mass and d E*/d the lower limit of the wing root chord (active at the optimum) from the
+    multipliers against central differences of re-solves (steps of 1e-4 max(1, |p|): at 1e-3,
+    0.7 % of the 0.15 m chord, the curvature alone moves the difference by 8e-5)."""
     from uav_pyomo.config import load_config
     from uav_pyomo.scenarios.airframe import AirframeOptions
     from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
@@ -279,8 +285,26 @@ def test_scenario_sensitivities_match_finite_difference_resolves():
         # from the optimum, a small barrier parameter keeps IPOPT near it
         return scenario.solve(options={"mu_init": 1e-6})
 
-    for key in ("mission.climb.target_altitude_m", "battery.mass_kg"):
+    assert table.loc["design_bounds.wing_root_chord_m.lower", "d_objective_d_parameter"] > 1.0
+    for key in ("mission.climb.target_altitude_m", "battery.mass_kg",
+                "design_bounds.wing_root_chord_m.lower"):
         fd = finite_difference_sensitivity(scenario.model, requirements[key], resolve,
-                                           relative_step=1e-3)
+                                           relative_step=1e-4)
         # IPOPT's tolerance 1e-8 on the re-solves; the step's O(h^2) error is smaller
         assert table.loc[key, "d_objective_d_parameter"] == pytest.approx(fd, rel=1e-5), key
+
+
+def test_bound_shared_by_several_variables_moves_them_all():
+    # min (x - 5)^2 + (y - 4)^2, x <= c and y <= c with one limit c = 2 m:
+    # f* = (c - 5)^2 + (c - 4)^2, d f*/d c = 2 (c - 5) + 2 (c - 4) = -10.
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(initialize=0.0, bounds=(None, 2.0), units=u.m)
+    m.y = pyo.Var(initialize=0.0, bounds=(None, 2.0), units=u.m)
+    m.cost = pyo.Objective(expr=(m.x - 5.0 * u.m) ** 2 + (m.y - 4.0 * u.m) ** 2)
+    results = _solve(m)
+    ceiling = Requirement((m.x, m.y), "limits.ceiling_m", "ceiling", u.m, bound="upper")
+    table = sensitivity_table(m, results, [ceiling])
+    assert list(table["name"]) == ["ceiling"]  # neither bound listed again on its own
+    assert table.loc[0, "d_objective_d_parameter"] == pytest.approx(-10.0, rel=1e-6)
+    assert finite_difference_sensitivity(m, ceiling, _solve) == pytest.approx(-10.0, rel=1e-6)
+    assert (m.x.ub, m.y.ub) == (2.0, 2.0)

@@ -233,8 +233,10 @@ def run_summary(
         Wall time in seconds of each stage the caller ran around the solve, each once and none
         inside another (e.g. ``build``, ``initialization_<stage>``, ``certificate``,
         ``reporting``), and optionally ``total``, the whole run. The solve's own stages are added
-        as ``solver_ipopt`` and, when the solve converted the model itself rather than reusing
-        a converted NLP, ``solver_conversion`` and ``solver_derivatives``.
+        as ``solver_ipopt``, ``solver_setup_and_loading`` (the rest of the solve: checks before
+        IPOPT, loading the solution and multipliers) and, when the solve converted the model
+        itself rather than reusing a converted NLP, ``solver_conversion`` and
+        ``solver_derivatives``.
     kkt : KKTReport, optional
         Certificate of the point; its residuals and ``passed()`` are stored under ``kkt``.
     run_options : mapping, optional
@@ -283,6 +285,10 @@ def run_summary(
     for stage in ("conversion", "derivatives"):
         if solver_times.get(stage, 0.0) > 0.0:  # 0: the solve reused an NLP converted earlier
             solver_stages[f"solver_{stage}"] = solver_times[stage]
+    if "total" in solver_times:
+        solver_stages["solver_setup_and_loading"] = max(
+            0.0, solver_times["total"] - sum(solver_times.get(stage, 0.0)
+                                             for stage in ("conversion", "derivatives", "ipopt")))
     stage_times = dict(timings or {})
     clash = sorted(key for key in stage_times if key.startswith("solver_"))
     if clash:

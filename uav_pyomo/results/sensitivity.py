@@ -86,7 +86,8 @@ class Requirement:
     components : tuple
         Without ``bound``: the fixed VarData / mutable ParamData the requirement sets, all to its
         value (e.g. the airspeed at launch and at arrival, which one configuration value sets).
-        With ``bound``: the one free VarData whose bound it is.
+        With ``bound``: the free VarData whose bound it is, all with that same bound (e.g. the
+        angle of attack at every node).
     config_key : str
         The configuration key that sets it (``mission.climb.target_altitude_m``); ``""`` when no
         key does (a model component given as itself).
@@ -96,7 +97,7 @@ class Requirement:
         The units the user states it in (those of the configuration key: ``W*h`` for a key
         ending in ``_Wh``); convertible from the components' model units.
     bound : {None, "lower", "upper"}
-        None: the requirement is the components' value; otherwise that bound of the variable.
+        None: the requirement is the components' value; otherwise that bound of the variables.
     """
 
     components: tuple
@@ -120,10 +121,15 @@ class Requirement:
         if self.bound is None:
             for entry in components:
                 _check_entry(entry)
-        elif len(components) != 1 or not isinstance(components[0], VarData) \
-                or components[0].fixed:
-            raise ValueError(f"Requirement.components of {self.name!r}: a {self.bound} bound "
-                             "requirement is the bound of exactly one free variable")
+        else:
+            if not all(isinstance(var, VarData) and not var.fixed for var in components):
+                raise ValueError(f"Requirement.components of {self.name!r}: a {self.bound} bound "
+                                 "requirement is a bound of free variables")
+            bounds = {var.lb if self.bound == "lower" else var.ub for var in components}
+            if len(bounds) != 1 or None in bounds:
+                raise ValueError(f"Requirement.components of {self.name!r}: their {self.bound} "
+                                 f"bounds {sorted(map(str, bounds))} differ or are missing; a "
+                                 "requirement sets one value")
         try:
             self.factor()
         except Exception as err:
@@ -152,13 +158,13 @@ class Requirement:
         return float(entry.lb if self.bound == "lower" else entry.ub)
 
     def set_model_value(self, value: float) -> None:
-        """Set every component (or the bound) to ``value`` in model units."""
-        if self.bound == "lower":
-            self.components[0].setlb(value)
-        elif self.bound == "upper":
-            self.components[0].setub(value)
-        else:
-            for entry in self.components:
+        """Set every component (or its bound) to ``value`` in model units."""
+        for entry in self.components:
+            if self.bound == "lower":
+                entry.setlb(value)
+            elif self.bound == "upper":
+                entry.setub(value)
+            else:
                 entry.set_value(value)
 
 
@@ -263,8 +269,8 @@ def requirement_gradient(model, results, parameters: Iterable) -> pd.Series:
 
 
 def requirement_sensitivities(model, results, requirements: Iterable[Requirement]) -> np.ndarray:
-    """d f*/d requirement in model units, one per requirement: the sum of
-    :func:`requirement_gradient` over its components, or its bound's multiplier."""
+    """d f*/d requirement in model units, one per requirement: the sum over its components of
+    :func:`requirement_gradient`, or of their multipliers of its bound."""
     requirements = list(requirements)
     entries = [entry for r in requirements if r.bound is None for entry in r.components]
     gradient = requirement_gradient(model, results, entries) if entries else pd.Series(dtype=float)
@@ -277,7 +283,9 @@ def requirement_sensitivities(model, results, requirements: Iterable[Requirement
             out.append(float(gradient.iloc[position:position + count].sum()))
             position += count
         else:
-            out.append(float(multipliers[requirement.bound].get(requirement.components[0], 0.0)))
+            bound_multipliers = multipliers[requirement.bound]
+            out.append(float(sum(bound_multipliers.get(var, 0.0)
+                                 for var in requirement.components)))
     return np.asarray(out, dtype=float)
 
 
@@ -333,7 +341,8 @@ def sensitivity_table(
     derivatives = requirement_sensitivities(model, results, records)
     rows = [_row(r, d, f_units) for r, d in zip(records, derivatives)]
     if include_bounds:
-        stated = {side: ComponentSet(r.components[0] for r in records if r.bound == side)
+        stated = {side: ComponentSet(var for r in records if r.bound == side
+                                     for var in r.components)
                   for side in ("lower", "upper")}
         multipliers = results.multipliers
         for side, bounds in (("lower", multipliers.lower_bounds),

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import pyomo.environ as pyo
@@ -37,7 +37,7 @@ from uav_pyomo.config import ConfigError, UavConfig
 from uav_pyomo.dae.phase import PathLimits, PhaseConfig
 from uav_pyomo.dae.trajectory import Trajectory
 from uav_pyomo.dae.transcription import TranscriptionConfig
-from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, Airframe, AirframeOptions
+from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, SIZING, Airframe, AirframeOptions
 from uav_pyomo.scenarios.registry import FIXED_TIME_MESSAGE, START_CHOICES, RunOptions, register_problem
 
 u = pyo.units
@@ -336,11 +336,15 @@ class Scenario:
             Climb: the target altitude and the airspeed at launch and arrival (one key sets
             both; DP holds it along the whole path). Cruise: the energy budget (the bound on the
             energy used) and the airspeed at the start of the cruise. Both: the battery mass,
-            unless the problem designs it. Requirements a configuration key also sets elsewhere
-            as a number baked into the model (the initial altitude: the altitude floor and the
-            sizing air density) are left out: the sensitivity would miss those effects.
+            unless the problem designs it; the lower and upper limits of the angle of attack
+            (every node and the sizing pull-up), of the tail incidence (every condition) and of
+            every free design variable (one key bounds all control points of a distribution).
+            Requirements a configuration key also sets elsewhere as a number baked into the
+            model (the initial altitude: the altitude floor and the sizing air density) are left
+            out: the sensitivity would miss those effects.
         """
         from uav_pyomo.results.sensitivity import Requirement
+        from uav_pyomo.results.tables import display_units, units_of
 
         phase = self.phase
         airspeed = phase.state("airspeed")
@@ -362,6 +366,34 @@ class Scenario:
         battery = self.airframe.block.mass.battery_mass
         if battery.fixed:
             requirements.append(Requirement((battery,), "battery.mass_kg", "battery mass", u.kg))
+        aero = self.airframe.block.aero
+        alpha = phase.state("angle_of_attack")
+        design_bound = "design_bounds.{}.lower", "design_bounds.{}.upper"
+        limited = [
+            (("mission.limits.alpha_min_deg", "mission.limits.alpha_max_deg"), "angle of attack",
+             [alpha[t] for t in phase.block.tau] + [aero.vlm.alpha[SIZING]]),
+            (tuple(k.format("tail_incidence_deg") for k in design_bound), "tail incidence",
+             list(aero.tail_incidence.values())),
+        ]
+        bound_keys = [f.name for f in fields(self.config.design_bounds)]
+        design = {}
+        for name, var, bound in self.airframe.design_variables():
+            if bound is not None:
+                base = name.split("[")[0]
+                key = next(k for k in bound_keys if k == base or k.startswith(f"{base}_"))
+                design.setdefault(key, []).append(var)
+        for key, variables in design.items():
+            words = key.removesuffix("_m").removesuffix("_deg").replace("_cp", " control points")
+            limited.append((tuple(k.format(key) for k in design_bound), words.replace("_", " "),
+                            variables))
+        for keys, words, variables in limited:
+            free = tuple(var for var in variables if not var.fixed)
+            if not free:
+                continue
+            units = display_units(units_of(free[0]))[1]
+            for key, bound in zip(keys, ("lower", "upper")):
+                requirements.append(Requirement(free, key, f"{bound} limit of the {words}", units,
+                                                bound=bound))
         return requirements
 
     def tables(self) -> dict:
