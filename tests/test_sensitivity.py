@@ -271,10 +271,11 @@ def test_scenario_sensitivities_match_finite_difference_resolves():
     0.7 % of the 0.15 m chord, the curvature alone moves the difference by 8e-5)."""
     from uav_pyomo.config import load_config
     from uav_pyomo.scenarios.airframe import AirframeOptions
-    from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
+    from uav_pyomo.scenarios.problems import ScenarioOptions
+    from uav_pyomo.scenarios.run import prepare
 
-    scenario = Scenario(load_config(), "DTP", "min_energy",
-                        ScenarioOptions(nfe=4, airframe=AirframeOptions(wing_mesh=(2, 7))))
+    scenario = prepare(load_config(), "DTP", "min_energy",
+                       ScenarioOptions(nfe=4, airframe=AirframeOptions(wing_mesh=(2, 7))))
     results = scenario.solve()
     assert pyo.check_optimal_termination(results)
     requirements = {r.config_key: r for r in scenario.requirements()}
