@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pyomo.environ as pyo
@@ -40,7 +40,7 @@ from uav_pyomo.config import ConfigError, UavConfig
 from uav_pyomo.dae.phase import PathLimits, PhaseConfig
 from uav_pyomo.dae.trajectory import Trajectory
 from uav_pyomo.dae.transcription import TranscriptionConfig
-from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, SIZING, Airframe, AirframeOptions
+from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, Airframe, AirframeOptions
 from uav_pyomo.scenarios.initialization import StageLog, initialize_scenario
 from uav_pyomo.scenarios.registry import (
     START_CHOICES,
@@ -327,8 +327,11 @@ class Scenario:
             model (the initial altitude: the altitude floor and the sizing air density) are left
             out: the sensitivity would miss those effects.
         """
+        from dataclasses import fields
+
         from uav_pyomo.results.sensitivity import Requirement
         from uav_pyomo.results.tables import display_units, units_of
+        from uav_pyomo.scenarios.airframe import SIZING
 
         phase = self.phase
         airspeed = phase.state("airspeed")
