@@ -647,3 +647,13 @@ def test_sensitivities_csv_names_requirements_by_configuration_key(results_folde
     assert airspeed["component"] == "climb.airspeed[0.0], climb.airspeed[1.0]"
     changes = sensitivities["objective_change_for_1_percent"].abs().to_numpy()
     assert (np.diff(changes) <= 0).all()  # largest effect first
+
+
+def test_constant_data_reads_without_an_offset(trajectory):
+    level = trajectory.assign(altitude_m=100.0 + 1e-12 * np.arange(len(trajectory)))
+    fig = plots.trajectory_figure(level, "DTP: level cruise")
+    fig.canvas.draw()
+    path_ax = fig.axes[0]
+    assert path_ax.yaxis.get_offset_text().get_text() == ""
+    low, high = path_ax.get_ylim()
+    assert low < 100.0 < high and high - low == pytest.approx(2.0)

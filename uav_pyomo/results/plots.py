@@ -67,9 +67,26 @@ def _new_figure(rows: int, width: float = 7.5, height: float = 2.4) -> Figure:
     return fig
 
 
+def _plain_y_axis(ax) -> None:
+    """Tick labels without an offset, and a visible range around constant data (a level
+    cruise's altitude would otherwise read "1e-10 + 1e2")."""
+    if ax.get_yscale() != "linear":
+        return
+    ax.ticklabel_format(axis="y", useOffset=False)
+    values = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()]
+                            or [np.zeros(0)])
+    values = values[np.isfinite(values)]
+    if values.size and np.ptp(values) <= 1e-9 * max(1.0, np.abs(values).max()):
+        centre = float(values.mean())
+        half_range = max(0.01 * abs(centre), 0.05)
+        ax.set_ylim(centre - half_range, centre + half_range)
+
+
 def _finish(fig: Figure, title: str, path: str | Path | None, legend: bool = True) -> Figure:
     """Title the figure, put one legend of all labelled lines below the axes, save if asked."""
     fig.suptitle(title)
+    for ax in fig.axes:
+        _plain_y_axis(ax)
     if legend:
         handles, labels = {}, []
         for ax in fig.axes:
