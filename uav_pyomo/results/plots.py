@@ -82,23 +82,20 @@ def _plain_y_axis(ax) -> None:
         ax.set_ylim(centre - half_range, centre + half_range)
 
 
-def _finish(fig: Figure, title: str, path: str | Path | None, legend: bool = True) -> Figure:
+def _finish(fig: Figure, title: str, path: str | Path | None) -> Figure:
     """Title the figure, put one legend of all labelled lines below the axes, save if asked."""
     fig.suptitle(title)
     for ax in fig.axes:
         _plain_y_axis(ax)
-    if legend:
-        handles, labels = {}, []
-        for ax in fig.axes:
-            for handle, label in zip(*ax.get_legend_handles_labels()):
-                if label not in handles:
-                    handles[label] = handle
-                    labels.append(label)
-        if labels:
-            # as many columns as fit the figure's width (about 14 characters per inch)
-            fit = int(14 * fig.get_figwidth()) // (max(map(len, labels)) + 6)
-            fig.legend([handles[label] for label in labels], labels, loc="outside lower center",
-                       ncols=max(1, min(len(labels), fit, 3)), frameon=False)
+    handles = {}
+    for ax in fig.axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    if handles:
+        # as many columns as fit the figure's width (about 14 characters per inch)
+        fit = int(14 * fig.get_figwidth()) // (max(map(len, handles)) + 6)
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+                   ncols=max(1, min(len(handles), fit, 3)), frameon=False)
     if path is not None:
         fig.savefig(path, dpi=120)
     return fig
