@@ -278,7 +278,19 @@ def test_history_and_kkt_tables(solved):
 def test_run_summary_fields(solved):
     m, results = solved
     summary = run_summary(m, results, configuration={"a": 1}, timings={"build": 0.5},
-                          kkt=kkt_certificate(m, results), details={"nodes": 4})
+                          kkt=kkt_certificate(m, results), details={"nodes": 4},
+                          run_options={"nfe": {"climb": 4}, "start": "polar"})
+    assert summary["format_version"] == files.SUMMARY_FORMAT_VERSION == 2
+    assert summary["generator"] == "uav-pyomo"
+    assert summary["run_options"] == {"nfe": {"climb": 4}, "start": "polar"}
+    # Each stage once: this solve converted the model itself, so its conversion is a stage;
+    # the solver's total (a sum of its stages) is not.
+    timings = summary["timings_s"]
+    assert set(timings) == {"build", "solver_conversion", "solver_derivatives", "solver_ipopt",
+                            "solver_setup_and_loading"}
+    assert timings["solver_ipopt"] == results.timing["ipopt"]
+    solver_stages = [seconds for name, seconds in timings.items() if name.startswith("solver_")]
+    assert sum(solver_stages) == pytest.approx(results.timing["total"], rel=1e-12)
     assert summary["status"]["optimal"] and summary["status"]["termination_condition"] == "optimal"
     assert summary["objective"] == {"name": "cost", "sense": "minimize",
                                     "value": pyo.value(m.cost), "units": "m**2/s**2"}
@@ -287,6 +299,10 @@ def test_run_summary_fields(solved):
     assert summary["kkt"]["passed"] and summary["details"] == {"nodes": 4}
     assert summary["problem_size"]["variables"] == results.problem.number_of_variables
     json.dumps(files.to_jsonable(summary), allow_nan=False)
+    with pytest.raises(ValueError, match=r"run_options \['mesh'\] are None"):
+        run_summary(m, results, run_options={"nfe": 4, "mesh": None})
+    with pytest.raises(ValueError, match="solver's own stages"):
+        run_summary(m, results, timings={"solver_ipopt": 1.0})
 
 
 def summary_of(value, units="J"):
@@ -316,16 +332,34 @@ def test_comparison_table_and_markdown():
 def trajectory():
     time = np.linspace(0.0, 60.0, 7)
     return pd.DataFrame({
-        "time_s": time, "altitude_m": 100.0 * time / 60.0, "airspeed_m_per_s": 12.0 + 0.05 * time,
+        "time_s": time, "distance_m": 15.0 * time, "altitude_m": 100.0 * time / 60.0,
+        "airspeed_m_per_s": 12.0 + 0.05 * time,
         "flight_path_angle_deg": np.full(7, 5.0), "alpha_deg": np.full(7, 4.0),
         "throttle": np.linspace(0.9, 0.7, 7), "tail_incidence_deg": np.full(7, -1.0),
-        "battery_power_W": np.full(7, 150.0), "battery_energy_used_W_h": 150.0 * time / 3600.0,
+        "battery_power_W": np.full(7, 150.0), "battery_energy_used_Wh": 150.0 * time / 3600.0,
         "state_of_charge": 1.0 - 0.01 * time / 60.0,
     })
 
 
+def assert_readable(fig, title):
+    """Titled, units on every axis (an x axis shared with the panel below shows neither ticks
+    nor label), one legend (if any) below every axes: outside the data."""
+    assert fig.get_suptitle() == title
+    fig.canvas.draw()
+    for ax in fig.axes:
+        assert ax.get_legend() is None
+        labels = [ax.get_ylabel()]
+        if any(tick.get_visible() and tick.get_text() for tick in ax.get_xticklabels()):
+            labels.append(ax.get_xlabel())
+        for label in labels:
+            assert label.endswith("]") and "[" in label, label
+    renderer = fig.canvas.get_renderer()
+    for legend in fig.legends:
+        top = legend.get_window_extent(renderer).y1
+        assert all(top <= ax.get_window_extent(renderer).y0 for ax in fig.axes)
+
+
 @pytest.mark.parametrize("function, columns, first_label", [
-    (plots.trajectory_figure, plots.TRAJECTORY_COLUMNS, "altitude [m]"),
     (plots.controls_figure, plots.CONTROL_COLUMNS, "alpha [deg]"),
     (plots.power_energy_figure, plots.POWER_COLUMNS, "battery power [W]"),
 ])
@@ -333,76 +367,293 @@ def test_time_figures_hold_the_data_and_write_png(tmp_path, trajectory, function
                                                   first_label):
     path = tmp_path / "fig.png"
     fig = function({"baseline": trajectory, "optimum": trajectory.assign(
-        altitude_m=trajectory["altitude_m"] * 1.1)}, path=path)
+        altitude_m=trajectory["altitude_m"] * 1.1)}, "DTP: what it shows", path=path)
     assert isinstance(fig, Figure) and path.stat().st_size > 1000
+    assert_readable(fig, "DTP: what it shows")
     axes = fig.axes
     assert len(axes) == len(columns)
     for ax, column in zip(axes, columns):
-        baseline_line = ax.get_lines()[0]
+        baseline_line, optimum_line = ax.get_lines()
         assert np.array_equal(baseline_line.get_xdata(), trajectory["time_s"].to_numpy())
         assert np.array_equal(baseline_line.get_ydata(), trajectory[column].to_numpy())
-        assert len(ax.get_lines()) == 2
+        assert baseline_line.get_linestyle() == "--" and optimum_line.get_linestyle() == "-"
     assert axes[0].get_ylabel() == first_label
+    assert axes[1].get_ylabel() in ("throttle [-]", "battery energy used [Wh]")
     assert axes[-1].get_xlabel() == "time [s]"
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["baseline", "optimum"]
+
+
+def test_trajectory_figure_is_the_flight_path(trajectory):
+    fig = plots.trajectory_figure(trajectory, "TP: flight path")
+    assert_readable(fig, "TP: flight path")
+    path_ax, speed_ax, angle_ax = fig.axes
+    assert (path_ax.get_xlabel(), path_ax.get_ylabel()) == ("distance [m]", "altitude [m]")
+    assert np.array_equal(path_ax.get_lines()[0].get_xdata(), trajectory["distance_m"].to_numpy())
+    assert (speed_ax.get_xlabel(), speed_ax.get_ylabel()) == ("time [s]", "airspeed [m/s]")
+    assert angle_ax.get_ylabel() == "flight path angle [deg]"
+    assert not fig.legends  # one table: nothing to tell apart
 
 
 def test_figures_name_missing_columns(trajectory):
     with pytest.raises(KeyError, match="altitude_m"):
-        plots.trajectory_figure(trajectory.drop(columns=["altitude_m"]))
+        plots.trajectory_figure(trajectory.drop(columns=["altitude_m"]), "title")
 
 
 def test_spanwise_figure_against_an_ellipse_of_the_same_total(tmp_path):
     semi_span = 1.0
-    y = -np.linspace(0.0, semi_span, 41)  # left half wing, as the mesh convention orders it
+    edges = -np.linspace(0.0, semi_span, 41)  # left half wing, as the mesh convention orders it
+    y = 0.5 * (edges[1:] + edges[:-1])
+    width = np.abs(np.diff(edges))
     elliptic = plots.elliptic_distribution(y, semi_span, total=20.0)
-    # The elliptic load integrates to its total (1 % for the trapezoid at the tip singularity).
-    assert np.trapezoid(elliptic, -y) == pytest.approx(20.0, rel=1e-2)
+    # The elliptic load integrates to its total (midpoint rule, 0.3 % short at the tip).
+    assert np.sum(elliptic * width) == pytest.approx(20.0, rel=5e-3)
     df = pd.DataFrame({
-        "node": np.repeat([0, 1], y.size), "y_m": np.tile(y, 2),
-        "lift_per_span_N_per_m": np.concatenate([elliptic, 1.5 * np.full(y.size, 10.0)]),
+        "node": np.repeat(["climb_000", "sizing"], y.size), "y_m": np.tile(y, 2),
+        "strip_width_m": np.tile(width, 2),
+        "lift_per_span_N_per_m": np.concatenate([elliptic, np.full(y.size, 15.0)]),
     })
     path = tmp_path / "span.png"
-    fig = plots.spanwise_figure(df, nodes=[0, 1], semi_span=semi_span, path=path)
+    labels = {"climb_000": "first node", "sizing": "sizing pull-up, n = 3"}
+    fig = plots.spanwise_figure(df, semi_span, "DTP: lift", node_labels=labels, path=path)
     assert path.stat().st_size > 1000
-    lines = fig.axes[0].get_lines()
-    assert len(lines) == 4  # computed + ellipse per node
-    # Node 0 is elliptic already: its ellipse of the same total lies on it.
-    computed, ellipse = lines[0], lines[1]
-    assert np.interp(0.5, ellipse.get_xdata(), ellipse.get_ydata()) == pytest.approx(
-        np.interp(0.5, computed.get_xdata(), computed.get_ydata()), rel=2e-2)
+    assert_readable(fig, "DTP: lift")
+    computed, ellipse, uniform, ellipse1 = fig.axes[0].get_lines()[:4]
+    # The ellipse ends at the tip of the wing, beyond the outermost strip centre.
+    assert ellipse.get_xdata()[-1] == pytest.approx(semi_span) and ellipse.get_ydata()[-1] == 0.0
+    assert computed.get_xdata().max() < semi_span
     # Node 1 is uniform 15 N/m over 1 m: its ellipse has the same 15 N total.
-    ellipse1 = lines[3]
-    assert np.trapezoid(ellipse1.get_ydata(), ellipse1.get_xdata()) == pytest.approx(15.0, rel=1e-2)
-    with pytest.raises(ValueError, match="none of the nodes"):
-        plots.spanwise_figure(df, nodes=[7])
+    assert np.trapezoid(ellipse1.get_ydata(), ellipse1.get_xdata()) == pytest.approx(15.0, rel=1e-3)
+    # An elliptic load is its own reference.
+    assert np.interp(0.5, ellipse.get_xdata(), ellipse.get_ydata()) == pytest.approx(
+        np.interp(0.5, computed.get_xdata(), computed.get_ydata()), rel=5e-3)
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[:2] == ["first node", "sizing pull-up, n = 3"]
+    with pytest.raises(ValueError, match="not in column"):
+        plots.spanwise_figure(df, semi_span, "t", node_labels={"climb_007": "x"})
+    with pytest.raises(ValueError, match="semi_span"):
+        plots.spanwise_figure(df, 0.0, "t")
 
 
 def test_planform_and_convergence_figures(tmp_path, solved):
-    half_span = np.linspace(0.0, 1.0, 5)
-    baseline = pd.DataFrame({"y_m": half_span, "x_leading_edge_m": 0.05 * half_span,
-                             "x_trailing_edge_m": 0.3 - 0.1 * half_span})
-    optimum = baseline.assign(x_trailing_edge_m=0.35 - 0.2 * half_span)
+    y = np.array([-1.0, 0.0, 1.0])
+    baseline = pd.DataFrame({"y_m": y, "x_leading_edge_m": 0.05 * np.abs(y),
+                             "x_trailing_edge_m": 0.3 - 0.1 * np.abs(y)})
+    tail = pd.DataFrame({"y_m": 0.3 * y, "x_leading_edge_m": np.full(3, 0.8),
+                         "x_trailing_edge_m": np.full(3, 0.95)})
+    table = pd.concat([baseline.assign(design="baseline", surface="wing"),
+                       tail.assign(design="baseline", surface="tail"),
+                       baseline.assign(design="optimum", surface="wing", y_m=0.8 * y),
+                       tail.assign(design="optimum", surface="tail")])
     path = tmp_path / "planform.png"
-    fig = plots.planform_figure({"baseline": baseline, "optimum": optimum}, path=path)
+    fig = plots.planform_figure(table, "DTP: planform", path=path)
     assert path.stat().st_size > 1000
-    outline = fig.axes[0].get_lines()[0]
+    assert_readable(fig, "DTP: planform")
+    lines = fig.axes[0].get_lines()
+    assert len(lines) == 4  # wing and tail of both designs
+    outline = lines[0]
     assert outline.get_xdata()[0] == outline.get_xdata()[-1]  # closed
-    assert set(outline.get_ydata()) == set(baseline["x_leading_edge_m"]) | set(
-        baseline["x_trailing_edge_m"])
+    assert (min(outline.get_xdata()), max(outline.get_xdata())) == (-1.0, 1.0)  # full span
+    assert [line.get_linestyle() for line in lines] == ["--", "--", "-", "-"]
+    assert lines[0].get_color() == lines[1].get_color() != lines[2].get_color()
     assert fig.axes[0].yaxis_inverted()
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["baseline", "optimum"]
 
-    _, results = solved
-    history = history_table(results)
+    m, results = solved
+    history = history_table(results, "m**2/s**2")
     path = tmp_path / "convergence.png"
-    fig = plots.convergence_figure(history, path=path)
+    fig = plots.convergence_figure(history, "toy: convergence", path=path)
     assert path.stat().st_size > 1000
-    ax = fig.axes[0]
-    assert ax.get_yscale() == "log"
-    primal = ax.get_lines()[0]
+    assert_readable(fig, "toy: convergence")
+    objective_ax, infeasibility_ax = fig.axes
+    assert objective_ax.get_ylabel() == "objective [m2/s2]"
+    assert objective_ax.get_lines()[0].get_ydata()[-1] == pytest.approx(pyo.value(m.cost))
+    assert infeasibility_ax.get_yscale() == "log"
+    primal = infeasibility_ax.get_lines()[0]
     assert np.array_equal(primal.get_xdata(), history["iteration"].to_numpy())
     assert (primal.get_ydata() > 0).all()
 
 
 def test_figures_are_written_by_write_results(tmp_path, trajectory):
-    out = write_results(tmp_path / "run", {"trajectory.png": plots.trajectory_figure(trajectory)})
+    figure = plots.trajectory_figure(trajectory, "title")
+    out = write_results(tmp_path / "run", {"trajectory.png": figure})
     assert (out / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --- a solved scenario's results folder, read the way a user reads it --------------------------
+
+PLOTS = ("trajectory_plot", "controls_plot", "power_energy_plot", "spanwise_lift_plot",
+         "planform_plot", "convergence")
+
+
+@pytest.fixture(scope="module")
+def results_folder(tmp_path_factory):
+    """DTP minimum energy on a coarse wing and grid, written as the run pipeline writes it.
+
+    Returns the folder, the configuration and the figures (the PNGs cannot be read back)."""
+    import time
+
+    from uav_pyomo.config import load_config
+    from uav_pyomo.results.sensitivity import sensitivity_table
+    from uav_pyomo.results.tables import objective_units
+    from uav_pyomo.scenarios import reporting
+    from uav_pyomo.scenarios.airframe import AirframeOptions
+    from uav_pyomo.scenarios.problems import ScenarioOptions
+    from uav_pyomo.scenarios.run import prepare
+
+    config = load_config()
+    began = time.perf_counter()
+    scenario = prepare(config, "DTP", "min_energy",
+                       ScenarioOptions(nfe=4, airframe=AirframeOptions(wing_mesh=(2, 7))))
+    results = scenario.solve()
+    assert pyo.check_optimal_termination(results)
+    reporting_began = time.perf_counter()
+    figures = {f"{name}.png": figure for name, figure in scenario.figures().items()}
+    history = history_table(results, objective_units(scenario.model))
+    figures["convergence.png"] = plots.convergence_figure(
+        history, reporting.figure_title(scenario, "IPOPT convergence"))
+    content = {f"{name}.csv": table for name, table in scenario.tables().items()}
+    content.update(figures)
+    content["sensitivities.csv"] = sensitivity_table(scenario.model, results,
+                                                     scenario.requirements())
+    timings = {**reporting.scenario_stage_times(scenario),
+               "reporting": time.perf_counter() - reporting_began}
+    timings["total"] = time.perf_counter() - began
+    content["summary.json"] = run_summary(
+        scenario.model, results, configuration=config.to_dict(), timings=timings,
+        run_options=reporting.scenario_run_options(scenario), details=scenario.summary())
+    return write_results(tmp_path_factory.mktemp("run") / "dtp", content), config, figures
+
+
+def design_value(folder, name):
+    design = pd.read_csv(folder / "design.csv")
+    return float(design.loc[design["name"] == name, "value"].iloc[0])
+
+
+@pytest.mark.slow
+def test_trajectory_csv_starts_with_the_launch_state(results_folder):
+    folder, config, _ = results_folder
+    trajectory = pd.read_csv(folder / "trajectory.csv")
+    launch = config.mission.initial_state
+    first = trajectory.iloc[0]
+    assert first["point"] == "initial state" and first["time_s"] == 0.0
+    assert (first["distance_m"], first["altitude_m"]) == (launch.x_m, launch.altitude_m)
+    assert first["airspeed_m_per_s"] == launch.airspeed_m_per_s
+    assert first["flight_path_angle_deg"] == pytest.approx(launch.flight_path_angle_deg, abs=1e-12)
+    assert first["battery_energy_used_Wh"] == 0.0
+    assert first["state_of_charge"] == launch.state_of_charge
+    assert math.isnan(first["alpha_deg"]) and math.isnan(first["thrust_N"])  # no equations at t = 0
+    points = trajectory.iloc[1:]
+    assert set(points["point"]) == {"collocation"}
+    assert len(points) == 4 * 3  # 4 Radau elements of 3 points, the last one at the final time
+    assert points["time_s"].is_monotonic_increasing and points["time_s"].iloc[0] > 0.0
+    assert points["altitude_m"].iloc[-1] == pytest.approx(config.mission.climb.target_altitude_m)
+    assert not points[["alpha_deg", "throttle", "thrust_N"]].isna().any().any()
+    for column in ("time_s", "altitude_m", "airspeed_m_per_s", "flight_path_angle_deg",
+                   "battery_energy_used_Wh", "battery_power_W", "battery_current_A", "thrust_N"):
+        assert column in trajectory.columns, column
+
+
+@pytest.mark.slow
+def test_elliptic_reference_ends_at_the_wing_tip(results_folder):
+    folder, _, figures = results_folder
+    semi_span = 0.5 * design_value(folder, "airframe.aero.wing.span")
+    outermost_strip = pd.read_csv(folder / "spanwise.csv")["y_m"].abs().max()
+    lines = figures["spanwise_lift_plot.png"].axes[0].get_lines()
+    ellipses = [line for line in lines if line.get_linestyle() == "--" and len(line.get_xdata())]
+    assert len(ellipses) == 3  # first, middle and sizing conditions
+    for ellipse in ellipses:
+        assert ellipse.get_xdata()[-1] == pytest.approx(semi_span, rel=1e-12)
+        assert ellipse.get_ydata()[-1] == 0.0
+    assert outermost_strip < 0.95 * semi_span
+
+
+@pytest.mark.slow
+def test_planform_csv_is_the_full_span_of_wing_and_tail(results_folder):
+    folder, config, _ = results_folder
+    planform = pd.read_csv(folder / "planform.csv")
+    spans = {
+        ("baseline", "wing"): config.wing.span_m, ("baseline", "tail"): config.tail.span_m,
+        ("optimum", "wing"): design_value(folder, "airframe.aero.wing.span"),
+        ("optimum", "tail"): design_value(folder, "airframe.aero.tail.span"),
+    }
+    for (design, surface), span in spans.items():
+        outline = planform[(planform["design"] == design) & (planform["surface"] == surface)]
+        assert outline["y_m"].min() == pytest.approx(-span / 2, rel=1e-12)
+        assert outline["y_m"].max() == pytest.approx(span / 2, rel=1e-12)
+        assert (outline["x_trailing_edge_m"] > outline["x_leading_edge_m"]).all()
+    root = planform[(planform["design"] == "baseline") & (planform["surface"] == "wing")
+                    & (planform["y_m"] == 0.0)].iloc[0]
+    assert root["x_trailing_edge_m"] - root["x_leading_edge_m"] == pytest.approx(
+        config.wing.root_chord_m)
+
+
+@pytest.mark.slow
+def test_every_plot_is_written_titled_and_not_empty(results_folder):
+    folder, _, figures = results_folder
+    assert sorted(p.stem for p in folder.glob("*.png")) == sorted(PLOTS)
+    for stem in PLOTS:
+        data = (folder / f"{stem}.png").read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, stem
+        assert figures[f"{stem}.png"].get_suptitle().startswith("DTP, minimum climb energy: ")
+
+
+@pytest.mark.slow
+def test_summary_json_reads_as_sentences(results_folder):
+    folder, _, _ = results_folder
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["format_version"] == 2 and summary["generator"] == "uav-pyomo"
+    options = summary["run_options"]
+    assert options["nfe"] == {"climb": 4} and options["ncp"] == {"climb": 3}
+    assert options["wing_mesh"] == [2, 7] and options["start"] == "polar"
+    assert all(isinstance(n, int) and n >= 2 for n in options["tail_mesh"])
+    assert None not in options.values()
+    timings = summary["timings_s"]
+    stages = {name: seconds for name, seconds in timings.items() if name != "total"}
+    # each stage once: the nlp stage by its parts, no sums, no conversion by the solve itself
+    assert {"build", "initialization_polar_trajectory", "initialization_nlp_conversion",
+            "initialization_nlp_derivatives", "initialization_trimmed_flight", "solver_ipopt",
+            "solver_setup_and_loading", "reporting"} <= set(stages)
+    assert not {"initialization", "initialization_nlp", "solver_conversion",
+                "solver_total"} & set(stages)
+    assert sum(stages.values()) <= timings["total"]
+    details = summary["details"]
+    trajectory = pd.read_csv(folder / "trajectory.csv")
+    energy_Wh = trajectory["battery_energy_used_Wh"].iloc[-1]
+    assert details["battery_energy_used_Wh"] == pytest.approx(energy_Wh, rel=1e-12)
+    assert summary["objective"]["units"] == "J"
+    assert summary["objective"]["value"] == pytest.approx(3600.0 * energy_Wh, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_sensitivities_csv_names_requirements_by_configuration_key(results_folder):
+    folder, config, _ = results_folder
+    sensitivities = pd.read_csv(folder / "sensitivities.csv", keep_default_na=False)
+    requirements = sensitivities[sensitivities["kind"] == "requirement"].set_index(
+        "configuration_key")
+    assert set(requirements.index) == {"mission.climb.target_altitude_m",
+                                       "mission.initial_state.airspeed_m_per_s", "battery.mass_kg"}
+    target = requirements.loc["mission.climb.target_altitude_m"]
+    assert target["name"] == "target altitude" and target["units"] == "m"
+    assert target["value"] == config.mission.climb.target_altitude_m
+    assert target["sensitivity_units"] == "J/m" and target["objective_units"] == "J"
+    # climbing a metre higher costs more battery energy than the potential energy m g gained
+    mass_kg = json.loads((folder / "summary.json").read_text())["details"]["total_mass_kg"]
+    assert target["d_objective_d_parameter"] > 9.80665 * mass_kg
+    assert target["objective_change_for_1_percent"] == pytest.approx(
+        0.01 * target["value"] * target["d_objective_d_parameter"], rel=1e-12)
+    battery = requirements.loc["battery.mass_kg"]
+    assert battery["value"] == config.battery.mass_kg and battery["sensitivity_units"] == "J/kg"
+    airspeed = requirements.loc["mission.initial_state.airspeed_m_per_s"]
+    assert airspeed["component"] == "climb.airspeed[0.0], climb.airspeed[1.0]"
+    changes = sensitivities["objective_change_for_1_percent"].abs().to_numpy()
+    assert (np.diff(changes) <= 0).all()  # largest effect first
+
+
+def test_constant_data_reads_without_an_offset(trajectory):
+    level = trajectory.assign(altitude_m=100.0 + 1e-12 * np.arange(len(trajectory)))
+    fig = plots.trajectory_figure(level, "DTP: level cruise")
+    fig.canvas.draw()
+    path_ax = fig.axes[0]
+    assert path_ax.yaxis.get_offset_text().get_text() == ""
+    low, high = path_ax.get_ylim()
+    assert low < 100.0 < high and high - low == pytest.approx(2.0)

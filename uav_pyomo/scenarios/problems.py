@@ -316,13 +316,76 @@ class Scenario:
 
     # ------------------------------------------------------------------ results
     def requirements(self) -> list:
-        """Fixed Vars stating the requirements (sensitivities are reported for them)."""
-        mission_phase = self.phase
-        out = [mission_phase.initial("airspeed")]
+        """The requirements sensitivities are reported for, as the configuration states them.
+
+        Returns
+        -------
+        list of uav_pyomo.results.sensitivity.Requirement
+            Climb: the target altitude and the airspeed at launch and arrival (one key sets
+            both; DP holds it along the whole path). Cruise: the energy budget (the bound on the
+            energy used) and the airspeed at the start of the cruise. Both: the battery mass,
+            unless the problem designs it; the lower and upper limits of the angle of attack
+            (every node and the sizing pull-up), of the tail incidence (every condition) and of
+            every free design variable (one key bounds all control points of a distribution).
+            Requirements a configuration key also sets elsewhere as a number baked into the
+            model (the initial altitude: the altitude floor and the sizing air density) are left
+            out: the sensitivity would miss those effects.
+        """
+        from dataclasses import fields
+
+        from uav_pyomo.results.sensitivity import Requirement
+        from uav_pyomo.results.tables import display_units, units_of
+        from uav_pyomo.scenarios.airframe import SIZING
+
+        phase = self.phase
+        airspeed = phase.state("airspeed")
+        fixed_airspeeds = tuple(airspeed[t] for t in phase.block.tau if airspeed[t].fixed)
         if self.phase_name == "climb":
-            out.append(mission_phase.final("altitude"))
-        out.append(self.airframe.block.mass.battery_mass)
-        return [v for v in out if v.fixed]
+            requirements = [
+                Requirement((phase.final("altitude"),), "mission.climb.target_altitude_m",
+                            "target altitude", u.m),
+                Requirement(fixed_airspeeds, "mission.initial_state.airspeed_m_per_s",
+                            "airspeed at launch and arrival", u.m / u.s),
+            ]
+        else:
+            requirements = [
+                Requirement((phase.final("battery_energy_used"),), "mission.cruise.energy_budget_Wh",
+                            "energy budget", u.W * u.hour, bound="upper"),
+                Requirement(fixed_airspeeds, "mission.baseline_trajectory.cruise_airspeed_m_per_s",
+                            "airspeed at the start of the cruise", u.m / u.s),
+            ]
+        battery = self.airframe.block.mass.battery_mass
+        if battery.fixed:
+            requirements.append(Requirement((battery,), "battery.mass_kg", "battery mass", u.kg))
+        aero = self.airframe.block.aero
+        alpha = phase.state("angle_of_attack")
+        design_bound = "design_bounds.{}.lower", "design_bounds.{}.upper"
+        limited = [
+            (("mission.limits.alpha_min_deg", "mission.limits.alpha_max_deg"), "angle of attack",
+             [alpha[t] for t in phase.block.tau] + [aero.vlm.alpha[SIZING]]),
+            (tuple(k.format("tail_incidence_deg") for k in design_bound), "tail incidence",
+             list(aero.tail_incidence.values())),
+        ]
+        bound_keys = [f.name for f in fields(self.config.design_bounds)]
+        design = {}
+        for name, var, bound in self.airframe.design_variables():
+            if bound is not None:
+                base = name.split("[")[0]
+                key = next(k for k in bound_keys if k == base or k.startswith(f"{base}_"))
+                design.setdefault(key, []).append(var)
+        for key, variables in design.items():
+            words = key.removesuffix("_m").removesuffix("_deg").replace("_cp", " control points")
+            limited.append((tuple(k.format(key) for k in design_bound), words.replace("_", " "),
+                            variables))
+        for keys, words, variables in limited:
+            free = tuple(var for var in variables if not var.fixed)
+            if not free:
+                continue
+            units = display_units(units_of(free[0]))[1]
+            for key, bound in zip(keys, ("lower", "upper")):
+                requirements.append(Requirement(free, key, f"{bound} limit of the {words}", units,
+                                                bound=bound))
+        return requirements
 
     def tables(self) -> dict:
         from uav_pyomo.scenarios.reporting import scenario_tables
