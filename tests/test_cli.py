@@ -112,7 +112,7 @@ def test_optimal_run_exit_0_with_documented_files(registry, tmp_path, capsys):
     assert summary["objective"]["units"] == "m**2/s"
     assert summary["objective"]["value"] == pytest.approx(expected_objective(60.0, 3), rel=1e-7)
     assert summary["details"] == {"steps": 3}
-    assert summary["run_options"] == {"nfe": 3, "mesh": None, "start": "auto"}
+    assert summary["run_options"] == {"nfe": 3, "start": "auto"}  # as given: a toy problem
     config = load_config(overrides={"mission.climb.target_altitude_m": 60,
                                     "mission.problem": "DTP", "mission.objective": "min_energy"})
     assert summary["configuration_hash"] == config_hash(config.to_dict())

@@ -4,7 +4,8 @@ A builder is a callable ``builder(config, options) -> problem`` taking the valid
 :class:`uav_pyomo.config.UavConfig` and the :class:`RunOptions`; the problem object it returns
 has
 
-- ``model``: the Pyomo model (one active objective);
+- ``model``: the Pyomo model (one active objective), declared by the builder (building solves
+  nothing);
 - ``solve(progress=None) -> results``: solves it (``progress`` is passed to
   :func:`uav_pyomo.solver.solve`, called once per IPOPT iteration with a dict);
 - ``tables() -> dict[str, pandas.DataFrame]``: result tables (file stem -> table, units in the
@@ -12,8 +13,13 @@ has
 - ``summary() -> dict``: problem-specific summary entries (JSON-serialisable);
 - optionally ``figures() -> dict[str, matplotlib.figure.Figure]`` (file stem -> figure);
 - optionally ``requirements() -> list`` of the fixed Vars / mutable Params that state the
-  requirements (target altitude, energy budget...): the command line then writes the optimal
-  objective's sensitivities to them (and to the active bounds) as ``sensitivities.csv``.
+  requirements (target altitude, energy budget...), or of
+  :class:`uav_pyomo.results.sensitivity.Requirement` records naming each by its configuration
+  key: the run then writes the optimal objective's sensitivities to them (and to the active
+  bounds) as ``sensitivities.csv``;
+- optionally ``initialize()``: the run pipeline calls it between the build and the solve
+  (a :class:`~uav_pyomo.scenarios.problems.Scenario` is initialised by
+  :func:`uav_pyomo.scenarios.run.initialize`, which composes its coarse start).
 
 Registering::
 

@@ -32,7 +32,12 @@ from dataclasses import dataclass, field
 
 import pyomo.environ as pyo
 
-from uav_pyomo.results.files import GENERATOR, MANIFEST_FORMAT, config_hash, package_versions
+from uav_pyomo.results.files import (
+    GENERATOR,
+    SUMMARY_FORMAT_VERSION,
+    config_hash,
+    package_versions,
+)
 from uav_pyomo.scenarios.initialization import InitializationError, StageLog, stage_timing_key
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.registry import RunOptions
@@ -196,23 +201,35 @@ class RunRecord:
     signum: int | None = None
 
 
+def _run_options(problem, options: RunOptions) -> dict:
+    """The options as used: a scenario's resolved ones, else the given (non-None) ones."""
+    if isinstance(problem, Scenario):
+        from uav_pyomo.scenarios.reporting import scenario_run_options
+
+        return scenario_run_options(problem)
+    return {key: value for key, value in (("nfe", options.nfe), ("mesh", options.mesh),
+                                          ("start", options.start)) if value is not None}
+
+
 def _base_summary(config, options: RunOptions, outcome: str, timings: Mapping[str, float],
-                  message: str = "", stage: str | None = None) -> dict:
+                  message: str = "", stage: str | None = None, problem=None) -> dict:
     return {
         "generator": GENERATOR,
-        "format_version": MANIFEST_FORMAT,
+        "format_version": SUMMARY_FORMAT_VERSION,
         "status": {"optimal": False, "outcome": outcome, "stage": stage, "message": message},
         "objective": None,
         "timings_s": dict(timings),
         "package_versions": package_versions(),
         "configuration_hash": config_hash(config.to_dict()),
-        "run_options": {"nfe": options.nfe, "mesh": options.mesh, "start": options.start},
+        "run_options": (_run_options(problem, options) if problem is not None and
+                        (not isinstance(problem, Scenario) or problem.initialized)
+                        else _run_options(None, options)),
     }
 
 
 def _stopped_before_solve(label, config, options, outcome, stage, message, timings, problem,
                           signum=None) -> RunRecord:
-    summary = _base_summary(config, options, outcome, timings, message, stage)
+    summary = _base_summary(config, options, outcome, timings, message, stage, problem)
     if signum is not None:
         summary["status"]["signal"] = signal.Signals(signum).name
     return RunRecord(label, outcome, summary, {"summary.json": summary,
@@ -227,6 +244,7 @@ def report(problem, results, config, options: RunOptions, timings: dict, *, cert
     ``certify`` (and sensitivities only at an optimum)."""
     from uav_pyomo.results.files import run_summary
     from uav_pyomo.results.plots import convergence_figure
+    from uav_pyomo.scenarios.reporting import figure_title
     from uav_pyomo.results.sensitivity import sensitivity_table
     from uav_pyomo.results.tables import history_table, kkt_tables, objective_units
     from uav_pyomo.solver import constraint_violations, kkt_certificate
@@ -248,7 +266,9 @@ def report(problem, results, config, options: RunOptions, timings: dict, *, cert
         raise ValueError(f"the problem's tables or figures {clash} would replace files "
                          "the run writes itself; rename them")
     content["ipopt_history.csv"] = history
-    content["convergence.png"] = convergence_figure(history)
+    content["convergence.png"] = convergence_figure(
+        history, figure_title(problem, "IPOPT convergence") if isinstance(problem, Scenario)
+        else "IPOPT convergence")
     if certificate is not None:
         content["kkt_certificate.csv"], content["kkt_worst.csv"] = kkt_tables(certificate)
     sensitivities = None
@@ -259,12 +279,10 @@ def report(problem, results, config, options: RunOptions, timings: dict, *, cert
         content["sensitivities.csv"] = sensitivities
     elif not optimal:
         content["constraint_violations.csv"] = constraint_violations(model, top=50, tol=1e-8)
-    timings["report"] = time.perf_counter() - report_began
+    timings["reporting"] = time.perf_counter() - report_began
     summary = run_summary(model, results, configuration=config.to_dict(), timings=timings,
-                          kkt=certificate, details=problem.summary())
-    summary["generator"], summary["format_version"] = GENERATOR, MANIFEST_FORMAT
-    # The resolution is not part of the configuration (nor of its hash): record it too.
-    summary["run_options"] = {"nfe": options.nfe, "mesh": options.mesh, "start": options.start}
+                          kkt=certificate, run_options=_run_options(problem, options),
+                          details=problem.summary())
     content["summary.json"] = summary
     content["configuration.json"] = config.to_dict()
     return content, summary, sensitivities
@@ -314,8 +332,10 @@ def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
         ended("build", began)
         stage = "initialization"
         if isinstance(problem, Scenario):
+            from uav_pyomo.scenarios.reporting import scenario_stage_times
+
             initialize(problem, log=log)
-            timings.update({k: v for k, v in problem.timings.items() if k != "build"})
+            timings.update({k: v for k, v in scenario_stage_times(problem).items() if k != "build"})
         elif hasattr(problem, "initialize"):
             started = time.perf_counter()
             problem.initialize()
@@ -334,7 +354,8 @@ def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
 
     started = time.perf_counter()
     results = problem.solve(progress=progress)
-    ended("solve", started)
+    if log is not None:  # the solve's own stages are in its results (run_summary splits them)
+        log("solve", time.perf_counter() - started)
     optimal = bool(pyo.check_optimal_termination(results))
     if not results.solution_loaded:
         # Report the final iterate (tables, KKT residuals, violations) rather than the start.
