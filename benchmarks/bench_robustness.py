@@ -6,8 +6,10 @@ Each case perturbs the staged initialization's guess after its trajectory stage
 - every free design variable: lengths, radii, wall thicknesses and taper by a factor
   ``1 + 0.10 u``, twist control points by ``1 deg * u`` (``u`` uniform in [-1, 1]), clipped into
   their bounds; the design-dependent guesses (masses, geometry scaling) are then recomputed;
-- the trajectory: airspeed at every free point by ``1 + 0.05 u``, flight-path angle by
-  ``1 deg * u``, the duration by ``1 + 0.10 u``, each clipped into its bounds.
+- the trajectory, as whole profiles (the trimmed-flight stage holds the airspeed and
+  flight-path-angle histories, and a jagged history is no flight path): the airspeed history
+  by a factor ``1 + 0.05 u``, the flight-path-angle history by ``1 + 0.20 u``, the duration by
+  ``1 + 0.10 u``, each value clipped into its bounds.
 
 The later stages (electric chain, aerostructure, trimmed flight, scaling) make the point
 consistent again, then IPOPT solves. A case counts when it ends optimal, passes the independent
@@ -27,7 +29,7 @@ import time
 import numpy as np
 
 DESIGN_FACTOR, TWIST_DEG = 0.10, 1.0
-AIRSPEED_FACTOR, FLIGHT_PATH_DEG, DURATION_FACTOR = 0.05, 1.0, 0.10
+AIRSPEED_FACTOR, FLIGHT_PATH_FACTOR, DURATION_FACTOR = 0.05, 0.20, 0.10
 SAME_OPTIMUM = 1e-6
 
 
@@ -52,13 +54,11 @@ def perturbation(rng):
             var.set_value(_clip(var, value))
         scenario.airframe.initialize_design()
         phase = scenario.phase
-        for name, change in (("airspeed", lambda v: v * (1 + AIRSPEED_FACTOR * rng.uniform(-1, 1))),
-                             ("flight_path_angle",
-                              lambda v: v + math.radians(FLIGHT_PATH_DEG) * rng.uniform(-1, 1))):
-            state = phase.state(name)
+        for name, amount in (("airspeed", AIRSPEED_FACTOR), ("flight_path_angle", FLIGHT_PATH_FACTOR)):
+            state, factor = phase.state(name), 1 + amount * rng.uniform(-1, 1)
             for t in phase.block.tau:
                 if not state[t].fixed:
-                    state[t].set_value(_clip(state[t], change(state[t].value)))
+                    state[t].set_value(_clip(state[t], factor * state[t].value))
         duration = phase.block.duration
         duration.set_value(_clip(duration, duration.value * (1 + DURATION_FACTOR * rng.uniform(-1, 1))))
 
