@@ -115,8 +115,25 @@ def test_twist_bspline_interpolates_ends_and_reproduces_linear():
         greville = np.array([knots[k + 1:k + degree + 1].mean() for k in range(n_cp)])
         # a B-spline reproduces a linear function from control points at the Greville abscissae
         np.testing.assert_allclose(basis @ (2.0 - 3.0 * greville), 2.0 - 3.0 * np.linspace(0, 1, 11), atol=1e-13)
-    with pytest.raises(ValueError, match="num_cp"):
-        bspline_matrix(1, 5)
+    with pytest.raises(ValueError, match="sampling"):
+        bspline_matrix(2, 5, sampling="panels")
+    with pytest.raises(ValueError, match="num_nodes"):
+        bspline_matrix(2, 1)
+
+
+def test_bspline_matrix_is_evaluated_at_element_midpoints():
+    """Partition of unity; a linear spline (2 control points) is linear in the element-midpoint
+    coordinate (e + 1/2)/n (OpenAeroStruct 2.12 ``mid_panel=True``), so no element attains an end
+    control point; a quadratic spline reproduces a quadratic exactly."""
+    for num_cp in (1, 2, 3, 4, 6):
+        B = bspline_matrix(num_cp, 11, sampling="element_midpoints")
+        assert B.shape == (10, num_cp)
+        np.testing.assert_allclose(B.sum(axis=1), 1.0, rtol=0, atol=1e-14)
+    eta = (np.arange(5) + 0.5) / 5
+    np.testing.assert_allclose(bspline_matrix(2, 6, sampling="element_midpoints")[:, 1], eta, atol=1e-14)
+    # control points of x^2 on a clamped quadratic B-spline with knots (0,0,0,1,1,1): (0, 0, 1)
+    np.testing.assert_allclose(bspline_matrix(3, 6, sampling="element_midpoints") @ np.array([0.0, 0.0, 1.0]),
+                               eta**2, atol=1e-14)
 
 
 def test_twist_rotates_about_quarter_chord_nose_up():

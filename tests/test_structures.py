@@ -16,7 +16,6 @@ import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.blocks.structures import (
     SparMaterial,
     TubeSparConfig,
-    bspline_matrix,
     build_tube_spar,
     initialize_tube_spar,
     ks_aggregate,
@@ -124,20 +123,6 @@ def test_material_rejects_bad_values(field, value):
     values[field] = value
     with pytest.raises(ValueError, match=field):
         SparMaterial(**values)
-
-
-def test_bspline_matrix_is_evaluated_at_element_midpoints():
-    """Partition of unity; a linear spline (2 control points) is linear in the element-midpoint
-    coordinate (e + 1/2)/n (OpenAeroStruct 2.12 ``mid_panel=True``), so no element attains an end
-    control point; a quadratic spline reproduces a quadratic exactly."""
-    for num_cp in (1, 2, 3, 4, 6):
-        B = bspline_matrix(num_cp, 10)
-        assert B.shape == (10, num_cp)
-        np.testing.assert_allclose(B.sum(axis=1), 1.0, rtol=0, atol=1e-14)
-    eta = (np.arange(5) + 0.5) / 5
-    np.testing.assert_allclose(bspline_matrix(2, 5)[:, 1], eta, atol=1e-14)
-    # control points of x^2 on a clamped quadratic B-spline with knots (0,0,0,1,1,1): (0, 0, 1)
-    np.testing.assert_allclose(bspline_matrix(3, 5) @ np.array([0.0, 0.0, 1.0]), eta**2, atol=1e-14)
 
 
 def test_section_properties_match_oas():

@@ -122,16 +122,38 @@ def bspline_basis(num_cp: int, eta) -> np.ndarray:
     return BSpline.design_matrix(eta, knots, degree).toarray()
 
 
-def bspline_matrix(num_cp: int, num_points: int) -> np.ndarray:
-    """Basis matrix ``B[num_points, num_cp]`` of OpenAeroStruct's twist B-spline.
+BSPLINE_SAMPLINGS = ("nodes", "element_midpoints")
 
-    :func:`bspline_basis` evaluated at ``linspace(0, 1, num_points)`` (the normalised spanwise
-    node coordinate of a uniformly spaced mesh, tip first); two control points give linear
-    interpolation. ``values = B @ control_points``.
+
+def bspline_matrix(num_cp: int, num_nodes: int, sampling: str = "nodes") -> np.ndarray:
+    """Basis matrix of OpenAeroStruct's spanwise B-splines on uniformly spaced nodes, tip first.
+
+    :func:`bspline_basis` (order ``min(num_cp, 4)``, clamped uniform knots) evaluated at the
+    normalised spanwise coordinates of ``num_nodes`` uniformly spaced nodes. ``values = B @
+    control_points``.
+
+    Parameters
+    ----------
+    num_cp : int
+        Control points (tip -> root), >= 1.
+    num_nodes : int
+        Nodes along the span, >= 2.
+    sampling : str
+        'nodes': at the nodes, ``eta = linspace(0, 1, num_nodes)``, ``B[num_nodes, num_cp]`` (the
+        twist, OpenAeroStruct 2.12's node coordinates); 'element_midpoints': at the midpoints of
+        the ``num_nodes - 1`` elements between them, ``eta_e = (e + 1/2) / (num_nodes - 1)``,
+        ``B[num_nodes - 1, num_cp]`` (spar radius and wall thickness, OpenAeroStruct 2.12's
+        ``get_normalized_span_coords(surface, mid_panel=True)``: the end control points are then
+        not attained by the end elements).
     """
-    if num_cp < 2:
-        raise ValueError(f"num_cp = {num_cp}: a twist B-spline needs at least 2 control points")
-    return bspline_basis(num_cp, np.linspace(0.0, 1.0, num_points))
+    if sampling not in BSPLINE_SAMPLINGS:
+        raise ValueError(f"sampling = {sampling!r}: allowed values are {', '.join(map(repr, BSPLINE_SAMPLINGS))}")
+    if not isinstance(num_nodes, int) or num_nodes < 2:
+        raise ValueError(f"num_nodes = {num_nodes!r}: must be an integer >= 2")
+    if sampling == "nodes":
+        return bspline_basis(num_cp, np.linspace(0.0, 1.0, num_nodes))
+    num_elements = num_nodes - 1
+    return bspline_basis(num_cp, (np.arange(num_elements) + 0.5) / num_elements)
 
 
 def surface_mesh(num_x, ny, span, root_chord, taper, sweep, dihedral, twist,

@@ -11,7 +11,7 @@ implementation gives the numeric reference (:func:`solve_vlm_numpy`, used by
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pyomo.environ as pyo
@@ -21,6 +21,8 @@ from pyomo.core.base.indexed_component import IndexedComponent
 from uav_pyomo.blocks.block_tools import current_values
 from uav_pyomo.blocks.geometry import cos, cross, dot, norm, panel_geometry, sin
 from uav_pyomo.blocks.viscous import viscous_drag_coefficient
+
+u = pyo.units
 
 SINGULAR_TOLERANCE = 1e-10  # OpenAeroStruct's cut-off of the finite-segment denominator
 
@@ -600,7 +602,102 @@ def build_vlm(block, conditions, config: VLMConfig):
     steady, rigid surfaces (the given mesh) unless rotated (small panel rotations, linearised), uniform
     strips.
     """
-    u = pyo.units
+    layout = _declare_inputs(block, conditions, config)
+    for spec in config.surfaces:
+        _declare_surface_geometry(layout, spec)
+    _compute_influence_coefficients(layout)
+    _declare_influence_expressions(layout)
+    _declare_states(layout)
+    if layout.wake == "freestream":
+        _declare_freestream_wake_influence(layout)
+    for spec in config.surfaces:
+        _declare_circulation_equations(layout, spec)
+        _declare_force_equations(layout, spec)
+    _declare_totals(layout)
+    _declare_surface_outputs(layout)
+    _declare_coefficients(layout)
+    return block
+
+
+@dataclass(eq=False)
+class _VLMLayout:
+    """What the sections of :func:`build_vlm` share: the block, its options and the surfaces' data.
+
+    Dicts are keyed by surface name (``geometry``: :func:`panel_geometry`, numbers or named
+    Expressions; ``vortex_nodes``: named vortex-ring nodes of a free surface; ``vortex_meshes``:
+    the mirrored vortex mesh; ``force_points`` and ``collocation_points``: ``[P, 3]``;
+    ``offsets``: first global ring column; ``trailing_edge_columns``: global columns of the
+    trailing-edge rings), by ``(target, kind)`` (``coefficients``: ring influence ``[P, N, 3]``,
+    wake included for a body-fixed wake; ``templates``: their template declarations), or by
+    condition (``circulations``: all ring circulations in global column order).
+    """
+
+    block: pyo.Block
+    config: VLMConfig
+    wake: str
+    fixed: bool
+    length: object
+    conditions: list
+    names: list
+    geometry: dict = field(default_factory=dict)
+    vortex_nodes: dict = field(default_factory=dict)
+    vortex_meshes: dict = field(default_factory=dict)
+    force_points: dict = field(default_factory=dict)
+    collocation_points: dict = field(default_factory=dict)
+    offsets: dict = field(default_factory=dict)
+    trailing_edge_columns: dict = field(default_factory=dict)
+    n_rings: int = 0
+    coefficients: dict = field(default_factory=dict)
+    templates: dict = field(default_factory=dict)
+    aic: dict = field(default_factory=dict)
+    circulations: dict = field(default_factory=dict)
+    per_condition_wake: dict = field(default_factory=dict)
+    rotated_vectors: dict = field(default_factory=dict)
+
+    def points_of(self, target, kind):
+        """Force or collocation points ``[P, 3]`` of surface ``target``."""
+        return self.force_points[target] if kind == "force" else self.collocation_points[target]
+
+    def keep_mask(self, target, source, kind):
+        """Non-singular segments of symbolic ``source`` rings at ``target`` points (None for numbers)."""
+        if self.fixed:
+            return None
+        own = []
+        if kind == "force" and target == source:
+            spec = next(s for s in self.config.surfaces if s.name == target)
+            own = [(i * (spec.ny - 1) + j, i, j) for i in range(spec.num_x - 1) for j in range(spec.ny - 1)]
+        return structural_keep_mask(len(self.points_of(target, kind)), self.vortex_meshes[source].shape, own)
+
+    def wake_terms(self, target, source, kind, direction):
+        """Velocity of ``source``'s wake legs along ``direction`` at ``target``'s points."""
+        return wake_influence(self.points_of(target, kind), self.vortex_meshes[source], direction)
+
+    def panel_vectors(self, spec, key, c):
+        """Normals or bound vectors ``[P, 3]`` of a surface at condition c, turned if it is rotated."""
+        base = self.geometry[spec.name][key].reshape(-1, 3)
+        if not spec.rotated:
+            return base
+        if (spec.name, key, c) not in self.rotated_vectors:
+            rotation, incidence = _rotation_inputs(spec, c)
+            self.rotated_vectors[spec.name, key, c] = rotate_panel_vectors(base, rotation, incidence)
+        return self.rotated_vectors[spec.name, key, c]
+
+    def linear_combination(self, coeffs, c, target, kind, p, axis=None):
+        """sum_k coeffs[k] Gamma_k (+ per-condition wake terms) at condition c, as an expression."""
+        circulation = self.circulations[c]
+        terms = [coeffs[k] * circulation[k] for k in range(self.n_rings) if not (self.fixed and coeffs[k] == 0.0)]
+        if self.wake == "freestream":
+            for cols, w in self.per_condition_wake[c, target, kind]:
+                if axis is None:
+                    values = dot(w[p], self.geometry[target]["normals"].reshape(-1, 3)[p][None, :])
+                else:
+                    values = w[p, :, axis]
+                terms.extend(values[n] * circulation[col] for n, col in enumerate(cols))
+        return sum(terms)
+
+
+def _declare_inputs(block, conditions, config):
+    """Inputs section of :func:`build_vlm`: the conditions, their input Vars and the surface blocks."""
     block.conditions = pyo.Set(initialize=list(conditions), ordered=True, doc="flight conditions")
     if len(block.conditions) == 0:
         raise ValueError("conditions: at least one flight condition is needed")
@@ -608,7 +705,6 @@ def build_vlm(block, conditions, config: VLMConfig):
     fixed = config.fixed_geometry
     block.config = config
     block.wake = wake
-    conds = list(block.conditions)
     block.axes = pyo.RangeSet(0, 2)
 
     block.alpha = pyo.Var(block.conditions, units=u.rad, doc="angle of attack")
@@ -622,120 +718,121 @@ def build_vlm(block, conditions, config: VLMConfig):
 
     names = [s.name for s in config.surfaces]
     block.surface = pyo.Block(names)
-    length = u.m if fixed else 1.0  # numeric geometry carries no Pyomo units
-    geom, vortex_nodes, vortex_meshes, force_pts, colloc_pts = {}, {}, {}, {}, {}
-    for spec in config.surfaces:
-        sb = block.surface[spec.name]
-        sb.chordwise_panels = pyo.RangeSet(0, spec.num_x - 2)
-        sb.strips = pyo.RangeSet(0, spec.ny - 2)
-        sb.t_over_c = pyo.Var(bounds=(1e-3, 0.5), units=u.dimensionless, doc="thickness-to-chord ratio")
-        if fixed:
-            mesh = np.asarray(spec.mesh, dtype=float)
+    return _VLMLayout(block=block, config=config, wake=wake, fixed=fixed,
+                      length=u.m if fixed else 1.0,  # numeric geometry carries no Pyomo units
+                      conditions=list(block.conditions), names=names)
+
+
+def _declare_surface_geometry(layout, spec):
+    """Inputs section of :func:`build_vlm` for one surface: its mesh and panel geometry.
+
+    A free geometry's panel vectors, points, areas and vortex nodes become named Expressions.
+    """
+    sb = layout.block.surface[spec.name]
+    sb.chordwise_panels = pyo.RangeSet(0, spec.num_x - 2)
+    sb.strips = pyo.RangeSet(0, spec.ny - 2)
+    sb.t_over_c = pyo.Var(bounds=(1e-3, 0.5), units=u.dimensionless, doc="thickness-to-chord ratio")
+    if layout.fixed:
+        mesh = np.asarray(spec.mesh, dtype=float)
+    else:
+        if spec.linked:
+            sb.mesh = pyo.Reference(spec.mesh)
         else:
-            if spec.linked:
-                sb.mesh = pyo.Reference(spec.mesh)
-            else:
-                sb.chordwise_nodes = pyo.RangeSet(0, spec.num_x - 1)
-                sb.spanwise_nodes = pyo.RangeSet(0, spec.ny - 1)
-                sb.mesh = pyo.Var(sb.chordwise_nodes, sb.spanwise_nodes, block.axes, units=u.m,
-                                  doc="mesh nodes (input, OpenAeroStruct ordering)")
-            mesh = np.array([[[sb.mesh[i, j, k] for k in range(3)] for j in range(spec.ny)]
-                             for i in range(spec.num_x)], dtype=object)
-        g = panel_geometry(mesh, config.s_ref_type)
-        if fixed:
-            vm = mirrored_vortex_mesh(mesh)
-        else:
-            for key in ("normals", "bound_vectors", "force_points", "collocation_points"):
-                g[key] = _named_array(sb, key, g[key], key.replace("_", " "))
-            for key in ("s_ref", "mac"):
-                g[key] = _named_array(sb, key, np.array([g[key]], dtype=object), key)[0]
-            vortex_nodes[spec.name] = _named_array(sb, "vortex_mesh", vortex_ring_nodes(mesh),
-                                                   "vortex-ring nodes of the half surface (m)")
-            vm = mirror_image(vortex_nodes[spec.name])
-        geom[spec.name] = g
-        vortex_meshes[spec.name] = vm
-        force_pts[spec.name] = g["force_points"].reshape(-1, 3)
-        colloc_pts[spec.name] = g["collocation_points"].reshape(-1, 3)
+            sb.chordwise_nodes = pyo.RangeSet(0, spec.num_x - 1)
+            sb.spanwise_nodes = pyo.RangeSet(0, spec.ny - 1)
+            sb.mesh = pyo.Var(sb.chordwise_nodes, sb.spanwise_nodes, layout.block.axes, units=u.m,
+                              doc="mesh nodes (input, OpenAeroStruct ordering)")
+        mesh = np.array([[[sb.mesh[i, j, k] for k in range(3)] for j in range(spec.ny)]
+                         for i in range(spec.num_x)], dtype=object)
+    g = panel_geometry(mesh, layout.config.s_ref_type)
+    if layout.fixed:
+        vortex_mesh = mirrored_vortex_mesh(mesh)
+    else:
+        for key in ("normals", "bound_vectors", "force_points", "collocation_points"):
+            g[key] = _named_array(sb, key, g[key], key.replace("_", " "))
+        for key in ("s_ref", "mac"):
+            g[key] = _named_array(sb, key, np.array([g[key]], dtype=object), key)[0]
+        layout.vortex_nodes[spec.name] = _named_array(sb, "vortex_mesh", vortex_ring_nodes(mesh),
+                                                      "vortex-ring nodes of the half surface (m)")
+        vortex_mesh = mirror_image(layout.vortex_nodes[spec.name])
+    layout.geometry[spec.name] = g
+    layout.vortex_meshes[spec.name] = vortex_mesh
+    layout.force_points[spec.name] = g["force_points"].reshape(-1, 3)
+    layout.collocation_points[spec.name] = g["collocation_points"].reshape(-1, 3)
 
-    def points_of(target, kind):
-        return force_pts[target] if kind == "force" else colloc_pts[target]
 
-    def keep_mask(target, source, kind):
-        """Non-singular segments of symbolic ``source`` rings at ``target`` points (None for numbers)."""
-        if fixed:
-            return None
-        own = []
-        if kind == "force" and target == source:
-            spec = next(s for s in config.surfaces if s.name == target)
-            own = [(i * (spec.ny - 1) + j, i, j) for i in range(spec.num_x - 1) for j in range(spec.ny - 1)]
-        return structural_keep_mask(len(points_of(target, kind)), vortex_meshes[source].shape, own)
+def _compute_influence_coefficients(layout):
+    """Influence-coefficient section of :func:`build_vlm`: ring (and body-fixed wake) influence.
 
-    def wake_terms(target, source, kind, direction):
-        return wake_influence(points_of(target, kind), vortex_meshes[source], direction)
+    Numbers for fixed geometry, expressions of the named geometry otherwise (with their template
+    declarations); nothing is declared on the block yet.
+    """
+    start = 0
+    for spec in layout.config.surfaces:
+        layout.offsets[spec.name] = start
+        layout.trailing_edge_columns[spec.name] = start + (spec.num_x - 2) * (spec.ny - 1) + np.arange(spec.ny - 1)
+        start += (spec.num_x - 1) * (spec.ny - 1)
+    layout.n_rings = start
 
-    te_columns = {}  # global column of each trailing-edge ring, per source surface
-    offsets, start = {}, 0
-    for spec in config.surfaces:
-        offsets[spec.name] = start
-        n = (spec.num_x - 1) * (spec.ny - 1)
-        te_columns[spec.name] = start + (spec.num_x - 2) * (spec.ny - 1) + np.arange(spec.ny - 1)
-        start += n
-    n_total = start
-
-    body_axis = np.array([np.cos(config.wake_angle), 0.0, np.sin(config.wake_angle)])
-    coefficients = {}  # (target, kind) -> [P, N, 3] shared part (rings, + wake for body-fixed)
-    templates = {}  # (target, kind) -> template labels [P, N, 3] and arguments [P, N, 3, roles], symbolic
-    for target in names:
+    body_axis = np.array([np.cos(layout.config.wake_angle), 0.0, np.sin(layout.config.wake_angle)])
+    for target in layout.names:
         for kind in ("collocation", "force"):
-            points = points_of(target, kind)
+            points = layout.points_of(target, kind)
             blocks, labels, arguments = [], [], []
-            for source in names:
-                mask = keep_mask(target, source, kind)
-                part = ring_influence(points, vortex_meshes[source], mask).reshape(len(points), -1, 3)
-                if wake == "body_fixed":
+            for source in layout.names:
+                mask = layout.keep_mask(target, source, kind)
+                part = ring_influence(points, layout.vortex_meshes[source], mask).reshape(len(points), -1, 3)
+                if layout.wake == "body_fixed":
                     # the legs start at the last row's trailing-edge nodes: its label covers them
                     part = part.copy()
-                    cols = te_columns[source] - offsets[source]
-                    part[:, cols] = part[:, cols] + wake_terms(target, source, kind, body_axis)
+                    cols = layout.trailing_edge_columns[source] - layout.offsets[source]
+                    part[:, cols] = part[:, cols] + layout.wake_terms(target, source, kind, body_axis)
                 blocks.append(part)
-                if not fixed:
-                    source_labels, source_arguments = ring_template_declaration(points, vortex_nodes[source], mask)
+                if not layout.fixed:
+                    source_labels, source_arguments = ring_template_declaration(
+                        points, layout.vortex_nodes[source], mask)
                     labels.append(source_labels.reshape(part.shape))
                     arguments.append(source_arguments.reshape(part.shape + source_arguments.shape[-1:]))
-            coefficients[target, kind] = np.concatenate(blocks, axis=1)
-            if not fixed:
-                templates[target, kind] = np.concatenate(labels, axis=1), np.concatenate(arguments, axis=1)
+            layout.coefficients[target, kind] = np.concatenate(blocks, axis=1)
+            if not layout.fixed:
+                layout.templates[target, kind] = np.concatenate(labels, axis=1), np.concatenate(arguments, axis=1)
 
-    # circulation-balance coefficients: AIC . n of the jig normals, or the AIC vectors of a surface
-    # whose normals turn per condition (named Expressions for free geometry)
-    aic = {}
-    for spec in config.surfaces:
+
+def _declare_influence_expressions(layout):
+    """Influence-coefficient section of :func:`build_vlm`: the coefficients the equations use.
+
+    Circulation-balance coefficients AIC . n of the jig normals, or the AIC vectors of a surface
+    whose normals turn per condition, and the force-point influence; named Expressions for free
+    geometry.
+    """
+    for spec in layout.config.surfaces:
         target = spec.name
+        sb = layout.block.surface[target]
         if spec.rotated:
-            if not fixed:
-                coefficients[target, "collocation"] = _named_array(
-                    block.surface[target], "collocation_influence", coefficients[target, "collocation"],
-                    "velocity at collocation points per unit ring circulation (1/m)", templates[target, "collocation"])
+            if not layout.fixed:
+                layout.coefficients[target, "collocation"] = _named_array(
+                    sb, "collocation_influence", layout.coefficients[target, "collocation"],
+                    "velocity at collocation points per unit ring circulation (1/m)",
+                    layout.templates[target, "collocation"])
         else:
-            normals = geom[target]["normals"].reshape(-1, 3)
-            a = dot(coefficients[target, "collocation"], normals[:, None, :])
-            if not fixed:
+            normals = layout.geometry[target]["normals"].reshape(-1, 3)
+            a = dot(layout.coefficients[target, "collocation"], normals[:, None, :])
+            if not layout.fixed:
                 # one entry per axis-0 label, its arguments followed by the point's normal
-                labels, arguments = templates[target, "collocation"]
+                labels, arguments = layout.templates[target, "collocation"]
                 arguments = np.concatenate(
                     [arguments[:, :, 0], np.broadcast_to(normals[:, None, :], a.shape + (3,))], axis=-1)
-                a = _named_array(block.surface[target], "aic", a, "influence coefficient AIC . n (1/m)",
-                                 (labels[:, :, 0], arguments))
-            aic[target] = a
-        if not fixed:
-            coefficients[target, "force"] = _named_array(
-                block.surface[target], "force_influence", coefficients[target, "force"],
-                "velocity at force points per unit ring circulation (1/m)", templates[target, "force"])
+                a = _named_array(sb, "aic", a, "influence coefficient AIC . n (1/m)", (labels[:, :, 0], arguments))
+            layout.aic[target] = a
+        if not layout.fixed:
+            layout.coefficients[target, "force"] = _named_array(
+                sb, "force_influence", layout.coefficients[target, "force"],
+                "velocity at force points per unit ring circulation (1/m)", layout.templates[target, "force"])
 
-    def wake_direction(c):
-        return np.array([pyo.cos(block.alpha[c]), 0.0, pyo.sin(block.alpha[c])], dtype=object)
 
-    # ------------------------------------------------------------------ states and equations
+def _declare_states(layout):
+    """States of :func:`build_vlm`: freestream velocity, circulations, induced velocities, forces."""
+    block = layout.block
     # the freestream velocity as Vars keeps the circulation equations linear in the states
     block.freestream = pyo.Var(block.conditions, block.axes, units=u.m / u.s,
                                doc="freestream velocity in body axes, V (cos a, 0, sin a)")
@@ -743,7 +840,7 @@ def build_vlm(block, conditions, config: VLMConfig):
         block.conditions, block.axes,
         rule=lambda b, c, k: b.freestream[c, k] == b.airspeed[c] * (pyo.cos(b.alpha[c]), 0.0, pyo.sin(b.alpha[c]))[k],
         doc="freestream velocity from airspeed and angle of attack (no sideslip)")
-    for spec in config.surfaces:
+    for spec in layout.config.surfaces:
         sb = block.surface[spec.name]
         sb.circulation = pyo.Var(block.conditions, sb.chordwise_panels, sb.strips, units=u.m**2 / u.s,
                                  doc="vortex-ring circulation")
@@ -758,122 +855,119 @@ def build_vlm(block, conditions, config: VLMConfig):
         if spec.rotated:
             sb.collocation_velocity = pyo.Var(block.conditions, sb.chordwise_panels, sb.strips, block.axes,
                                               units=u.m / u.s, doc="velocity induced at the 3/4-chord collocation point")
+    for c in layout.conditions:
+        layout.circulations[c] = [block.surface[spec.name].circulation[c, i, j] for spec in layout.config.surfaces
+                                  for i in block.surface[spec.name].chordwise_panels
+                                  for j in block.surface[spec.name].strips]
 
-    rotated_vectors = {}
 
-    def panel_vectors(spec, key, c):
-        """Normals or bound vectors ``[P, 3]`` of a surface at condition c, turned if it is rotated."""
-        base = geom[spec.name][key].reshape(-1, 3)
-        if not spec.rotated:
-            return base
-        if (spec.name, key, c) not in rotated_vectors:
-            rotation, incidence = _rotation_inputs(spec, c)
-            rotated_vectors[spec.name, key, c] = rotate_panel_vectors(base, rotation, incidence)
-        return rotated_vectors[spec.name, key, c]
+def _declare_freestream_wake_influence(layout):
+    """Influence-coefficient section of :func:`build_vlm` for the freestream wake, per condition.
 
-    def gammas(c):
-        out = []
-        for spec in config.surfaces:
-            sb = block.surface[spec.name]
-            out.extend(sb.circulation[c, i, j] for i in sb.chordwise_panels for j in sb.strips)
-        return out
+    The leg terms depend on alpha, so they are symbolic even for fixed geometry; as one named
+    Expression per (target, source, kind) over all conditions the solver maps one kernel over
+    their entries instead of differentiating every Biot-Savart expression flat.
+    """
+    block = layout.block
+    for target in layout.names:
+        for kind in ("collocation", "force"):
+            for source in layout.names:
+                legs = np.stack([layout.wake_terms(target, source, kind, _freestream_direction(block, c))
+                                 for c in layout.conditions])
+                template = None if layout.fixed else wake_template_declaration(
+                    layout.points_of(target, kind), layout.vortex_nodes[source],
+                    [block.alpha[c] for c in layout.conditions])
+                legs = _named_array(block.surface[target], f"{kind}_wake_influence_from_{source}", legs,
+                                    "velocity of the trailing-edge wake legs per unit circulation (1/m), "
+                                    "per condition", template)
+                for position, c in enumerate(layout.conditions):
+                    layout.per_condition_wake.setdefault((c, target, kind), []).append(
+                        (layout.trailing_edge_columns[source], legs[position]))
 
-    gamma_lists = {c: gammas(c) for c in conds}
-    per_condition_wake = {}
-    if wake == "freestream":
-        # The leg terms depend on alpha, so they are symbolic even for fixed geometry; as one named
-        # Expression per (target, source, kind) over all conditions the solver maps one kernel over
-        # their entries instead of differentiating every Biot-Savart expression flat.
-        for target in names:
-            for kind in ("collocation", "force"):
-                for source in names:
-                    legs = np.stack([wake_terms(target, source, kind, wake_direction(c)) for c in conds])
-                    template = None if fixed else wake_template_declaration(
-                        points_of(target, kind), vortex_nodes[source], [block.alpha[c] for c in conds])
-                    legs = _named_array(block.surface[target], f"{kind}_wake_influence_from_{source}", legs,
-                                        "velocity of the trailing-edge wake legs per unit circulation (1/m), "
-                                        "per condition", template)
-                    for position, c in enumerate(conds):
-                        per_condition_wake.setdefault((c, target, kind), []).append(
-                            (te_columns[source], legs[position]))
 
-    def linear_combination(coeffs, gam, c, target, kind, p, axis=None):
-        """sum_k coeffs[k] Gamma_k (+ per-condition wake terms), as an expression."""
-        terms = [coeffs[k] * gam[k] for k in range(n_total) if not (fixed and coeffs[k] == 0.0)]
-        if wake == "freestream":
-            for cols, w in per_condition_wake[c, target, kind]:
-                if axis is None:
-                    values = dot(w[p], geom[target]["normals"].reshape(-1, 3)[p][None, :])
-                else:
-                    values = w[p, :, axis]
-                terms.extend(values[n] * gam[col] for n, col in enumerate(cols))
-        return sum(terms)
+def _freestream_direction(block, c):
+    """Unit freestream direction ``(cos a, 0, sin a)`` of condition c, expressions of ``alpha``."""
+    return np.array([pyo.cos(block.alpha[c]), 0.0, pyo.sin(block.alpha[c])], dtype=object)
 
-    for spec in config.surfaces:
-        name = spec.name
-        sb = block.surface[name]
-        ncols = spec.ny - 1
 
-        def balance_rule(b, c, i, j, spec=spec, ncols=ncols):
-            p = i * ncols + j
-            normal = panel_vectors(spec, "normals", c)[p]
-            if spec.rotated:
-                return sum((block.freestream[c, k] + b.collocation_velocity[c, i, j, k]) * normal[k]
-                           for k in range(3)) == 0
-            lhs = linear_combination(aic[spec.name][p], gamma_lists[c], c, spec.name, "collocation", p)
-            v_dot_n = block.freestream[c, 0] * normal[0] + block.freestream[c, 2] * normal[2]
-            return lhs / length == -v_dot_n
+def _declare_circulation_equations(layout, spec):
+    """Circulation-equation section of :func:`build_vlm` for one surface.
 
-        sb.circulation_balance = pyo.Constraint(
-            block.conditions, sb.chordwise_panels, sb.strips, rule=balance_rule,
-            doc="flow tangency at the collocation point: induced + freestream normal velocity is zero")
+    Flow tangency at the collocation points; a rotated surface writes it with the induced
+    collocation velocity as Vars, defined by their own Biot-Savart equations.
+    """
+    block, length = layout.block, layout.length
+    name, sb, ncols = spec.name, block.surface[spec.name], spec.ny - 1
 
+    def balance_rule(b, c, i, j):
+        p = i * ncols + j
+        normal = layout.panel_vectors(spec, "normals", c)[p]
         if spec.rotated:
-            def collocation_rule(b, c, i, j, k, name=name, ncols=ncols):
-                p = i * ncols + j
-                return b.collocation_velocity[c, i, j, k] == linear_combination(
-                    coefficients[name, "collocation"][p, :, k], gamma_lists[c], c, name, "collocation", p,
-                    axis=k) / length
+            return sum((block.freestream[c, k] + b.collocation_velocity[c, i, j, k]) * normal[k]
+                       for k in range(3)) == 0
+        lhs = layout.linear_combination(layout.aic[name][p], c, name, "collocation", p)
+        v_dot_n = block.freestream[c, 0] * normal[0] + block.freestream[c, 2] * normal[2]
+        return lhs / length == -v_dot_n
 
-            sb.collocation_velocity_definition = pyo.Constraint(
-                block.conditions, sb.chordwise_panels, sb.strips, block.axes, rule=collocation_rule,
-                doc="Biot-Savart velocity induced by all rings and wake legs at the collocation point")
+    sb.circulation_balance = pyo.Constraint(
+        block.conditions, sb.chordwise_panels, sb.strips, rule=balance_rule,
+        doc="flow tangency at the collocation point: induced + freestream normal velocity is zero")
 
-        def induced_rule(b, c, i, j, k, name=name, ncols=ncols):
+    if spec.rotated:
+        def collocation_rule(b, c, i, j, k):
             p = i * ncols + j
-            coeffs = coefficients[name, "force"][p, :, k]
-            return b.induced_velocity[c, i, j, k] == linear_combination(
-                coeffs, gamma_lists[c], c, name, "force", p, axis=k) / length
+            return b.collocation_velocity[c, i, j, k] == layout.linear_combination(
+                layout.coefficients[name, "collocation"][p, :, k], c, name, "collocation", p, axis=k) / length
 
-        sb.induced_velocity_definition = pyo.Constraint(
-            block.conditions, sb.chordwise_panels, sb.strips, block.axes, rule=induced_rule,
-            doc="Biot-Savart velocity induced by all rings and wake legs at the force point")
+        sb.collocation_velocity_definition = pyo.Constraint(
+            block.conditions, sb.chordwise_panels, sb.strips, block.axes, rule=collocation_rule,
+            doc="Biot-Savart velocity induced by all rings and wake legs at the collocation point")
 
-        def force_rule(b, c, i, j, k, spec=spec, ncols=ncols):
-            p = i * ncols + j
-            gamma_bound = b.circulation[c, i, j] - (b.circulation[c, i - 1, j] if i > 0 else 0.0)
-            velocity = [b.induced_velocity[c, i, j, k] + block.freestream[c, k] for k in range(3)]
-            l = panel_vectors(spec, "bound_vectors", c)[p]
-            k1, k2 = (k + 1) % 3, (k + 2) % 3
-            v_cross_l = velocity[k1] * l[k2] - velocity[k2] * l[k1]
-            return b.panel_force[c, i, j, k] == block.density[c] * gamma_bound * v_cross_l * length
 
-        sb.kutta_joukowski_force = pyo.Constraint(
-            block.conditions, sb.chordwise_panels, sb.strips, block.axes, rule=force_rule,
-            doc="near-field Kutta-Joukowski force on the 1/4-chord bound segment with the local velocity")
+def _declare_force_equations(layout, spec):
+    """Force section of :func:`build_vlm` for one surface: induced velocity and Kutta-Joukowski force."""
+    block, length = layout.block, layout.length
+    name, sb, ncols = spec.name, block.surface[spec.name], spec.ny - 1
 
-    # ------------------------------------------------------------------ totals
+    def induced_rule(b, c, i, j, k):
+        p = i * ncols + j
+        coeffs = layout.coefficients[name, "force"][p, :, k]
+        return b.induced_velocity[c, i, j, k] == layout.linear_combination(
+            coeffs, c, name, "force", p, axis=k) / length
+
+    sb.induced_velocity_definition = pyo.Constraint(
+        block.conditions, sb.chordwise_panels, sb.strips, block.axes, rule=induced_rule,
+        doc="Biot-Savart velocity induced by all rings and wake legs at the force point")
+
+    def force_rule(b, c, i, j, k):
+        p = i * ncols + j
+        gamma_bound = b.circulation[c, i, j] - (b.circulation[c, i - 1, j] if i > 0 else 0.0)
+        velocity = [b.induced_velocity[c, i, j, k] + block.freestream[c, k] for k in range(3)]
+        l = layout.panel_vectors(spec, "bound_vectors", c)[p]
+        k1, k2 = (k + 1) % 3, (k + 2) % 3
+        v_cross_l = velocity[k1] * l[k2] - velocity[k2] * l[k1]
+        return b.panel_force[c, i, j, k] == block.density[c] * gamma_bound * v_cross_l * length
+
+    sb.kutta_joukowski_force = pyo.Constraint(
+        block.conditions, sb.chordwise_panels, sb.strips, block.axes, rule=force_rule,
+        doc="near-field Kutta-Joukowski force on the 1/4-chord bound segment with the local velocity")
+
+
+def _surface_lift(block, c, sb):
+    """Lift (N, both halves) of the panel forces of surface block ``sb`` at condition c."""
+    return 2 * sum(-sb.panel_force[c, i, j, 0] * pyo.sin(block.alpha[c])
+                   + sb.panel_force[c, i, j, 2] * pyo.cos(block.alpha[c])
+                   for i in sb.chordwise_panels for j in sb.strips)
+
+
+def _declare_totals(layout):
+    """Totals section of :func:`build_vlm`: lift, induced drag and pitching moment of all surfaces."""
+    block, names, length = layout.block, layout.names, layout.length
     block.dynamic_pressure = pyo.Expression(
         block.conditions, rule=lambda b, c: 0.5 * b.density[c] * b.airspeed[c] ** 2, doc="dynamic pressure")
     block.reference_area = pyo.Expression(
-        expr=sum(geom[n]["s_ref"] for n in names) * (u.m**2 if fixed else 1.0),
+        expr=sum(layout.geometry[n]["s_ref"] for n in names) * (u.m**2 if layout.fixed else 1.0),
         doc="total reference area (sum over surfaces, OpenAeroStruct)")
-    mac_wing = geom[names[0]]["mac"] * length
-
-    def lift_of(c, sb):
-        return 2 * sum(-sb.panel_force[c, i, j, 0] * pyo.sin(block.alpha[c])
-                       + sb.panel_force[c, i, j, 2] * pyo.cos(block.alpha[c])
-                       for i in sb.chordwise_panels for j in sb.strips)
 
     block.lift = pyo.Var(block.conditions, units=u.N, doc="total lift (both halves)")
     block.drag_induced = pyo.Var(block.conditions, units=u.N, doc="induced drag (both halves)")
@@ -881,7 +975,7 @@ def build_vlm(block, conditions, config: VLMConfig):
     block.pitching_moment = pyo.Var(block.conditions, units=u.N * u.m,
                                     doc="pitching moment about moment_reference (nose up positive)")
     block.lift_definition = pyo.Constraint(
-        block.conditions, rule=lambda b, c: b.lift[c] == sum(lift_of(c, b.surface[n]) for n in names),
+        block.conditions, rule=lambda b, c: b.lift[c] == sum(_surface_lift(b, c, b.surface[n]) for n in names),
         doc="lift is the sum of panel forces normal to the freestream, both halves")
     block.drag_induced_definition = pyo.Constraint(
         block.conditions,
@@ -894,7 +988,7 @@ def build_vlm(block, conditions, config: VLMConfig):
         total = 0.0
         for n in names:
             sb = b.surface[n]
-            pts = geom[n]["force_points"]
+            pts = layout.geometry[n]["force_points"]
             for i in sb.chordwise_panels:
                 for j in sb.strips:
                     arm_x = pts[i, j, 0] * length - b.moment_reference[0]
@@ -905,10 +999,15 @@ def build_vlm(block, conditions, config: VLMConfig):
     block.pitching_moment_definition = pyo.Constraint(
         block.conditions, rule=moment_rule, doc="pitching moment of the panel forces about the reference point")
 
+
+def _declare_surface_outputs(layout):
+    """Totals section of :func:`build_vlm` per surface: lift, sectional cl and viscous drag."""
+    block, config, length = layout.block, layout.config, layout.length
     for spec in config.surfaces:
         sb = block.surface[spec.name]
-        g = geom[spec.name]
-        sb.lift = pyo.Expression(block.conditions, rule=lambda s, c: lift_of(c, s), doc="lift of the surface (N)")
+        g = layout.geometry[spec.name]
+        sb.lift = pyo.Expression(block.conditions, rule=lambda s, c: _surface_lift(block, c, s),
+                                 doc="lift of the surface (N)")
 
         def sectional_rule(s, c, j, g=g):
             strip_lift = sum(-s.panel_force[c, i, j, 0] * pyo.sin(block.alpha[c])
@@ -925,10 +1024,17 @@ def build_vlm(block, conditions, config: VLMConfig):
                     config.c_max_t),
                 doc="viscous drag coefficient of the surface (over its own reference area)")
 
+
+def _declare_coefficients(layout):
+    """Totals section of :func:`build_vlm`: total drag and the aerodynamic coefficients."""
+    block, names, config = layout.block, layout.names, layout.config
+    mac_wing = layout.geometry[names[0]]["mac"] * layout.length
+
     def cdv_rule(b, c):
         if not config.with_viscous:
             return 0.0
-        return sum(b.surface[n].CDv[c] * geom[n]["s_ref"] for n in names) * (u.m**2 if fixed else 1.0) / b.reference_area
+        return (sum(b.surface[n].CDv[c] * layout.geometry[n]["s_ref"] for n in names)
+                * (u.m**2 if layout.fixed else 1.0) / b.reference_area)
 
     block.CDv = pyo.Expression(block.conditions, rule=cdv_rule, doc="viscous drag coefficient")
     block.drag_definition = pyo.Constraint(
@@ -946,7 +1052,6 @@ def build_vlm(block, conditions, config: VLMConfig):
         block.conditions,
         rule=lambda b, c: b.pitching_moment[c] / (b.dynamic_pressure[c] * b.reference_area * mac_wing),
         doc="pitching-moment coefficient (wing mean aerodynamic chord)")
-    return block
 
 
 def vlm_mesh_values(block):
