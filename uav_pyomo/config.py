@@ -30,6 +30,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
+from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN
+from uav_pyomo.blocks.block_tools import Domain, DomainError, field_domain
+from uav_pyomo.blocks.structures import SPAR_SIZE_DOMAIN, SparMaterial
+from uav_pyomo.blocks.vlm import MAX_THICKNESS_POSITION_DOMAIN
+
 DATA_FILES = ("baseline.toml", "propulsion.toml", "materials.toml", "mission.toml")
 PROBLEMS = ("DP", "TP", "DTP")
 OBJECTIVES = ("min_energy", "min_time", "max_range")
@@ -40,14 +45,16 @@ def default_data_dir() -> Path:
     return Path(__file__).resolve().parents[1] / "data"
 
 
-class ConfigError(ValueError):
-    """Invalid configuration value: names the field (dotted path), the value and what is allowed."""
+class ConfigError(DomainError):
+    """Invalid configuration value: names the field (dotted path), the value and what is allowed.
+
+    A :class:`~uav_pyomo.blocks.block_tools.DomainError` (so a ``ValueError``): sections that are
+    block options (the spar materials) fail with the block's own domains, re-raised as this with
+    the dotted path.
+    """
 
     def __init__(self, field_path: str, value: object, allowed: str):
-        self.field = field_path
-        self.value = value
-        self.allowed = allowed
-        super().__init__(f"{field_path} = {value!r}: {allowed}")
+        super().__init__(field_path, value, allowed)
 
     def prefixed(self, prefix: str) -> ConfigError:
         """The same error with ``prefix.`` in front of the field path."""
@@ -56,40 +63,25 @@ class ConfigError(ValueError):
         return ConfigError(f"{prefix}.{self.field}", self.value, self.allowed)
 
 
-def _spec(unit: str, doc: str, *, gt=None, ge=None, lt=None, le=None, min_len=1) -> dict:
-    return {"unit": unit, "doc": doc, "gt": gt, "ge": ge, "lt": lt, "le": le, "min_len": min_len}
+def num(unit: str, doc: str, *, domain: Domain | None = None, gt=None, ge=None, lt=None, le=None,
+        min_len: int = 1):
+    """A number field with its unit, documentation and allowed range.
+
+    ``domain``: the :class:`~uav_pyomo.blocks.block_tools.Domain` of the block option the value
+    feeds (one source for both); otherwise the range from gt/ge/lt/le (at most one limit a side).
+    """
+    if domain is None:
+        domain = Domain(low=-math.inf if gt is None and ge is None else (gt if gt is not None else ge),
+                        high=math.inf if lt is None and le is None else (lt if lt is not None else le),
+                        low_open=gt is not None, high_open=lt is not None, unit=unit)
+    return field(metadata={"unit": unit, "doc": doc, "domain": domain, "min_len": min_len})
 
 
-def num(unit: str, doc: str, **limits):
-    """A float field with its unit, documentation and allowed range (gt/ge/lt/le)."""
-    return field(metadata=_spec(unit, doc, **limits))
-
-
-def _range_text(spec: dict) -> str:
-    low = f"({spec['gt']}" if spec["gt"] is not None else (
-        f"[{spec['ge']}" if spec["ge"] is not None else "(-inf")
-    high = f"{spec['lt']})" if spec["lt"] is not None else (
-        f"{spec['le']}]" if spec["le"] is not None else "inf)")
-    unit = f" {spec['unit']}" if spec["unit"] not in ("", "-") else ""
-    return f"allowed range {low}, {high}{unit}"
-
-
-def _check_number(path: str, value, spec: dict, integer: bool):
-    kind = "an integer" if integer else "a number"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
-        integer and not isinstance(value, int)
-    ):
-        raise ConfigError(path, value, f"must be {kind}; {_range_text(spec)}")
-    if not math.isfinite(value):
-        raise ConfigError(path, value, f"must be finite; {_range_text(spec)}")
-    ok = (
-        (spec["gt"] is None or value > spec["gt"])
-        and (spec["ge"] is None or value >= spec["ge"])
-        and (spec["lt"] is None or value < spec["lt"])
-        and (spec["le"] is None or value <= spec["le"])
-    )
-    if not ok:
-        raise ConfigError(path, value, f"out of range; {_range_text(spec)}")
+def _check_number(path: str, value, domain: Domain, integer: bool):
+    try:
+        dataclasses.replace(domain, integer=integer).check(path, value)
+    except DomainError as err:
+        raise ConfigError(err.field, err.value, err.allowed) from None
     return value if integer else float(value)
 
 
@@ -103,17 +95,17 @@ class _Validated:
             hint = hints[f.name]
             spec = f.metadata
             if hint is float or hint is int:
-                value = _check_number(f.name, value, spec, integer=hint is int)
+                value = _check_number(f.name, value, spec["domain"], integer=hint is int)
             elif hint is str:
                 if not isinstance(value, str) or not value:
                     raise ConfigError(f.name, value, "must be a non-empty string")
             elif typing.get_origin(hint) is tuple:
                 if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-                    raise ConfigError(f.name, value, f"must be a list of numbers; {_range_text(spec)}")
+                    raise ConfigError(f.name, value, f"must be a list of numbers; {spec['domain'].describe()}")
                 if len(value) < spec["min_len"]:
                     raise ConfigError(f.name, value, f"needs at least {spec['min_len']} values")
                 value = tuple(
-                    _check_number(f"{f.name}[{i}]", v, spec, integer=False) for i, v in enumerate(value)
+                    _check_number(f"{f.name}[{i}]", v, spec["domain"], integer=False) for i, v in enumerate(value)
                 )
             elif dataclasses.is_dataclass(hint):
                 if not isinstance(value, hint):
@@ -138,29 +130,14 @@ class _Validated:
 
 
 @dataclass(frozen=True)
-class MaterialConfig(_Validated):
-    """Isotropic spar material."""
-
-    youngs_modulus_Pa: float = num("Pa", "Young's modulus E", gt=0.0)
-    shear_modulus_Pa: float = num("Pa", "shear modulus G", gt=0.0)
-    yield_stress_Pa: float = num("Pa", "yield stress", gt=0.0)
-    density_kg_per_m3: float = num("kg/m^3", "density", gt=0.0)
-    safety_factor: float = num("-", "divides the yield stress for the allowable", ge=1.0)
-
-    @property
-    def allowable_stress_Pa(self) -> float:
-        """Yield stress / safety factor."""
-        return self.yield_stress_Pa / self.safety_factor
-
-
-@dataclass(frozen=True)
 class SparConfig(_Validated):
     """Tube spar of the wing; control points ordered tip -> root (as twist)."""
 
     chord_fraction: float = num("-", "chordwise position of the spar (x/c)", gt=0.0, lt=1.0)
     material: str = field(metadata={"doc": "name of a section of materials.toml"})
-    radius_cp_m: tuple[float, ...] = num("m", "outer radius control points, tip -> root", gt=0.0)
-    thickness_cp_m: tuple[float, ...] = num("m", "wall thickness control points, tip -> root", gt=0.0)
+    radius_cp_m: tuple[float, ...] = num("m", "outer radius control points, tip -> root", domain=SPAR_SIZE_DOMAIN)
+    thickness_cp_m: tuple[float, ...] = num("m", "wall thickness control points, tip -> root",
+                                            domain=SPAR_SIZE_DOMAIN)
 
     def _check(self):
         if len(self.thickness_cp_m) != len(self.radius_cp_m):
@@ -186,7 +163,7 @@ class SurfaceConfig(_Validated):
     root_leading_edge_x_m: float = num("m", "x of the root leading edge (aft of wing root LE)")
     root_leading_edge_z_m: float = num("m", "z of the root leading edge")
     thickness_to_chord: float = num("-", "airfoil t/c", gt=0.0, lt=0.4)
-    max_thickness_chord_fraction: float = num("-", "x/c of maximum thickness", gt=0.0, lt=1.0)
+    max_thickness_chord_fraction: float = num("-", "x/c of maximum thickness", domain=MAX_THICKNESS_POSITION_DOMAIN)
 
     @property
     def tip_chord_m(self) -> float:
@@ -368,7 +345,7 @@ class DesignBoundsConfig(_Validated):
 @dataclass(frozen=True)
 class InitialStateConfig(_Validated):
     x_m: float = num("m", "initial horizontal position")
-    altitude_m: float = num("m", "initial altitude", ge=-500.0, le=11000.0)
+    altitude_m: float = num("m", "initial altitude", domain=ALTITUDE_DOMAIN)
     airspeed_m_per_s: float = num("m/s", "initial airspeed", gt=0.0)
     flight_path_angle_deg: float = num("deg", "initial flight-path angle", gt=-90.0, lt=90.0)
     state_of_charge: float = num("-", "initial battery state of charge", gt=0.0, le=1.0)
@@ -376,13 +353,13 @@ class InitialStateConfig(_Validated):
 
 @dataclass(frozen=True)
 class ClimbConfig(_Validated):
-    target_altitude_m: float = num("m", "altitude to reach", ge=-500.0, le=11000.0)
+    target_altitude_m: float = num("m", "altitude to reach", domain=ALTITUDE_DOMAIN)
 
 
 @dataclass(frozen=True)
 class CruiseConfig(_Validated):
     energy_budget_Wh: float = num("Wh", "battery energy available for the range mission", gt=0.0)
-    altitude_m: float = num("m", "cruise altitude", ge=-500.0, le=11000.0)
+    altitude_m: float = num("m", "cruise altitude", domain=ALTITUDE_DOMAIN)
 
 
 @dataclass(frozen=True)
@@ -460,11 +437,11 @@ class UavConfig(_Validated):
     esc: EscConfig = field(metadata={"file": "propulsion.toml"})
     motor: MotorConfig = field(metadata={"file": "propulsion.toml"})
     propeller: PropellerConfig = field(metadata={"file": "propulsion.toml"})
-    materials: Mapping[str, MaterialConfig] = field(metadata={"file": "materials.toml"})
+    materials: Mapping[str, SparMaterial] = field(metadata={"file": "materials.toml"})
     mission: MissionConfig = field(metadata={"file": "mission.toml"})
 
     @property
-    def spar_material(self) -> MaterialConfig:
+    def spar_material(self) -> SparMaterial:
         return self.materials[self.wing.spar.material]
 
     def _check(self):
@@ -570,6 +547,8 @@ def _build(cls, data, path: str):
         return cls(**kwargs)
     except ConfigError as err:
         raise err.prefixed(path) from None
+    except DomainError as err:  # a block option's own domain (e.g. a spar material)
+        raise ConfigError(join(err.field), err.value, err.allowed) from None
 
 
 def config_from_dict(data: Mapping) -> UavConfig:

@@ -60,11 +60,12 @@ from dataclasses import dataclass
 
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import require_in_range
+from uav_pyomo.blocks.block_tools import FLAG, Choice, DomainError, check_domains, ranged
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig, build_lifting_surface, initialize_lifting_surface
 from uav_pyomo.blocks.structures import TubeSparConfig, build_tube_spar, initialize_tube_spar
 from uav_pyomo.blocks.transfer import MOMENT_ARM_POINTS, TransferConfig, build_transfer, initialize_transfer
-from uav_pyomo.blocks.vlm import WAKE_MODES, VLMConfig, VLMSurface, build_vlm, initialize_vlm
+from uav_pyomo.blocks.vlm import (LAMINAR_FRACTION_DOMAIN, MAX_THICKNESS_POSITION_DOMAIN, S_REF_TYPES,
+                                 WAKE_ANGLE_DOMAIN, WAKE_MODES, VLMConfig, VLMSurface, build_vlm, initialize_vlm)
 
 u = pyo.units
 COUPLING_MODES = ("nonlinear", "linear")
@@ -110,40 +111,27 @@ class AerostructureConfig:
     wing: LiftingSurfaceConfig
     spar: TubeSparConfig
     tail: LiftingSurfaceConfig | None = None
-    coupling: str | None = None
-    wake: str | None = None
-    wake_angle: float = 0.0
-    with_viscous: bool = True
-    k_lam: float = 0.05
-    c_max_t: float = 0.30
-    s_ref_type: str = "wetted"
-    moment_arm_points: str = "panel"
-    spar_within_airfoil: bool = True
+    coupling: str | None = ranged(None, domain=Choice(COUPLING_MODES))
+    wake: str | None = ranged(None, domain=Choice(WAKE_MODES))
+    wake_angle: float = ranged(0.0, domain=WAKE_ANGLE_DOMAIN)
+    with_viscous: bool = ranged(True, domain=FLAG)
+    k_lam: float = ranged(0.05, domain=LAMINAR_FRACTION_DOMAIN)
+    c_max_t: float = ranged(0.30, domain=MAX_THICKNESS_POSITION_DOMAIN)
+    s_ref_type: str = ranged("wetted", domain=Choice(S_REF_TYPES))
+    moment_arm_points: str = ranged("panel", domain=Choice(MOMENT_ARM_POINTS))
+    spar_within_airfoil: bool = ranged(True, domain=FLAG)
 
     def __post_init__(self):
         if not isinstance(self.wing, LiftingSurfaceConfig):
-            raise ValueError(f"wing must be a LiftingSurfaceConfig, got {type(self.wing).__name__}")
+            raise DomainError("wing", self.wing, "must be a LiftingSurfaceConfig")
         if not isinstance(self.spar, TubeSparConfig):
-            raise ValueError(f"spar must be a TubeSparConfig, got {type(self.spar).__name__}")
+            raise DomainError("spar", self.spar, "must be a TubeSparConfig")
         if self.spar.num_nodes != self.wing.ny:
-            raise ValueError(f"spar.num_nodes = {self.spar.num_nodes} must equal the wing's half-span "
-                             f"stations (num_y + 1) / 2 = {self.wing.ny}")
+            raise DomainError("spar.num_nodes", self.spar.num_nodes,
+                              f"must equal the wing's half-span stations (num_y + 1) / 2 = {self.wing.ny}")
         if self.tail is not None and not isinstance(self.tail, LiftingSurfaceConfig):
-            raise ValueError(f"tail must be None or a LiftingSurfaceConfig, got {type(self.tail).__name__}")
-        if self.coupling is not None and self.coupling not in COUPLING_MODES:
-            raise ValueError(f"coupling = {self.coupling!r}: allowed values are None, "
-                             f"{', '.join(map(repr, COUPLING_MODES))}")
-        if self.wake is not None and self.wake not in WAKE_MODES:
-            raise ValueError(f"wake = {self.wake!r}: allowed values are None, {', '.join(map(repr, WAKE_MODES))}")
-        require_in_range("wake_angle", self.wake_angle, -0.5, 0.5)
-        if self.moment_arm_points not in MOMENT_ARM_POINTS:
-            raise ValueError(f"moment_arm_points = {self.moment_arm_points!r}: allowed values are "
-                             f"{', '.join(map(repr, MOMENT_ARM_POINTS))}")
-        for field in ("with_viscous", "spar_within_airfoil"):
-            if not isinstance(getattr(self, field), bool):
-                raise ValueError(f"{field} must be True or False, got {getattr(self, field)!r}")
-        # k_lam, c_max_t, s_ref_type: validated by the VLM configuration
-        self.vlm_config(())
+            raise DomainError("tail", self.tail, "must be None or a LiftingSurfaceConfig")
+        check_domains(self)
 
     def coupling_mode(self, n_conditions: int) -> str:
         """The coupling used for ``n_conditions`` flight conditions."""

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import OutOfDomainError, declare_input
+from uav_pyomo.blocks.block_tools import Domain, OutOfDomainError, declare_input
 
 u = pyo.units
 
@@ -36,6 +36,8 @@ SUTHERLAND_REFERENCE_VISCOSITY_PA_S = 1.716e-5
 SUTHERLAND_REFERENCE_TEMPERATURE_K = 273.15
 SUTHERLAND_CONSTANT_K = 110.4
 TROPOPAUSE_ALTITUDE_M = 11000.0
+# where the model holds: the configuration's altitudes and the trajectory's altitude limits share it
+ALTITUDE_DOMAIN = Domain(-500.0, TROPOPAUSE_ALTITUDE_M, unit="m")
 
 
 @dataclass(frozen=True)
@@ -53,12 +55,12 @@ def isa_troposphere(altitude_m) -> AtmosphereState:
     """Numpy twin of :func:`build_atmosphere` (same equations and constants).
 
     Raises :class:`~uav_pyomo.blocks.block_tools.OutOfDomainError` (a ``ValueError``) for altitudes
-    outside [-500, 11000] m (the troposphere model's range).
+    outside :data:`ALTITUDE_DOMAIN`, [-500, 11000] m (the troposphere model's range).
     """
     h = np.asarray(altitude_m, dtype=float)
-    if np.any(h < -500.0) or np.any(h > TROPOPAUSE_ALTITUDE_M):
+    if np.any(h < ALTITUDE_DOMAIN.low) or np.any(h > ALTITUDE_DOMAIN.high):
         raise OutOfDomainError(f"altitude_m = {altitude_m!r} is outside the ISA troposphere range "
-                               f"[-500, {TROPOPAUSE_ALTITUDE_M}] m")
+                               f"[{ALTITUDE_DOMAIN.low:g}, {ALTITUDE_DOMAIN.high:g}] m")
     temperature = SEA_LEVEL_TEMPERATURE_K - LAPSE_RATE_K_PER_M * h
     exponent = STANDARD_GRAVITY_M_PER_S2 / (GAS_CONSTANT_J_PER_KG_K * LAPSE_RATE_K_PER_M)
     pressure = SEA_LEVEL_PRESSURE_PA * (temperature / SEA_LEVEL_TEMPERATURE_K) ** exponent
@@ -93,7 +95,8 @@ def build_atmosphere(block: pyo.Block, conditions: pyo.Set, altitude=None) -> No
     dynamic_viscosity[c] (Pa s)
     """
     declare_input(block, "altitude", conditions, altitude, u.m,
-                  "Geometric altitude above mean sea level", initialize=0.0, bounds=(-500.0, 11000.0))
+                  "Geometric altitude above mean sea level", initialize=0.0,
+                  bounds=(ALTITUDE_DOMAIN.low, ALTITUDE_DOMAIN.high))
     block.sea_level_temperature = pyo.Param(initialize=SEA_LEVEL_TEMPERATURE_K, units=u.K)
     block.sea_level_pressure = pyo.Param(initialize=SEA_LEVEL_PRESSURE_PA, units=u.Pa)
     block.lapse_rate = pyo.Param(initialize=LAPSE_RATE_K_PER_M, units=u.K / u.m)

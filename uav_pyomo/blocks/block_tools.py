@@ -1,4 +1,4 @@
-"""Small helpers shared by discipline blocks: validated options and block inputs.
+"""Small helpers shared by discipline blocks: option domains and block inputs.
 
 A block input is a documented component indexed by the block's flight conditions. Built alone, a block
 declares the input as a ``Var`` (the user or scenario fixes it). Built inside a larger model, the
@@ -9,7 +9,9 @@ coupling variables or equations are added and the block never reaches into its n
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
 
 import pyomo.environ as pyo
 
@@ -24,22 +26,125 @@ class OutOfDomainError(ValueError):
     """
 
 
+class DomainError(ValueError):
+    """A value outside its documented domain: names the field, the value and what is allowed.
+
+    The configuration's :class:`~uav_pyomo.config.ConfigError` is one of these with a dotted path
+    as the field, so a block option and the configuration value that feeds it fail alike.
+    """
+
+    def __init__(self, field_name: str, value: object, allowed: str):
+        self.field = field_name
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{field_name} = {value!r}: {allowed}")
+
+
+@dataclass(frozen=True)
+class Domain:
+    """Allowed range of a numeric option or configuration value.
+
+    Attributes
+    ----------
+    low, high : float
+        Limits (``-inf`` / ``inf`` for none).
+    low_open, high_open : bool
+        Exclude the limit itself (strictly positive quantities: ``Domain(0.0, low_open=True)``).
+    unit : str
+        Unit shown in messages ('' or '-' for dimensionless).
+    integer : bool
+        Only integers (not booleans) are allowed.
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    high_open: bool = False
+    unit: str = ""
+    integer: bool = False
+
+    def describe(self) -> str:
+        """``'allowed range (0, 1] m'``: the text every rejection carries."""
+        left = "(" if self.low_open or self.low == -math.inf else "["
+        right = ")" if self.high_open or self.high == math.inf else "]"
+        unit = f" {self.unit}" if self.unit not in ("", "-") else ""
+        return f"allowed range {left}{self.low:g}, {self.high:g}{right}{unit}"
+
+    def contains(self, value: float) -> bool:
+        """True when the number ``value`` lies in the domain (NaN never does)."""
+        below = value <= self.low if self.low_open else value < self.low
+        above = value >= self.high if self.high_open else value > self.high
+        return not (math.isnan(value) or below or above)
+
+    def check(self, field_name: str, value) -> None:
+        """Raise :class:`DomainError` naming ``field_name`` unless ``value`` is a number in the domain."""
+        kind = "an integer" if self.integer else "a number"
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+                self.integer and not isinstance(value, int)):
+            raise DomainError(field_name, value, f"must be {kind}; {self.describe()}")
+        if not math.isfinite(value):
+            raise DomainError(field_name, value, f"must be finite; {self.describe()}")
+        if not self.contains(value):
+            raise DomainError(field_name, value, f"out of range; {self.describe()}")
+
+
+@dataclass(frozen=True)
+class Choice:
+    """Allowed values of a categorical option (names, flags): exact type and value."""
+
+    allowed: tuple
+
+    def describe(self) -> str:
+        """``"allowed values 'a', 'b'"``."""
+        return "allowed values " + ", ".join(map(repr, self.allowed))
+
+    def check(self, field_name: str, value) -> None:
+        """Raise :class:`DomainError` naming ``field_name`` unless ``value`` is one of the allowed values."""
+        if not any(type(value) is type(option) and value == option for option in self.allowed):
+            raise DomainError(field_name, value, f"not allowed; {self.describe()}")
+
+
+FLAG = Choice((True, False))
+
+
+def ranged(default=dataclasses.MISSING, *, domain: Domain | Choice, doc: str = ""):
+    """A dataclass field whose value must lie in ``domain`` (checked by :func:`check_domains`)."""
+    return dataclasses.field(default=default,
+                             metadata={"domain": domain, "doc": doc, "unit": getattr(domain, "unit", "")})
+
+
+def field_domain(cls, name: str) -> Domain | Choice:
+    """The :class:`Domain` or :class:`Choice` of field ``name`` of dataclass ``cls`` (declared with :func:`ranged`)."""
+    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata["domain"]
+
+
+def check_domains(options) -> None:
+    """Check every field of the dataclass instance ``options`` that carries a domain.
+
+    Fields declared with :func:`ranged`; a ``None`` value is accepted where the field's default is
+    ``None`` (an option that is off). Raises :class:`DomainError` naming the field.
+    """
+    for f in dataclasses.fields(options):
+        domain = f.metadata.get("domain")
+        value = getattr(options, f.name)
+        if domain is None or (value is None and f.default is None):
+            continue
+        domain.check(f.name, value)
+
+
 def require_in_range(field: str, value: float, low: float = -math.inf, high: float = math.inf,
                      *, low_open: bool = False, high_open: bool = False) -> None:
-    """Raise ``ValueError`` naming ``field`` when ``value`` lies outside [low, high].
+    """Raise :class:`DomainError` naming ``field`` when ``value`` lies outside [low, high].
 
     ``low_open`` / ``high_open`` exclude the bound itself (for strictly positive quantities).
     """
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{field} must be a number, got {value!r}") from None
-    below = number <= low if low_open else number < low
-    above = number >= high if high_open else number > high
-    if math.isnan(number) or below or above:
-        left = "(" if low_open else "["
-        right = ")" if high_open else "]"
-        raise ValueError(f"{field} = {value!r} is outside the allowed range {left}{low}, {high}{right}")
+        raise DomainError(field, value, "must be a number") from None
+    domain = Domain(low, high, low_open, high_open)
+    if not domain.contains(number):
+        raise DomainError(field, value, f"out of range; {domain.describe()}")
 
 
 def entries(component) -> dict:

@@ -30,6 +30,8 @@ import numpy as np
 import pyomo.environ as pyo
 from scipy.interpolate import BSpline
 
+from uav_pyomo.blocks.block_tools import Choice, Domain, DomainError, check_domains, ranged
+
 __all__ = [
     "cross",
     "dot",
@@ -44,6 +46,16 @@ __all__ = [
     "initialize_lifting_surface",
     "mesh_values",
 ]
+
+
+CHORDWISE_NODES_DOMAIN = Domain(2, integer=True)  # num_x
+SPANWISE_NODES_DOMAIN = Domain(3, integer=True)  # num_y, OpenAeroStruct's full-span count, odd
+
+
+def require_odd_span_nodes(num_y: int) -> None:
+    """Raise :class:`DomainError` unless the full-span node count ``num_y`` is odd (a root node)."""
+    if num_y % 2 == 0:
+        raise DomainError("num_y", num_y, f"must be odd; {SPANWISE_NODES_DOMAIN.describe()}")
 
 
 def _is_number(x) -> bool:
@@ -254,20 +266,14 @@ class LiftingSurfaceConfig:
         mesh surface) or 'projected' (area projected on the x-y plane).
     """
 
-    num_x: int = 3
-    num_y: int = 11
-    num_twist_cp: int = 2
-    s_ref_type: str = "wetted"
+    num_x: int = ranged(3, domain=CHORDWISE_NODES_DOMAIN)
+    num_y: int = ranged(11, domain=SPANWISE_NODES_DOMAIN)
+    num_twist_cp: int = ranged(2, domain=Domain(2, integer=True))
+    s_ref_type: str = ranged("wetted", domain=Choice(("wetted", "projected")))
 
     def __post_init__(self):
-        if not isinstance(self.num_x, int) or self.num_x < 2:
-            raise ValueError(f"num_x = {self.num_x!r}: must be an integer >= 2")
-        if not isinstance(self.num_y, int) or self.num_y < 3 or self.num_y % 2 == 0:
-            raise ValueError(f"num_y = {self.num_y!r}: must be an odd integer >= 3")
-        if not isinstance(self.num_twist_cp, int) or self.num_twist_cp < 2:
-            raise ValueError(f"num_twist_cp = {self.num_twist_cp!r}: must be an integer >= 2")
-        if self.s_ref_type not in ("wetted", "projected"):
-            raise ValueError(f"s_ref_type = {self.s_ref_type!r}: allowed values are 'wetted', 'projected'")
+        check_domains(self)
+        require_odd_span_nodes(self.num_y)
 
     @property
     def ny(self) -> int:

@@ -69,8 +69,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import pyomo.environ as pyo
-from uav_pyomo.blocks.block_tools import require_in_range
-from uav_pyomo.blocks.geometry import bspline_basis
+from uav_pyomo.blocks.block_tools import FLAG, Choice, Domain, DomainError, check_domains, ranged
+from uav_pyomo.blocks.geometry import bspline_matrix, cross
 
 u = pyo.units
 
@@ -80,7 +80,7 @@ FAILURE_MODES = ("element", "ks")
 
 @dataclass(frozen=True)
 class SparMaterial:
-    """Isotropic spar material.
+    """Isotropic spar material (also the configuration's ``materials.toml`` sections).
 
     Attributes
     ----------
@@ -96,27 +96,24 @@ class SparMaterial:
         Divides the yield stress to give the allowable stress, in [1, 10].
     """
 
-    youngs_modulus_Pa: float
-    shear_modulus_Pa: float
-    density_kg_per_m3: float
-    yield_stress_Pa: float
-    safety_factor: float
+    youngs_modulus_Pa: float = ranged(domain=Domain(1e8, 1e12, True, True, "Pa"), doc="Young's modulus E")
+    shear_modulus_Pa: float = ranged(domain=Domain(1e7, 1e12, True, True, "Pa"), doc="shear modulus G")
+    density_kg_per_m3: float = ranged(domain=Domain(1.0, 25000.0, True, True, "kg/m^3"), doc="density")
+    yield_stress_Pa: float = ranged(domain=Domain(1e5, 1e11, True, True, "Pa"),
+                                    doc="yield (or ultimate, for composites) stress")
+    safety_factor: float = ranged(domain=Domain(1.0, 10.0, unit="-"),
+                                  doc="divides the yield stress for the allowable stress")
 
     def __post_init__(self):
-        require_in_range("youngs_modulus_Pa", self.youngs_modulus_Pa, 1e8, 1e12, low_open=True,
-                         high_open=True)
-        require_in_range("shear_modulus_Pa", self.shear_modulus_Pa, 1e7, 1e12, low_open=True,
-                         high_open=True)
-        require_in_range("density_kg_per_m3", self.density_kg_per_m3, 1.0, 25000.0, low_open=True,
-                         high_open=True)
-        require_in_range("yield_stress_Pa", self.yield_stress_Pa, 1e5, 1e11, low_open=True,
-                         high_open=True)
-        require_in_range("safety_factor", self.safety_factor, 1.0, 10.0)
+        check_domains(self)
 
     @property
     def allowable_stress_Pa(self) -> float:
         """Yield stress divided by the safety factor (Pa)."""
         return self.yield_stress_Pa / self.safety_factor
+
+
+SPAR_SIZE_DOMAIN = Domain(0.0, low_open=True, unit="m")  # outer radius and wall thickness
 
 
 @dataclass(frozen=True)
@@ -150,38 +147,24 @@ class TubeSparConfig:
         eps in the bending-stress term sqrt(dtheta_y^2 + dtheta_z^2 + eps^2) (rad), in [0, 1e-4].
     """
 
-    num_nodes: int
+    num_nodes: int = ranged(domain=Domain(2, 1000, integer=True))
     material: SparMaterial
-    num_radius_cp: int = 2
-    num_thickness_cp: int = 2
-    failure: str = "element"
-    ks_rho: float = 100.0
-    weight_relief: bool = False
-    mass_multiplier: float = 1.0
-    mirror_symmetric: bool = True
-    gravity_m_s2: float = 9.80665
-    bending_rotation_floor_rad: float = 1e-9
+    num_radius_cp: int = ranged(2, domain=Domain(1, 999, integer=True))
+    num_thickness_cp: int = ranged(2, domain=Domain(1, 999, integer=True))
+    failure: str = ranged("element", domain=Choice(FAILURE_MODES))
+    ks_rho: float = ranged(100.0, domain=Domain(1.0, 1000.0))
+    weight_relief: bool = ranged(False, domain=FLAG)
+    mass_multiplier: float = ranged(1.0, domain=Domain(0.0, 10.0, low_open=True))
+    mirror_symmetric: bool = ranged(True, domain=FLAG)
+    gravity_m_s2: float = ranged(9.80665, domain=Domain(0.0, 30.0, True, True, "m/s^2"))
+    bending_rotation_floor_rad: float = ranged(1e-9, domain=Domain(0.0, 1e-4, unit="rad"))
 
     def __post_init__(self):
-        if not isinstance(self.num_nodes, int) or isinstance(self.num_nodes, bool):
-            raise ValueError(f"num_nodes must be an integer, got {self.num_nodes!r}")
-        require_in_range("num_nodes", self.num_nodes, 2, 1000)
+        check_domains(self)
         if not isinstance(self.material, SparMaterial):
-            raise ValueError(f"material must be a SparMaterial, got {type(self.material).__name__}")
-        for field in ("num_radius_cp", "num_thickness_cp"):
-            value = getattr(self, field)
-            if not isinstance(value, int) or isinstance(value, bool):
-                raise ValueError(f"{field} must be an integer, got {value!r}")
-            require_in_range(field, value, 1, self.num_nodes - 1)
-        if self.failure not in FAILURE_MODES:
-            raise ValueError(f"failure = {self.failure!r} is not one of {FAILURE_MODES}")
-        for field in ("weight_relief", "mirror_symmetric"):
-            if not isinstance(getattr(self, field), bool):
-                raise ValueError(f"{field} must be True or False, got {getattr(self, field)!r}")
-        require_in_range("ks_rho", self.ks_rho, 1.0, 1000.0)
-        require_in_range("mass_multiplier", self.mass_multiplier, 0.0, 10.0, low_open=True)
-        require_in_range("gravity_m_s2", self.gravity_m_s2, 0.0, 30.0, low_open=True, high_open=True)
-        require_in_range("bending_rotation_floor_rad", self.bending_rotation_floor_rad, 0.0, 1e-4)
+            raise DomainError("material", self.material, "must be a SparMaterial")
+        for name in ("num_radius_cp", "num_thickness_cp"):
+            Domain(1, self.num_nodes - 1, integer=True).check(name, getattr(self, name))
 
     @property
     def num_elements(self) -> int:
@@ -191,19 +174,6 @@ class TubeSparConfig:
 # ----------------------------------------------------------------------------------------------
 # numpy twins (initialization, checks)
 # ----------------------------------------------------------------------------------------------
-
-def bspline_matrix(num_cp: int, num_elements: int) -> np.ndarray:
-    """B-spline basis B[num_elements, num_cp] of an element quantity (radius, wall thickness).
-
-    :func:`~uav_pyomo.blocks.geometry.bspline_basis` (order min(num_cp, 4), clamped uniform
-    knots) evaluated at the normalised spanwise coordinates of the element midpoints,
-    ``eta_e = (e + 1/2) / num_elements`` for uniformly spaced nodes: OpenAeroStruct 2.12's
-    ``get_normalized_span_coords(surface, mid_panel=True)``. The end control points are therefore
-    not attained by the end elements (a linear spline gives the tip element
-    ``t_tip + (t_root - t_tip) / (2 num_elements)``).
-    """
-    return bspline_basis(num_cp, (np.arange(num_elements) + 0.5) / num_elements)
-
 
 def tube_section_properties(radius, thickness):
     """Area, bending inertia (Iy = Iz) and polar inertia J of a tube with the wall grown inward."""
@@ -329,10 +299,6 @@ def weight_relief_loads(nodes, element_weight_per_length, load_factor: float):
 # Pyomo block
 # ----------------------------------------------------------------------------------------------
 
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
 def declare_var_or_reference(block: pyo.Block, name: str, index_sets, source, units, doc: str,
                              **var_options) -> None:
     """Declare Var ``name`` over ``index_sets``: a new Var, or a Reference to the caller's Var.
@@ -380,10 +346,23 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
         initialize_tube_spar(m.spar)          # numpy solution: already the answer
         uav_pyomo.solve(m)                    # the same, by IPOPT
     """
+    block.config = config
+    _declare_inputs(block, conditions, config, node_position=node_position, nodal_force=nodal_force,
+                    nodal_moment=nodal_moment, load_factor=load_factor)
+    _declare_section_properties(block, config)
+    _declare_element_stiffness(block)
+    _declare_mass(block, config)
+    _declare_element_end_loads(block, conditions)
+    if config.weight_relief:
+        _declare_weight_relief(block, conditions, config)
+    _declare_equilibrium(block, conditions, config)
+    _declare_stresses_and_failure(block, conditions, config)
+
+
+def _declare_inputs(block, conditions, config, *, node_position, nodal_force, nodal_moment, load_factor):
+    """Inputs section of :func:`build_tube_spar`: index sets, material Params, input and state Vars."""
     material = config.material
     n, ne = config.num_nodes, config.num_elements
-    root = n - 1
-    block.config = config
     block.nodes = pyo.RangeSet(0, n - 1, doc="Spar nodes, tip (0) -> root (n - 1)")
     block.elements = pyo.RangeSet(0, ne - 1, doc="Elements; element e joins nodes e and e + 1")
     block.axes = pyo.Set(initialize=AXES, ordered=True, doc="0 = x aft, 1 = y spanwise, 2 = z up")
@@ -401,7 +380,6 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
     block.bending_rotation_floor = pyo.Param(initialize=config.bending_rotation_floor_rad,
                                              units=u.rad, mutable=True)
 
-    # --- inputs ---
     declare_var_or_reference(block, "node_position", (block.nodes, block.axes), node_position, u.m,
                              "Jig position of the spar nodes (m), tip -> root", initialize=0.0)
     block.radius_cp = pyo.Var(block.radius_control_points, units=u.m, initialize=0.01,
@@ -418,7 +396,6 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
         declare_var_or_reference(block, "load_factor", (conditions,), load_factor, u.dimensionless,
                                  "Load factor n scaling the spar weight", initialize=1.0)
 
-    # --- outputs ---
     block.displacement = pyo.Var(conditions, block.nodes, block.axes, units=u.m, initialize=0.0,
                                  doc="Nodal displacement, global axes (m)")
     block.rotation = pyo.Var(conditions, block.nodes, block.axes, units=u.rad, initialize=0.0,
@@ -428,9 +405,20 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
     block.root_reaction_moment = pyo.Var(conditions, block.axes, units=u.N * u.m, initialize=0.0,
                                          doc="Moment the clamp exerts on the root node (N m)")
 
-    # --- sizing and section properties (shared by all conditions) ---
-    B_r = bspline_matrix(config.num_radius_cp, ne)
-    B_t = bspline_matrix(config.num_thickness_cp, ne)
+
+def _element_delta(b, e, k):
+    """Component k of the vector from node e to node e + 1 (m)."""
+    return b.node_position[e + 1, k] - b.node_position[e, k]
+
+
+def _declare_section_properties(block, config):
+    """Section-property section of :func:`build_tube_spar`: sizing, tube section, element axes.
+
+    Shared by all conditions: radius and thickness from their B-splines at the element
+    midpoints, area and inertias, element lengths and rotation matrices.
+    """
+    B_r = bspline_matrix(config.num_radius_cp, config.num_nodes, sampling="element_midpoints")
+    B_t = bspline_matrix(config.num_thickness_cp, config.num_nodes, sampling="element_midpoints")
     block.radius = pyo.Expression(block.elements, rule=lambda b, e: sum(
         float(B_r[e, p]) * b.radius_cp[p] for p in b.radius_control_points if B_r[e, p] != 0.0),
         doc="Outer radius per element (m)")
@@ -444,26 +432,27 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
     block.polar_inertia = pyo.Expression(block.elements, rule=lambda b, e: 2.0 * b.bending_inertia[e],
                                          doc="Torsion constant J = 2 I (m^4)")
 
-    def delta(b, e, k):
-        return b.node_position[e + 1, k] - b.node_position[e, k]
-
     block.element_length = pyo.Expression(block.elements, rule=lambda b, e: pyo.sqrt(
-        sum(delta(b, e, k)**2 for k in AXES)), doc="Element length (m)")
+        sum(_element_delta(b, e, k)**2 for k in AXES)), doc="Element length (m)")
 
     def frame_rule(b, e, a, k):
         # Row a of R: e_x, e_y = unit(e_x x [1,0,0]) = (0, dz, -dy)/sqrt(dy^2+dz^2), e_z = e_x x e_y
-        d = [delta(b, e, i) for i in AXES]
+        d = [_element_delta(b, e, i) for i in AXES]
         if a == 0:
             return d[k] / b.element_length[e]
-        e_y = (0.0, d[2] / pyo.sqrt(d[1]**2 + d[2]**2), -d[1] / pyo.sqrt(d[1]**2 + d[2]**2))
+        e_y = np.array([0.0, d[2] / pyo.sqrt(d[1]**2 + d[2]**2), -d[1] / pyo.sqrt(d[1]**2 + d[2]**2)],
+                       dtype=object)
         if a == 1:
             return e_y[k]
-        e_x = [d[i] / b.element_length[e] for i in AXES]
-        return _cross(e_x, e_y)[k]
+        e_x = np.array([d[i] / b.element_length[e] for i in AXES], dtype=object)
+        return cross(e_x, e_y)[k]
 
     block.frame = pyo.Expression(block.elements, block.axes, block.axes, rule=frame_rule,
                                  doc="Element rotation matrix R[e, local axis, global axis]")
 
+
+def _declare_element_stiffness(block):
+    """Element-stiffness section of :func:`build_tube_spar`: EA/L, GJ/L and EI/L^3 per element."""
     block.axial_stiffness = pyo.Expression(block.elements, rule=lambda b, e: (
         b.youngs_modulus * b.area[e] / b.element_length[e]), doc="EA / L (N/m)")
     block.torsional_stiffness = pyo.Expression(block.elements, rule=lambda b, e: (
@@ -471,6 +460,9 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
     block.bending_stiffness = pyo.Expression(block.elements, rule=lambda b, e: (
         b.youngs_modulus * b.bending_inertia[e] / b.element_length[e]**3), doc="EI / L^3 (N/m)")
 
+
+def _declare_mass(block, config):
+    """Mass section of :func:`build_tube_spar`: element masses, spar mass and centre of gravity."""
     block.element_mass = pyo.Expression(block.elements, rule=lambda b, e: (
         b.mass_multiplier * b.density * b.area[e] * b.element_length[e]), doc="Element mass (kg)")
     mirror = 2.0 if config.mirror_symmetric else 1.0
@@ -485,7 +477,13 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
 
     block.spar_cg = pyo.Expression(block.axes, rule=cg_rule, doc="Spar centre of gravity (m)")
 
-    # --- element end quantities per condition ---
+
+def _declare_element_end_loads(block, conditions):
+    """Element-stiffness section of :func:`build_tube_spar` per condition: ``f_loc = K_loc q_loc``.
+
+    Element end displacements and rotations in local axes, and the end forces and moments of the
+    local 12 x 12 stiffness written out term by term.
+    """
     def local_rule(var_name):
         def rule(b, c, e, end, a):
             var = getattr(b, var_name)
@@ -535,36 +533,44 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
                                             rule=local_moment_rule,
                                             doc="Element end moment K_loc q, local axes (N m)")
 
-    if config.weight_relief:
-        block.weight_per_length = pyo.Expression(block.elements, rule=lambda b, e: (
-            config.gravity_m_s2 * u.m / u.s**2 * b.mass_multiplier * b.density * b.area[e]),
-            doc="Spar weight per unit length (N/m)")
 
-        def weight_force_rule(b, c, j, k):
-            if k != 2:
-                return 0.0 * u.N
-            adjacent = [e for e in (j - 1, j) if 0 <= e < ne]
-            return -sum(0.5 * b.load_factor[c] * b.weight_per_length[e] * b.element_length[e]
-                        for e in adjacent)
+def _declare_weight_relief(block, conditions, config):
+    """Equilibrium section of :func:`build_tube_spar`: work-equivalent nodal loads of the spar weight."""
+    ne = config.num_elements
+    block.weight_per_length = pyo.Expression(block.elements, rule=lambda b, e: (
+        config.gravity_m_s2 * u.m / u.s**2 * b.mass_multiplier * b.density * b.area[e]),
+        doc="Spar weight per unit length (N/m)")
 
-        def weight_moment_rule(b, c, j, k):
-            # (L^2/12) e_x x (-w z_hat) = -(w L / 12) (d_y, -d_x, 0), + at the element's node 0
-            if k == 2:
-                return 0.0 * u.N * u.m
-            component = {0: 1, 1: 0}[k]
-            flip = 1.0 if k == 0 else -1.0
-            total = 0.0 * u.N * u.m
-            for e, side in ((j, 1.0), (j - 1, -1.0)):
-                if 0 <= e < ne:
-                    total += (-side * flip / 12.0 * b.load_factor[c] * b.weight_per_length[e]
-                              * b.element_length[e] * delta(b, e, component))
-            return total
+    def weight_force_rule(b, c, j, k):
+        if k != 2:
+            return 0.0 * u.N
+        adjacent = [e for e in (j - 1, j) if 0 <= e < ne]
+        return -sum(0.5 * b.load_factor[c] * b.weight_per_length[e] * b.element_length[e]
+                    for e in adjacent)
 
-        block.weight_force = pyo.Expression(conditions, block.nodes, block.axes, rule=weight_force_rule,
-                                            doc="Nodal force from the spar weight (N)")
-        block.weight_moment = pyo.Expression(conditions, block.nodes, block.axes,
-                                             rule=weight_moment_rule,
-                                             doc="Nodal moment from the spar weight (N m)")
+    def weight_moment_rule(b, c, j, k):
+        # (L^2/12) e_x x (-w z_hat) = -(w L / 12) (d_y, -d_x, 0), + at the element's node 0
+        if k == 2:
+            return 0.0 * u.N * u.m
+        component = {0: 1, 1: 0}[k]
+        flip = 1.0 if k == 0 else -1.0
+        total = 0.0 * u.N * u.m
+        for e, side in ((j, 1.0), (j - 1, -1.0)):
+            if 0 <= e < ne:
+                total += (-side * flip / 12.0 * b.load_factor[c] * b.weight_per_length[e]
+                          * b.element_length[e] * _element_delta(b, e, component))
+        return total
+
+    block.weight_force = pyo.Expression(conditions, block.nodes, block.axes, rule=weight_force_rule,
+                                        doc="Nodal force from the spar weight (N)")
+    block.weight_moment = pyo.Expression(conditions, block.nodes, block.axes,
+                                         rule=weight_moment_rule,
+                                         doc="Nodal moment from the spar weight (N m)")
+
+
+def _declare_equilibrium(block, conditions, config):
+    """Equilibrium section of :func:`build_tube_spar`: nodal balance ``K u = F`` and the root clamp."""
+    ne, root = config.num_elements, config.num_nodes - 1
 
     def internal(b, c, j, k, component):
         local = b.local_end_force if component == "force" else b.local_end_moment
@@ -600,7 +606,9 @@ def build_tube_spar(block: pyo.Block, conditions: pyo.Set, config: TubeSparConfi
         conditions, block.axes, rule=lambda b, c, k: b.rotation[c, root, k] == 0.0,
         doc="The root node does not rotate")
 
-    # --- stresses and failure ---
+
+def _declare_stresses_and_failure(block, conditions, config):
+    """Stress and failure section of :func:`build_tube_spar`: von Mises stresses, limits, sizing."""
     block.axial_stress = pyo.Expression(conditions, block.elements, rule=lambda b, c, e: (
         b.youngs_modulus * (b.local_displacement[c, e, 1, 0] - b.local_displacement[c, e, 0, 0])
         / b.element_length[e]), doc="E du_x / L (Pa)")

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import current_values, entries, require_in_range
+from uav_pyomo.blocks.block_tools import Choice, Domain, check_domains, current_values, entries, ranged
 from uav_pyomo.blocks.structures import declare_var_or_reference
 
 u = pyo.units
@@ -68,22 +68,13 @@ class TransferConfig:
         the mesh).
     """
 
-    num_chordwise_nodes: int
-    num_spanwise_nodes: int
-    moment_arms: str = "deformed"
-    moment_arm_points: str = "panel"
+    num_chordwise_nodes: int = ranged(domain=Domain(2, 100, integer=True))
+    num_spanwise_nodes: int = ranged(domain=Domain(2, 1000, integer=True))
+    moment_arms: str = ranged("deformed", domain=Choice(MOMENT_ARMS))
+    moment_arm_points: str = ranged("panel", domain=Choice(MOMENT_ARM_POINTS))
 
     def __post_init__(self):
-        for field, high in (("num_chordwise_nodes", 100), ("num_spanwise_nodes", 1000)):
-            value = getattr(self, field)
-            if not isinstance(value, int) or isinstance(value, bool):
-                raise ValueError(f"{field} must be an integer, got {value!r}")
-            require_in_range(field, value, 2, high)
-        if self.moment_arms not in MOMENT_ARMS:
-            raise ValueError(f"moment_arms = {self.moment_arms!r} is not one of {MOMENT_ARMS}")
-        if self.moment_arm_points not in MOMENT_ARM_POINTS:
-            raise ValueError(f"moment_arm_points = {self.moment_arm_points!r} is not one of "
-                             f"{MOMENT_ARM_POINTS}")
+        check_domains(self)
 
 
 # ----------------------------------------------------------------------------------------------

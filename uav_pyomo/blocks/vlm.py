@@ -18,8 +18,9 @@ import pyomo.environ as pyo
 from pyomo.common.gc_manager import PauseGC
 from pyomo.core.base.indexed_component import IndexedComponent
 
-from uav_pyomo.blocks.block_tools import current_values
-from uav_pyomo.blocks.geometry import cos, cross, dot, norm, panel_geometry, sin
+from uav_pyomo.blocks.block_tools import FLAG, Choice, Domain, DomainError, check_domains, current_values, ranged
+from uav_pyomo.blocks.geometry import (CHORDWISE_NODES_DOMAIN, SPANWISE_NODES_DOMAIN, cos, cross, dot, norm,
+                                      panel_geometry, require_odd_span_nodes, sin)
 from uav_pyomo.blocks.viscous import viscous_drag_coefficient
 
 u = pyo.units
@@ -332,6 +333,10 @@ def solve_vlm_numpy(meshes, alpha, airspeed, density, wake="freestream", moment_
 # ---------------------------------------------------------------------------------- Pyomo block
 
 WAKE_MODES = ("freestream", "body_fixed")
+S_REF_TYPES = ("wetted", "projected")
+LAMINAR_FRACTION_DOMAIN = Domain(0.0, 1.0, high_open=True, unit="-")  # of the chord
+MAX_THICKNESS_POSITION_DOMAIN = Domain(0.0, 1.0, True, True, unit="-")  # x/c of the maximum thickness
+WAKE_ANGLE_DOMAIN = Domain(-0.5, 0.5, unit="rad")
 
 
 @dataclass(frozen=True, eq=False)
@@ -365,19 +370,17 @@ class VLMSurface:
     """
 
     name: str
-    num_x: int
-    num_y: int
+    num_x: int = ranged(domain=CHORDWISE_NODES_DOMAIN)
+    num_y: int = ranged(domain=SPANWISE_NODES_DOMAIN)
     mesh: object = None
     panel_rotation: object = None
     incidence: object = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name.isidentifier():
-            raise ValueError(f"name = {self.name!r}: must be a valid identifier string")
-        if not isinstance(self.num_x, int) or self.num_x < 2:
-            raise ValueError(f"num_x = {self.num_x!r}: must be an integer >= 2")
-        if not isinstance(self.num_y, int) or self.num_y < 3 or self.num_y % 2 == 0:
-            raise ValueError(f"num_y = {self.num_y!r}: must be an odd integer >= 3")
+            raise DomainError("name", self.name, "must be a valid identifier string")
+        check_domains(self)
+        require_odd_span_nodes(self.num_y)
         shape = (self.num_x, self.ny, 3)
         if self.linked:
             if self.mesh.dim() != 3 or len(self.mesh) != np.prod(shape):
@@ -446,33 +449,24 @@ class VLMConfig:
     """
 
     surfaces: tuple
-    wake: str | None = None
-    with_viscous: bool = True
-    k_lam: float = 0.05
-    c_max_t: float = 0.30
-    s_ref_type: str = "wetted"
-    wake_angle: float = 0.0
+    wake: str | None = ranged(None, domain=Choice(WAKE_MODES))
+    with_viscous: bool = ranged(True, domain=FLAG)
+    k_lam: float = ranged(0.05, domain=LAMINAR_FRACTION_DOMAIN)
+    c_max_t: float = ranged(0.30, domain=MAX_THICKNESS_POSITION_DOMAIN)
+    s_ref_type: str = ranged("wetted", domain=Choice(S_REF_TYPES))
+    wake_angle: float = ranged(0.0, domain=WAKE_ANGLE_DOMAIN)
 
     def __post_init__(self):
         surfaces = tuple(self.surfaces)
         object.__setattr__(self, "surfaces", surfaces)
         if not surfaces or not all(isinstance(s, VLMSurface) for s in surfaces):
-            raise ValueError(f"surfaces = {self.surfaces!r}: must be a non-empty tuple of VLMSurface")
+            raise DomainError("surfaces", self.surfaces, "must be a non-empty tuple of VLMSurface")
         names = [s.name for s in surfaces]
         if len(set(names)) != len(names):
-            raise ValueError(f"surfaces: names {names} must be unique")
+            raise DomainError("surfaces", names, "names must be unique")
         if len({s.fixed for s in surfaces}) != 1:
-            raise ValueError("surfaces: give a fixed (numeric) mesh for all surfaces or for none")
-        if self.wake is not None and self.wake not in WAKE_MODES:
-            raise ValueError(f"wake = {self.wake!r}: allowed values are None, {', '.join(map(repr, WAKE_MODES))}")
-        if not 0.0 <= self.k_lam < 1.0:
-            raise ValueError(f"k_lam = {self.k_lam!r}: must be in [0, 1)")
-        if not 0.0 < self.c_max_t < 1.0:
-            raise ValueError(f"c_max_t = {self.c_max_t!r}: must be in (0, 1)")
-        if self.s_ref_type not in ("wetted", "projected"):
-            raise ValueError(f"s_ref_type = {self.s_ref_type!r}: allowed values are 'wetted', 'projected'")
-        if not (isinstance(self.wake_angle, (int, float)) and -0.5 <= self.wake_angle <= 0.5):
-            raise ValueError(f"wake_angle = {self.wake_angle!r}: must be a number in [-0.5, 0.5] rad")
+            raise DomainError("surfaces", names, "give a fixed (numeric) mesh for all surfaces or for none")
+        check_domains(self)
 
     @property
     def fixed_geometry(self) -> bool:

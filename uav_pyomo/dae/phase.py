@@ -18,7 +18,7 @@ import pandas as pd
 import pyomo.dae as dae
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.atmosphere import build_atmosphere
+from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN, build_atmosphere
 from uav_pyomo.blocks.block_tools import require_in_range, require_ordered
 from uav_pyomo.dae.dynamics import (CONTROL_NAMES, STANDARD_GRAVITY_M_PER_S2, STATE_NAMES,
                                     point_mass_rates)
@@ -48,7 +48,9 @@ class PathLimits:
     Attributes
     ----------
     altitude_min_m, altitude_max_m : float
-        Altitude range (m), within [-500, 11000] (the ISA troposphere).
+        Altitude range (m), within the atmosphere model's ``ALTITUDE_DOMAIN`` [-500, 11000] m (the
+        ISA troposphere); the ceiling defaults to its top, so any altitude the configuration
+        accepts is within the limits.
     airspeed_min_m_s, airspeed_max_m_s : float
         Airspeed range (m/s), minimum > 0 (thrust = eta P / V).
     flight_path_angle_min_deg, flight_path_angle_max_deg : float
@@ -69,7 +71,7 @@ class PathLimits:
     """
 
     altitude_min_m: float = 0.0
-    altitude_max_m: float = 3000.0
+    altitude_max_m: float = ALTITUDE_DOMAIN.high
     airspeed_min_m_s: float = 5.0
     airspeed_max_m_s: float = 35.0
     flight_path_angle_min_deg: float = -45.0
@@ -84,8 +86,8 @@ class PathLimits:
     max_battery_current_A: float | None = 50.0
 
     def __post_init__(self):
-        require_in_range("altitude_min_m", self.altitude_min_m, -500.0, 11000.0)
-        require_in_range("altitude_max_m", self.altitude_max_m, -500.0, 11000.0)
+        require_in_range("altitude_min_m", self.altitude_min_m, ALTITUDE_DOMAIN.low, ALTITUDE_DOMAIN.high)
+        require_in_range("altitude_max_m", self.altitude_max_m, ALTITUDE_DOMAIN.low, ALTITUDE_DOMAIN.high)
         require_ordered("altitude_min_m", self.altitude_min_m, "altitude_max_m", self.altitude_max_m)
         require_in_range("airspeed_min_m_s", self.airspeed_min_m_s, 0.0, 400.0, low_open=True)
         require_ordered("airspeed_min_m_s", self.airspeed_min_m_s,
