@@ -3,14 +3,22 @@
 import copy
 import dataclasses
 import math
+import re
 import shutil
 
 import pytest
 from scipy.integrate import quad
 
+from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN, isa_troposphere
+from uav_pyomo.blocks.block_tools import DomainError, field_domain
+from uav_pyomo.blocks.structures import SPAR_SIZE_DOMAIN, SparMaterial, TubeSparConfig
 from uav_pyomo.config import (
     DATA_FILES,
+    ClimbConfig,
     ConfigError,
+    CruiseConfig,
+    InitialStateConfig,
+    SparConfig,
     UavConfig,
     config_from_dict,
     default_data_dir,
@@ -18,6 +26,7 @@ from uav_pyomo.config import (
     parse_override,
     read_data_files,
 )
+from uav_pyomo.dae.phase import PathLimits
 
 
 @pytest.fixture(scope="module")
@@ -184,6 +193,34 @@ BAD_OVERRIDES = [
     ({"battery.mass_kgs": 1.0}, "battery.mass_kgs", "unknown override path"),
     ({"batery.mass_kg": 1.0}, "batery.mass_kg", "no section 'batery'"),
     ({"wing.spar": 0.3}, "wing.spar", "is a section"),
+    # the spar material's domain is the block's: E, G, rho, yield in open ranges, SF in [1, 10]
+    ({"materials.aluminium.yield_stress_Pa": 1e11}, "materials.aluminium.yield_stress_Pa",
+     "allowed range (100000, 1e+11) Pa"),
+    ({"materials.carbon_fibre.safety_factor": 0.9}, "materials.carbon_fibre.safety_factor", "allowed range [1, 10]"),
+    # design bounds inside the physical domain of the value they bound
+    ({"design_bounds.spar_thickness_cp_m.lower": -0.001}, "design_bounds.spar_thickness_cp_m.lower",
+     "allowed range (0, inf) m"),
+    ({"design_bounds.spar_radius_cp_m.lower": 0.0}, "design_bounds.spar_radius_cp_m.lower", "allowed range (0, inf) m"),
+    ({"design_bounds.wing_span_m.lower": -1.0}, "design_bounds.wing_span_m.lower", "allowed range (0, inf) m"),
+    ({"design_bounds.tail_root_chord_m.lower": -0.05}, "design_bounds.tail_root_chord_m.lower",
+     "allowed range (0, inf) m"),
+    ({"design_bounds.wing_taper.lower": 0.0}, "design_bounds.wing_taper.lower", "allowed range (0, 2]"),
+    ({"design_bounds.wing_twist_cp_deg.upper": 40.0}, "design_bounds.wing_twist_cp_deg.upper",
+     "allowed range [-30, 30] deg"),
+    ({"wing.spar.thickness_cp_m": [0.0, 0.001]}, "wing.spar.thickness_cp_m[0]", "allowed range (0, inf) m"),
+    # positions within two length scales (the baseline's largest dimension: wing span 2 m) of the wing root LE
+    ({"mass.battery_cg_x_m": 1e6}, "mass.battery_cg_x_m", "allowed range [-4, 4] m"),
+    ({"mass.payload_cg_x_m": -4.5}, "mass.payload_cg_x_m", "allowed range [-4, 4] m"),
+    ({"mass.empty_cg_ahead_of_wing_trailing_edge_m": 10.0}, "mass.empty_cg_ahead_of_wing_trailing_edge_m",
+     "allowed range [-4, 4] m"),
+    ({"tail.root_leading_edge_z_m": 5.0}, "tail.root_leading_edge_z_m", "allowed range [-4, 4] m"),
+    ({"design_bounds.tail_root_leading_edge_x_m.upper": 9.0}, "design_bounds.tail_root_leading_edge_x_m.upper",
+     "allowed range [-4, 4] m"),
+    # altitudes: the atmosphere model's range
+    ({"mission.climb.target_altitude_m": 11500.0}, "mission.climb.target_altitude_m", "allowed range [-500, 11000] m"),
+    ({"mission.cruise.altitude_m": -600.0}, "mission.cruise.altitude_m", "allowed range [-500, 11000] m"),
+    ({"mission.initial_state.altitude_m": 12000.0}, "mission.initial_state.altitude_m",
+     "allowed range [-500, 11000] m"),
 ]
 
 
@@ -244,3 +281,46 @@ def test_section_of_wrong_type_is_named(raw):
 def test_direct_construction_validates_too(baseline):
     with pytest.raises(ConfigError, match="mass_kg"):
         dataclasses.replace(baseline.battery, mass_kg=-2.0)
+
+
+# --- one domain for the configuration and the blocks it feeds -------------------------------------
+
+
+def test_material_domain_is_the_spar_blocks(baseline):
+    """A material value just inside the block's domain passes the configuration and the spar
+    block's configuration; the configuration's materials are the block's own dataclass."""
+    config = baseline.with_overrides({"materials.aluminium.yield_stress_Pa": 9.9e10,
+                                      "wing.spar.material": "aluminium"})
+    assert isinstance(config.spar_material, SparMaterial)
+    spar = TubeSparConfig(num_nodes=6, material=config.spar_material)
+    assert spar.material.allowable_stress_Pa == pytest.approx(9.9e10 / 2.5, rel=1e-15)
+
+
+def test_shared_domains_are_one_object():
+    """The configuration's altitude, spar size and airfoil fields use the blocks' domain objects."""
+    for section, name in ((InitialStateConfig, "altitude_m"), (ClimbConfig, "target_altitude_m"),
+                          (CruiseConfig, "altitude_m")):
+        assert field_domain(section, name) is ALTITUDE_DOMAIN
+    assert field_domain(SparConfig, "thickness_cp_m") is SPAR_SIZE_DOMAIN
+    assert field_domain(SparConfig, "radius_cp_m") is SPAR_SIZE_DOMAIN
+
+
+def test_altitudes_the_configuration_accepts_are_within_the_trajectory_and_atmosphere(baseline):
+    """Target altitude 5000 m (issue 20): accepted by the configuration and inside the default path
+    limits of a phase (the ceiling was 3000 m), and the ISA model evaluates the whole range."""
+    config = baseline.with_overrides({"mission.climb.target_altitude_m": 5000.0})
+    limits = PathLimits()
+    assert limits.altitude_max_m == 11000.0
+    assert limits.altitude_min_m <= config.mission.climb.target_altitude_m <= limits.altitude_max_m
+    # ISA: T = 288.15 - 0.0065 h, 216.65 K at the tropopause (ICAO Doc 7488)
+    assert float(isa_troposphere(11000.0).temperature_K) == pytest.approx(216.65, abs=1e-9)
+    with pytest.raises(ValueError, match="ISA troposphere"):
+        isa_troposphere(11000.5)
+
+
+def test_block_option_errors_name_the_field_and_range():
+    """The blocks' own options fail with the same kind of message (a DomainError, a ValueError)."""
+    with pytest.raises(DomainError, match=re.escape("yield_stress_Pa = 100000000000.0: out of range; "
+                                                    "allowed range (100000, 1e+11) Pa")):
+        SparMaterial(70e9, 30e9, 3000.0, 1e11, 2.5)
+    assert issubclass(ConfigError, DomainError) and issubclass(DomainError, ValueError)

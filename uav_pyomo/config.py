@@ -341,6 +341,18 @@ class DesignBoundsConfig(_Validated):
     tail_root_leading_edge_x_m: Bound = field(metadata={"baseline": "tail.root_leading_edge_x_m"})
     tail_incidence_deg: Bound = field(metadata={"baseline": "tail.incidence_deg"})
 
+    def _check(self):
+        """Both limits of every bound lie in the physical domain of the value they bound."""
+        for f in dataclasses.fields(self):
+            path = f.metadata["baseline"]
+            domain = _domain_at(path)
+            bound = getattr(self, f.name)
+            for side in ("lower", "upper"):
+                value = getattr(bound, side)
+                if not domain.contains(value):
+                    raise ConfigError(f"{f.name}.{side}", value,
+                                      f"out of range; {domain.describe()} (the physical domain of {path})")
+
 
 @dataclass(frozen=True)
 class InitialStateConfig(_Validated):
@@ -455,6 +467,7 @@ class UavConfig(_Validated):
                 "mass.mtow_kg", m.mtow_kg,
                 f"must exceed empty + battery + payload = {m.empty_mass_kg} + {self.battery.mass_kg}"
                 f" + {m.payload_mass_kg} = {fixed:.6g} kg (spar mass comes on top)")
+        self._check_positions_within_length_scale()
         self._check_spar_fits_airfoil()
         self._check_baseline_within_bounds()
         soc0 = self.mission.initial_state.state_of_charge
@@ -462,6 +475,24 @@ class UavConfig(_Validated):
             raise ConfigError("mission.initial_state.state_of_charge", soc0,
                               f"must be > battery.min_state_of_charge = "
                               f"{self.battery.min_state_of_charge}")
+
+    def _check_positions_within_length_scale(self):
+        """Positions lie within POSITION_RANGE_LENGTHS length scales of the wing root leading edge.
+
+        The length scale is the largest planform dimension in the data (span or root chord of
+        the wing or the tail; the wing span for this class of aircraft), so positions are judged
+        by sizes, never by other positions.
+        """
+        scale = max(self.wing.span_m, self.wing.root_chord_m, self.tail.span_m, self.tail.root_chord_m)
+        limit = POSITION_RANGE_LENGTHS * scale
+        bound = self.design_bounds.tail_root_leading_edge_x_m
+        for path, value in ([(p, self.get(p)) for p in POSITION_FIELDS]
+                            + [("design_bounds.tail_root_leading_edge_x_m.lower", bound.lower),
+                               ("design_bounds.tail_root_leading_edge_x_m.upper", bound.upper)]):
+            if abs(value) > limit:
+                raise ConfigError(path, value, f"out of range; allowed range [{-limit:g}, {limit:g}] m "
+                                  f"({POSITION_RANGE_LENGTHS:g} x the aircraft's length scale {scale:g} m, "
+                                  "its largest span or root chord, from the wing root leading edge)")
 
     def _check_spar_fits_airfoil(self):
         """Radius <= (t/c) c / 2 at each control point (evenly spaced tip -> root)."""
@@ -503,6 +534,21 @@ class UavConfig(_Validated):
     def with_overrides(self, overrides: Mapping[str, object]) -> UavConfig:
         """A new, fully re-validated configuration with dotted-path overrides applied."""
         return config_from_dict(apply_overrides(self.to_dict(), overrides))
+
+
+POSITION_FIELDS = ("mass.empty_cg_ahead_of_wing_trailing_edge_m", "mass.battery_cg_x_m", "mass.payload_cg_x_m",
+                   "wing.root_leading_edge_x_m", "wing.root_leading_edge_z_m",
+                   "tail.root_leading_edge_x_m", "tail.root_leading_edge_z_m")
+POSITION_RANGE_LENGTHS = 2.0  # positions within this many aircraft length scales of the wing root LE
+
+
+def _domain_at(path: str) -> Domain:
+    """The domain of the number field at dotted ``path`` of :class:`UavConfig` (e.g. ``wing.span_m``)."""
+    cls = UavConfig
+    *sections, name = path.split(".")
+    for part in sections:
+        cls = typing.get_type_hints(cls)[part]
+    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata["domain"]
 
 
 def _to_plain(obj):
