@@ -302,6 +302,15 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
     Assumptions: uniform spanwise and chordwise spacing, symmetric surface, one thickness-to-chord
     ratio for the surface.
     """
+    _declare_planform_inputs(block, config)
+    named_mesh = _declare_mesh(block, config)
+    _declare_surface_properties(block, config, named_mesh)
+    block.config = config
+    return block
+
+
+def _declare_planform_inputs(block, config):
+    """Inputs section of :func:`build_lifting_surface`: index sets and the planform Vars."""
     u = pyo.units
     nx, ny = config.num_x, config.ny
     block.chordwise_nodes = pyo.RangeSet(0, nx - 1)
@@ -322,6 +331,10 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
     block.x_offset = pyo.Var(units=u.m, doc="x of the root leading edge")
     block.z_offset = pyo.Var(units=u.m, doc="z of the root leading edge")
 
+
+def _declare_mesh(block, config):
+    """Mesh section of :func:`build_lifting_surface`: twist and mesh nodes; returns the named mesh array."""
+    nx, ny = config.num_x, config.ny
     basis = bspline_matrix(config.num_twist_cp, ny)
     cps = [block.twist_cp[k] for k in block.twist_points]
     block.twist = pyo.Expression(
@@ -333,8 +346,13 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
                         twist, block.x_offset, block.z_offset)
     block.mesh = pyo.Expression(block.chordwise_nodes, block.spanwise_nodes, block.axes,
                                 rule=lambda b, i, j, k: mesh[i, j, k], doc="mesh nodes (m)")
-    named = np.array([[[block.mesh[i, j, k] for k in range(3)] for j in range(ny)] for i in range(nx)],
-                     dtype=object)
+    return np.array([[[block.mesh[i, j, k] for k in range(3)] for j in range(ny)] for i in range(nx)],
+                    dtype=object)
+
+
+def _declare_surface_properties(block, config, named):
+    """Properties section of :func:`build_lifting_surface`: areas, chords, strips, MAC, spar line."""
+    nx = config.num_x
     wetted = panel_geometry(named, "wetted")
     block.wetted_area = pyo.Expression(expr=wetted["s_ref"], doc="wetted (mesh) area of the full surface")
     block.projected_area = pyo.Expression(expr=panel_geometry(named, "projected")["s_ref"],
@@ -369,8 +387,6 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
         block.spanwise_nodes, rule=lambda b, j: 0.5 * b.t_over_c * b.chord[j],
         doc="largest spar outer radius the airfoil allows at each spar station",
     )
-    block.config = config
-    return block
 
 
 def initialize_lifting_surface(block):

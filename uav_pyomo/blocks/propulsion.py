@@ -403,6 +403,11 @@ def build_propeller(block: pyo.Block, conditions, config: PropellerConfig, airsp
             + b.profile_power_coefficient * b.air_density[c] * n**3 * b.diameter**5,
             to_units=u.W)
 
+    _declare_propeller_report_expressions(block, cond)
+
+
+def _declare_propeller_report_expressions(block, cond):
+    """Reporting section of :func:`build_propeller`: advance ratio, powers and efficiencies."""
     @block.Expression(cond, doc="advance ratio J = V / (n D) (report only; divides)")
     def advance_ratio(b, c):
         return b.airspeed[c] / (b.rev_per_second[c] * b.diameter)

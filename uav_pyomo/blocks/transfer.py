@@ -149,8 +149,18 @@ def build_transfer(block: pyo.Block, conditions: pyo.Set, config: TransferConfig
     transfer to a spar block without any linking constraint (the transfer's equations then define
     the spar's load inputs).
     """
-    nx, ny = config.num_chordwise_nodes, config.num_spanwise_nodes
     block.config = config
+    _declare_inputs(block, conditions, config, mesh_node=mesh_node, spar_node=spar_node, panel_force=panel_force,
+                    spar_displacement=spar_displacement, spar_rotation=spar_rotation,
+                    deformed_mesh_node=deformed_mesh_node, nodal_force=nodal_force, nodal_moment=nodal_moment)
+    _declare_displacement_transfer(block, conditions)
+    _declare_load_transfer(block, conditions, config)
+
+
+def _declare_inputs(block, conditions, config, *, mesh_node, spar_node, panel_force, spar_displacement,
+                    spar_rotation, deformed_mesh_node, nodal_force, nodal_moment):
+    """Inputs section of :func:`build_transfer`: index sets and the Vars (or References) it links."""
+    nx, ny = config.num_chordwise_nodes, config.num_spanwise_nodes
     block.chordwise_nodes = pyo.RangeSet(0, nx - 1)
     block.spanwise_nodes = pyo.RangeSet(0, ny - 1, doc="Mesh stations = spar nodes, tip -> root")
     block.chordwise_panels = pyo.RangeSet(0, nx - 2)
@@ -178,6 +188,9 @@ def build_transfer(block: pyo.Block, conditions: pyo.Set, config: TransferConfig
     declare_var_or_reference(block, "nodal_moment", node_index, nodal_moment, u.N * u.m,
                              "Moment transferred to each spar node (N m)", initialize=0.0)
 
+
+def _declare_displacement_transfer(block, conditions):
+    """Displacement section of :func:`build_transfer`: mesh nodes move with their station's spar node."""
     def operator_rule(b, c, j, row, col):
         theta = [b.spar_rotation[c, j, k] for k in AXES]
         if row == col:
@@ -197,6 +210,14 @@ def build_transfer(block: pyo.Block, conditions: pyo.Set, config: TransferConfig
                   for l in AXES)),
         doc="Each mesh node moves with the spar node of its station (translation plus rotation)")
 
+
+def _declare_load_transfer(block, conditions, config):
+    """Load section of :func:`build_transfer`: panel forces and their moments to the spar nodes.
+
+    Arms on the deformed or the jig mesh (``config.moment_arms``), from the panel's mid-strip or
+    its station's quarter-chord point (``config.moment_arm_points``).
+    """
+    ny = config.num_spanwise_nodes
     if config.moment_arms == "deformed":
         def geometry_node(b, c, i, j, k):
             return b.deformed_mesh_node[c, i, j, k]
