@@ -279,8 +279,11 @@ def test_section_of_wrong_type_is_named(raw):
 
 
 def test_direct_construction_validates_too(baseline):
-    with pytest.raises(ConfigError, match="mass_kg"):
+    """Sections that are block configurations (the battery) raise the block's DomainError."""
+    with pytest.raises(DomainError, match="mass_kg = -2.0: out of range; allowed range"):
         dataclasses.replace(baseline.battery, mass_kg=-2.0)
+    with pytest.raises(ConfigError, match="fuselage_cd0"):
+        dataclasses.replace(baseline.drag, fuselage_cd0=-0.1)
 
 
 # --- one domain for the configuration and the blocks it feeds -------------------------------------

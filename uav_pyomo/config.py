@@ -31,7 +31,9 @@ from pathlib import Path
 from types import MappingProxyType
 
 from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN
-from uav_pyomo.blocks.block_tools import Domain, DomainError, field_domain
+from uav_pyomo.blocks.block_tools import Domain, DomainError, check_domains, number
+from uav_pyomo.blocks.mass_balance import MassConfig
+from uav_pyomo.blocks.propulsion import BatteryConfig, EscConfig, MotorConfig, PropellerConfig
 from uav_pyomo.blocks.structures import SPAR_SIZE_DOMAIN, SparMaterial
 from uav_pyomo.blocks.vlm import MAX_THICKNESS_POSITION_DOMAIN
 
@@ -63,50 +65,21 @@ class ConfigError(DomainError):
         return ConfigError(f"{prefix}.{self.field}", self.value, self.allowed)
 
 
-def num(unit: str, doc: str, *, domain: Domain | None = None, gt=None, ge=None, lt=None, le=None,
-        min_len: int = 1):
-    """A number field with its unit, documentation and allowed range.
-
-    ``domain``: the :class:`~uav_pyomo.blocks.block_tools.Domain` of the block option the value
-    feeds (one source for both); otherwise the range from gt/ge/lt/le (at most one limit a side).
-    """
-    if domain is None:
-        domain = Domain(low=-math.inf if gt is None and ge is None else (gt if gt is not None else ge),
-                        high=math.inf if lt is None and le is None else (lt if lt is not None else le),
-                        low_open=gt is not None, high_open=lt is not None, unit=unit)
-    return field(metadata={"unit": unit, "doc": doc, "domain": domain, "min_len": min_len})
-
-
-def _check_number(path: str, value, domain: Domain, integer: bool):
-    try:
-        dataclasses.replace(domain, integer=integer).check(path, value)
-    except DomainError as err:
-        raise ConfigError(err.field, err.value, err.allowed) from None
-    return value if integer else float(value)
-
-
 class _Validated:
     """Mixin: type and range checks from field metadata, then the class's own ``_check``."""
 
     def __post_init__(self):
+        try:
+            check_domains(self)
+        except DomainError as err:
+            raise ConfigError(err.field, err.value, err.allowed) from None
         hints = typing.get_type_hints(type(self))
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             hint = hints[f.name]
-            spec = f.metadata
-            if hint is float or hint is int:
-                value = _check_number(f.name, value, spec["domain"], integer=hint is int)
-            elif hint is str:
+            if hint is str:
                 if not isinstance(value, str) or not value:
                     raise ConfigError(f.name, value, "must be a non-empty string")
-            elif typing.get_origin(hint) is tuple:
-                if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-                    raise ConfigError(f.name, value, f"must be a list of numbers; {spec['domain'].describe()}")
-                if len(value) < spec["min_len"]:
-                    raise ConfigError(f.name, value, f"needs at least {spec['min_len']} values")
-                value = tuple(
-                    _check_number(f"{f.name}[{i}]", v, spec["domain"], integer=False) for i, v in enumerate(value)
-                )
             elif dataclasses.is_dataclass(hint):
                 if not isinstance(value, hint):
                     raise ConfigError(f.name, value, f"must be a {hint.__name__}")
@@ -116,8 +89,7 @@ class _Validated:
                     isinstance(v, item_type) for v in value.values()
                 ):
                     raise ConfigError(f.name, value, f"must map names to {item_type.__name__}")
-                value = MappingProxyType(dict(value))
-            object.__setattr__(self, f.name, value)
+                object.__setattr__(self, f.name, MappingProxyType(dict(value)))
         self._check()
 
     def _check(self) -> None:
@@ -133,10 +105,10 @@ class _Validated:
 class SparConfig(_Validated):
     """Tube spar of the wing; control points ordered tip -> root (as twist)."""
 
-    chord_fraction: float = num("-", "chordwise position of the spar (x/c)", gt=0.0, lt=1.0)
+    chord_fraction: float = number("-", "chordwise position of the spar (x/c)", gt=0.0, lt=1.0)
     material: str = field(metadata={"doc": "name of a section of materials.toml"})
-    radius_cp_m: tuple[float, ...] = num("m", "outer radius control points, tip -> root", domain=SPAR_SIZE_DOMAIN)
-    thickness_cp_m: tuple[float, ...] = num("m", "wall thickness control points, tip -> root",
+    radius_cp_m: tuple[float, ...] = number("m", "outer radius control points, tip -> root", domain=SPAR_SIZE_DOMAIN)
+    thickness_cp_m: tuple[float, ...] = number("m", "wall thickness control points, tip -> root",
                                             domain=SPAR_SIZE_DOMAIN)
 
     def _check(self):
@@ -153,17 +125,17 @@ class SparConfig(_Validated):
 class SurfaceConfig(_Validated):
     """Lifting-surface planform, section and position (OAS transformation conventions)."""
 
-    span_m: float = num("m", "full span b", gt=0.0)
-    root_chord_m: float = num("m", "root chord", gt=0.0)
-    taper: float = num("-", "tip chord / root chord", gt=0.0, le=2.0)
-    sweep_deg: float = num("deg", "quarter-chord sweep (OAS sweep input)", gt=-60.0, lt=60.0)
-    dihedral_deg: float = num("deg", "dihedral", gt=-30.0, lt=30.0)
-    twist_cp_deg: tuple[float, ...] = num("deg", "twist control points, tip -> root", ge=-30.0, le=30.0)
-    incidence_deg: float = num("deg", "incidence of the root chord", ge=-20.0, le=20.0)
-    root_leading_edge_x_m: float = num("m", "x of the root leading edge (aft of wing root LE)")
-    root_leading_edge_z_m: float = num("m", "z of the root leading edge")
-    thickness_to_chord: float = num("-", "airfoil t/c", gt=0.0, lt=0.4)
-    max_thickness_chord_fraction: float = num("-", "x/c of maximum thickness", domain=MAX_THICKNESS_POSITION_DOMAIN)
+    span_m: float = number("m", "full span b", gt=0.0)
+    root_chord_m: float = number("m", "root chord", gt=0.0)
+    taper: float = number("-", "tip chord / root chord", gt=0.0, le=2.0)
+    sweep_deg: float = number("deg", "quarter-chord sweep (OAS sweep input)", gt=-60.0, lt=60.0)
+    dihedral_deg: float = number("deg", "dihedral", gt=-30.0, lt=30.0)
+    twist_cp_deg: tuple[float, ...] = number("deg", "twist control points, tip -> root", ge=-30.0, le=30.0)
+    incidence_deg: float = number("deg", "incidence of the root chord", ge=-20.0, le=20.0)
+    root_leading_edge_x_m: float = number("m", "x of the root leading edge (aft of wing root LE)")
+    root_leading_edge_z_m: float = number("m", "z of the root leading edge")
+    thickness_to_chord: float = number("-", "airfoil t/c", gt=0.0, lt=0.4)
+    max_thickness_chord_fraction: float = number("-", "x/c of maximum thickness", domain=MAX_THICKNESS_POSITION_DOMAIN)
 
     @property
     def tip_chord_m(self) -> float:
@@ -188,134 +160,18 @@ class WingConfig(SurfaceConfig):
 
 
 @dataclass(frozen=True)
-class MassConfig(_Validated):
-    """Masses and component positions (x aft of the wing root leading edge)."""
-
-    mtow_kg: float = num("kg", "maximum take-off mass", gt=0.0)
-    empty_mass_kg: float = num("kg", "empty mass without battery, payload and spar", gt=0.0)
-    payload_mass_kg: float = num("kg", "payload mass", ge=0.0)
-    empty_cg_ahead_of_wing_trailing_edge_m: float = num("m", "empty CG distance ahead of root TE")
-    battery_cg_x_m: float = num("m", "battery CG x")
-    payload_cg_x_m: float = num("m", "payload CG x")
-    skin_areal_mass_kg_per_m2: float = num("kg/m^2", "skin/rib mass per planform area", ge=0.0)
-
-
-@dataclass(frozen=True)
 class DragConfig(_Validated):
     """Parasitic drag not computed by the wing and tail viscous model."""
 
-    fuselage_cd0: float = num("-", "fuselage CD0 on the wing reference area", ge=0.0, lt=0.2)
-
-
-@dataclass(frozen=True)
-class BatteryConfig(_Validated):
-    """Battery pack: cells in series and parallel, OCV(state of charge) curve per cell."""
-
-    mass_kg: float = num("kg", "pack mass", gt=0.0)
-    specific_energy_Wh_per_kg: float = num("Wh/kg", "pack specific energy", gt=0.0, le=1000.0)
-    cells_in_series: int = num("-", "cells in series", ge=1, le=100)
-    cells_in_parallel: int = num("-", "cells in parallel", ge=1, le=1000)
-    cell_resistance_ohm: float = num("ohm", "internal resistance of one cell", ge=0.0, lt=10.0)
-    max_c_rate_per_h: float = num("1/h", "max discharge current / capacity", gt=0.0)
-    min_state_of_charge: float = num("-", "lowest allowed state of charge", ge=0.0, lt=1.0)
-    ocv_exp_coefficient_V: float = num("V", "a in V_oc = a exp(b s) + poly(s)")
-    ocv_exp_rate: float = num("-", "b in V_oc = a exp(b s) + poly(s)")
-    ocv_polynomial_V: tuple[float, ...] = num("V", "c0..ck of poly(s) = sum c_k s^k")
-
-    def cell_ocv_V(self, state_of_charge):
-        """Open-circuit voltage of one cell (numpy-friendly)."""
-        import numpy as np
-
-        s = np.asarray(state_of_charge, dtype=float)
-        poly = sum(c * s**k for k, c in enumerate(self.ocv_polynomial_V))
-        return self.ocv_exp_coefficient_V * np.exp(self.ocv_exp_rate * s) + poly
-
-    def mean_cell_ocv_V(self, s_low: float = 0.0, s_high: float = 1.0) -> float:
-        """Mean of the cell OCV over [s_low, s_high], in closed form."""
-        a, b = self.ocv_exp_coefficient_V, self.ocv_exp_rate
-        exp_part = a / b * (math.exp(b * s_high) - math.exp(b * s_low))
-        poly_part = sum(
-            c / (k + 1) * (s_high ** (k + 1) - s_low ** (k + 1))
-            for k, c in enumerate(self.ocv_polynomial_V))
-        return (exp_part + poly_part) / (s_high - s_low)
-
-    @property
-    def energy_Wh(self) -> float:
-        """Pack energy = mass x specific energy."""
-        return self.mass_kg * self.specific_energy_Wh_per_kg
-
-    @property
-    def capacity_Ah(self) -> float:
-        """Capacity such that a full open-circuit discharge (s 1 -> 0) delivers energy_Wh."""
-        return self.energy_Wh / (self.cells_in_series * self.mean_cell_ocv_V())
-
-    @property
-    def pack_resistance_ohm(self) -> float:
-        return self.cells_in_series * self.cell_resistance_ohm / self.cells_in_parallel
-
-    def _check(self):
-        ocv = self.cell_ocv_V([self.min_state_of_charge, 0.5 * (1 + self.min_state_of_charge), 1.0])
-        if not all(v > 0 for v in ocv) or not (ocv[0] < ocv[1] < ocv[2]):
-            raise ConfigError(
-                "ocv_polynomial_V", list(self.ocv_polynomial_V),
-                "the cell OCV curve must be positive and increase with state of charge "
-                f"on [min_state_of_charge, 1]; got {[round(float(v), 4) for v in ocv]} V")
-
-
-@dataclass(frozen=True)
-class EscConfig(_Validated):
-    """Electronic speed controller."""
-
-    efficiency: float = num("-", "motor power / battery power", gt=0.0, le=1.0)
-
-
-@dataclass(frozen=True)
-class MotorConfig(_Validated):
-    """Brushless DC motor (datasheet units; SI conversions as properties)."""
-
-    name: str = field(metadata={"doc": "motor designation"})
-    kv_rpm_per_V: float = num("rpm/V", "speed constant Kv", gt=0.0)
-    resistance_ohm: float = num("ohm", "winding resistance", gt=0.0)
-    no_load_current_A: float = num("A", "no-load current I0", ge=0.0)
-    max_current_A: float = num("A", "max continuous current", gt=0.0)
-    max_power_W: float = num("W", "max electrical input power", gt=0.0)
-
-    @property
-    def kv_rad_per_s_per_V(self) -> float:
-        return self.kv_rpm_per_V * 2.0 * math.pi / 60.0
-
-    def _check(self):
-        if self.no_load_current_A >= self.max_current_A:
-            raise ConfigError("no_load_current_A", self.no_load_current_A,
-                              f"must be < max_current_A = {self.max_current_A} A")
-
-
-@dataclass(frozen=True)
-class PropellerConfig(_Validated):
-    """Fixed-pitch propeller: C_T(J) polynomial, momentum-theory induced power, profile power."""
-
-    name: str = field(metadata={"doc": "propeller designation"})
-    diameter_m: float = num("m", "diameter D", gt=0.0)
-    pitch_m: float = num("m", "geometric pitch", gt=0.0)
-    thrust_coefficients: tuple[float, ...] = num("-", "c0, c1, c2 of C_T(J) = c0 + c1 J + c2 J^2")
-    induced_power_factor: float = num("-", "k >= 1 on the ideal induced power", ge=1.0, le=3.0)
-    profile_power_coefficient: float = num("-", "profile C_P0 >= 0", ge=0.0, lt=1.0)
-
-    def _check(self):
-        if len(self.thrust_coefficients) != 3:
-            raise ConfigError("thrust_coefficients", list(self.thrust_coefficients),
-                              "needs exactly 3 values (c0, c1, c2)")
-        if self.thrust_coefficients[0] <= 0.0:
-            raise ConfigError("thrust_coefficients[0]", self.thrust_coefficients[0],
-                              "the static thrust coefficient must be > 0")
+    fuselage_cd0: float = number("-", "fuselage CD0 on the wing reference area", ge=0.0, lt=0.2)
 
 
 @dataclass(frozen=True)
 class Bound(_Validated):
     """Lower and upper bound of a design variable (same unit as the variable)."""
 
-    lower: float = num("", "lower bound")
-    upper: float = num("", "upper bound")
+    lower: float = number("", "lower bound")
+    upper: float = number("", "upper bound")
 
     def _check(self):
         if not self.lower < self.upper:
@@ -356,31 +212,31 @@ class DesignBoundsConfig(_Validated):
 
 @dataclass(frozen=True)
 class InitialStateConfig(_Validated):
-    x_m: float = num("m", "initial horizontal position")
-    altitude_m: float = num("m", "initial altitude", domain=ALTITUDE_DOMAIN)
-    airspeed_m_per_s: float = num("m/s", "initial airspeed", gt=0.0)
-    flight_path_angle_deg: float = num("deg", "initial flight-path angle", gt=-90.0, lt=90.0)
-    state_of_charge: float = num("-", "initial battery state of charge", gt=0.0, le=1.0)
+    x_m: float = number("m", "initial horizontal position")
+    altitude_m: float = number("m", "initial altitude", domain=ALTITUDE_DOMAIN)
+    airspeed_m_per_s: float = number("m/s", "initial airspeed", gt=0.0)
+    flight_path_angle_deg: float = number("deg", "initial flight-path angle", gt=-90.0, lt=90.0)
+    state_of_charge: float = number("-", "initial battery state of charge", gt=0.0, le=1.0)
 
 
 @dataclass(frozen=True)
 class ClimbConfig(_Validated):
-    target_altitude_m: float = num("m", "altitude to reach", domain=ALTITUDE_DOMAIN)
+    target_altitude_m: float = number("m", "altitude to reach", domain=ALTITUDE_DOMAIN)
 
 
 @dataclass(frozen=True)
 class CruiseConfig(_Validated):
-    energy_budget_Wh: float = num("Wh", "battery energy available for the range mission", gt=0.0)
-    altitude_m: float = num("m", "cruise altitude", domain=ALTITUDE_DOMAIN)
+    energy_budget_Wh: float = number("Wh", "battery energy available for the range mission", gt=0.0)
+    altitude_m: float = number("m", "cruise altitude", domain=ALTITUDE_DOMAIN)
 
 
 @dataclass(frozen=True)
 class LimitsConfig(_Validated):
-    load_factor: float = num("-", "structural sizing load factor n", ge=1.0, le=20.0)
-    airspeed_min_m_per_s: float = num("m/s", "lowest airspeed", gt=0.0)
-    airspeed_max_m_per_s: float = num("m/s", "highest airspeed", gt=0.0, lt=340.0)
-    alpha_min_deg: float = num("deg", "lowest angle of attack", ge=-30.0, le=30.0)
-    alpha_max_deg: float = num("deg", "highest angle of attack", ge=-30.0, le=30.0)
+    load_factor: float = number("-", "structural sizing load factor n", ge=1.0, le=20.0)
+    airspeed_min_m_per_s: float = number("m/s", "lowest airspeed", gt=0.0)
+    airspeed_max_m_per_s: float = number("m/s", "highest airspeed", gt=0.0, lt=340.0)
+    alpha_min_deg: float = number("deg", "lowest angle of attack", ge=-30.0, le=30.0)
+    alpha_max_deg: float = number("deg", "highest angle of attack", ge=-30.0, le=30.0)
 
     def _check(self):
         if not self.airspeed_min_m_per_s < self.airspeed_max_m_per_s:
@@ -400,9 +256,9 @@ class BaselineTrajectoryConfig(_Validated):
     follows from the target altitude. Cruise: level at a constant airspeed; the duration is free.
     """
 
-    climb_max_flight_path_angle_deg: float = num(
+    climb_max_flight_path_angle_deg: float = number(
         "deg", "largest flight-path angle of the baseline climb", gt=0.0, lt=45.0)
-    cruise_airspeed_m_per_s: float = num("m/s", "airspeed of the baseline cruise", gt=0.0)
+    cruise_airspeed_m_per_s: float = number("m/s", "airspeed of the baseline cruise", gt=0.0)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from dataclasses import dataclass
 
 import pyomo.environ as pyo
@@ -107,10 +108,47 @@ class Choice:
 FLAG = Choice((True, False))
 
 
-def ranged(default=dataclasses.MISSING, *, domain: Domain | Choice, doc: str = ""):
-    """A dataclass field whose value must lie in ``domain`` (checked by :func:`check_domains`)."""
-    return dataclasses.field(default=default,
-                             metadata={"domain": domain, "doc": doc, "unit": getattr(domain, "unit", "")})
+@dataclass(frozen=True)
+class Text:
+    """A non-empty string (a name or designation)."""
+
+    def describe(self) -> str:
+        """``'a non-empty string'``."""
+        return "a non-empty string"
+
+    def check(self, field_name: str, value) -> None:
+        """Raise :class:`DomainError` naming ``field_name`` unless ``value`` is a non-empty string."""
+        if not isinstance(value, str) or not value:
+            raise DomainError(field_name, value, "must be a non-empty string")
+
+
+TEXT = Text()
+
+
+def ranged(default=dataclasses.MISSING, *, domain: Domain | Choice | Text, doc: str = "", min_len: int = 1,
+           unit: str | None = None):
+    """A dataclass field whose value must lie in ``domain`` (checked by :func:`check_domains`).
+
+    A field annotated ``tuple[float, ...]`` holds at least ``min_len`` numbers, each in ``domain``.
+    ``unit`` (documentation) defaults to the domain's.
+    """
+    unit = getattr(domain, "unit", "") if unit is None else unit
+    return dataclasses.field(default=default, metadata={"domain": domain, "doc": doc, "min_len": min_len,
+                                                        "unit": unit})
+
+
+def number(unit: str, doc: str, *, default=dataclasses.MISSING, domain: Domain | None = None, gt=None, ge=None,
+           lt=None, le=None, min_len: int = 1):
+    """A number (or ``tuple[float, ...]``) field with its unit, documentation and allowed range.
+
+    ``domain``: a :class:`Domain` shared with another field (one source for both); otherwise the
+    range from gt / ge (lower limit, open / closed) and lt / le (upper limit), at most one a side.
+    """
+    if domain is None:
+        domain = Domain(low=-math.inf if gt is None and ge is None else (gt if gt is not None else ge),
+                        high=math.inf if lt is None and le is None else (lt if lt is not None else le),
+                        low_open=gt is not None, high_open=lt is not None, unit=unit)
+    return ranged(default, domain=domain, doc=doc, min_len=min_len, unit=unit)
 
 
 def field_domain(cls, name: str) -> Domain | Choice:
@@ -121,15 +159,34 @@ def field_domain(cls, name: str) -> Domain | Choice:
 def check_domains(options) -> None:
     """Check every field of the dataclass instance ``options`` that carries a domain.
 
-    Fields declared with :func:`ranged`; a ``None`` value is accepted where the field's default is
-    ``None`` (an option that is off). Raises :class:`DomainError` naming the field.
+    Fields declared with :func:`ranged` or :func:`number`; a field annotated ``int`` takes
+    integers only, one annotated ``float`` is stored as a float, one annotated ``tuple[float,
+    ...]`` as a tuple of floats, each checked (``field[i]``). A ``None`` value is accepted where the
+    field's default is ``None`` (an option that is off). Raises :class:`DomainError` naming the field.
     """
+    hints = typing.get_type_hints(type(options))
     for f in dataclasses.fields(options):
         domain = f.metadata.get("domain")
         value = getattr(options, f.name)
         if domain is None or (value is None and f.default is None):
             continue
-        domain.check(f.name, value)
+        hint = hints[f.name]
+        if typing.get_origin(hint) is tuple:
+            if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+                raise DomainError(f.name, value, f"must be a list of numbers; {domain.describe()}")
+            if len(value) < f.metadata["min_len"]:
+                raise DomainError(f.name, value, f"needs at least {f.metadata['min_len']} values")
+            for i, item in enumerate(value):
+                domain.check(f"{f.name}[{i}]", item)
+            object.__setattr__(options, f.name, tuple(float(item) for item in value))
+        elif isinstance(domain, Domain):
+            if hint is int and not domain.integer:
+                domain = dataclasses.replace(domain, integer=True)
+            domain.check(f.name, value)
+            if hint is float:
+                object.__setattr__(options, f.name, float(value))
+        else:
+            domain.check(f.name, value)
 
 
 def require_in_range(field: str, value: float, low: float = -math.inf, high: float = math.inf,

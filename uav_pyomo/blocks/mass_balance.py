@@ -6,11 +6,29 @@ condition: the dynamics and trim blocks at every condition read its scalar outpu
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import pyomo.environ as pyo
 
-from uav_pyomo.config import MassConfig
+from uav_pyomo.blocks.block_tools import check_domains, number
 
 u = pyo.units
+
+
+@dataclass(frozen=True)
+class MassConfig:
+    """Masses and component positions (x aft of the wing root leading edge)."""
+
+    mtow_kg: float = number("kg", "maximum take-off mass", gt=0.0)
+    empty_mass_kg: float = number("kg", "empty mass without battery, payload and spar", gt=0.0)
+    payload_mass_kg: float = number("kg", "payload mass", ge=0.0)
+    empty_cg_ahead_of_wing_trailing_edge_m: float = number("m", "empty CG distance ahead of root TE")
+    battery_cg_x_m: float = number("m", "battery CG x")
+    payload_cg_x_m: float = number("m", "payload CG x")
+    skin_areal_mass_kg_per_m2: float = number("kg/m^2", "skin/rib mass per planform area", ge=0.0)
+
+    def __post_init__(self):
+        check_domains(self)
 
 
 def build_mass_balance(block: pyo.Block, config: MassConfig) -> None:
@@ -33,7 +51,7 @@ def build_mass_balance(block: pyo.Block, config: MassConfig) -> None:
     Assumptions: the skin/rib mass acts at the spar CG; lateral CG on the symmetry plane.
     """
     if not isinstance(config, MassConfig):
-        raise TypeError(f"expected a MassConfig (from uav_pyomo.config), got {type(config).__name__}")
+        raise TypeError(f"expected a MassConfig, got {type(config).__name__}")
     block.empty_mass = pyo.Param(initialize=config.empty_mass_kg, units=u.kg, mutable=True)
     block.payload_mass = pyo.Param(initialize=config.payload_mass_kg, units=u.kg, mutable=True)
     block.mtow = pyo.Param(initialize=config.mtow_kg, units=u.kg, mutable=True)

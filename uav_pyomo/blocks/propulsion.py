@@ -18,13 +18,13 @@ Sign conventions: battery current > 0 discharging; all powers > 0 flowing to the
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import declare_input
-from uav_pyomo.config import BatteryConfig, EscConfig, MotorConfig, PropellerConfig
+from uav_pyomo.blocks.block_tools import TEXT, DomainError, check_domains, declare_input, number, ranged
 
 u = pyo.units
 _NEWTON_MAX_STEPS = 60  # bisection safeguard: at least halves the bracket, 2^-60 < 1e-18
@@ -32,9 +32,9 @@ _NEWTON_RELATIVE_TOLERANCE = 1e-14
 
 
 def _require(config, cls) -> None:
-    """Blocks take validated config objects only (see :mod:`uav_pyomo.config`)."""
+    """Blocks take validated config objects only (the dataclasses below)."""
     if not isinstance(config, cls):
-        raise TypeError(f"expected a {cls.__name__} (from uav_pyomo.config), got {type(config).__name__}")
+        raise TypeError(f"expected a {cls.__name__}, got {type(config).__name__}")
 
 
 def _condition_set(block: pyo.Block, conditions):
@@ -64,6 +64,118 @@ def _set_values(indexed, conditions, values) -> None:
 
 def _scale(suffix, component, factor: float) -> None:
     suffix[component] = float(factor)
+
+
+# ----------------------------------------------------------------------------------------------
+# Configurations (also the configuration's battery, esc, motor and propeller sections)
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BatteryConfig:
+    """Battery pack: cells in series and parallel, OCV(state of charge) curve per cell."""
+
+    mass_kg: float = number("kg", "pack mass", gt=0.0)
+    specific_energy_Wh_per_kg: float = number("Wh/kg", "pack specific energy", gt=0.0, le=1000.0)
+    cells_in_series: int = number("-", "cells in series", ge=1, le=100)
+    cells_in_parallel: int = number("-", "cells in parallel", ge=1, le=1000)
+    cell_resistance_ohm: float = number("ohm", "internal resistance of one cell", ge=0.0, lt=10.0)
+    max_c_rate_per_h: float = number("1/h", "max discharge current / capacity", gt=0.0)
+    min_state_of_charge: float = number("-", "lowest allowed state of charge", ge=0.0, lt=1.0)
+    ocv_exp_coefficient_V: float = number("V", "a in V_oc = a exp(b s) + poly(s)")
+    ocv_exp_rate: float = number("-", "b in V_oc = a exp(b s) + poly(s)")
+    ocv_polynomial_V: tuple[float, ...] = number("V", "c0..ck of poly(s) = sum c_k s^k")
+
+    def cell_ocv_V(self, state_of_charge):
+        """Open-circuit voltage of one cell (numpy-friendly)."""
+        s = np.asarray(state_of_charge, dtype=float)
+        poly = sum(c * s**k for k, c in enumerate(self.ocv_polynomial_V))
+        return self.ocv_exp_coefficient_V * np.exp(self.ocv_exp_rate * s) + poly
+
+    def mean_cell_ocv_V(self, s_low: float = 0.0, s_high: float = 1.0) -> float:
+        """Mean of the cell OCV over [s_low, s_high], in closed form."""
+        a, b = self.ocv_exp_coefficient_V, self.ocv_exp_rate
+        exp_part = a / b * (math.exp(b * s_high) - math.exp(b * s_low))
+        poly_part = sum(
+            c / (k + 1) * (s_high ** (k + 1) - s_low ** (k + 1))
+            for k, c in enumerate(self.ocv_polynomial_V))
+        return (exp_part + poly_part) / (s_high - s_low)
+
+    @property
+    def energy_Wh(self) -> float:
+        """Pack energy = mass x specific energy."""
+        return self.mass_kg * self.specific_energy_Wh_per_kg
+
+    @property
+    def capacity_Ah(self) -> float:
+        """Capacity such that a full open-circuit discharge (s 1 -> 0) delivers energy_Wh."""
+        return self.energy_Wh / (self.cells_in_series * self.mean_cell_ocv_V())
+
+    @property
+    def pack_resistance_ohm(self) -> float:
+        return self.cells_in_series * self.cell_resistance_ohm / self.cells_in_parallel
+
+    def __post_init__(self):
+        check_domains(self)
+        ocv = self.cell_ocv_V([self.min_state_of_charge, 0.5 * (1 + self.min_state_of_charge), 1.0])
+        if not all(v > 0 for v in ocv) or not (ocv[0] < ocv[1] < ocv[2]):
+            raise DomainError(
+                "ocv_polynomial_V", list(self.ocv_polynomial_V),
+                "the cell OCV curve must be positive and increase with state of charge "
+                f"on [min_state_of_charge, 1]; got {[round(float(v), 4) for v in ocv]} V")
+
+
+@dataclass(frozen=True)
+class EscConfig:
+    """Electronic speed controller."""
+
+    efficiency: float = number("-", "motor power / battery power", gt=0.0, le=1.0)
+
+    def __post_init__(self):
+        check_domains(self)
+
+
+@dataclass(frozen=True)
+class MotorConfig:
+    """Brushless DC motor (datasheet units; SI conversions as properties)."""
+
+    name: str = ranged(domain=TEXT, doc="motor designation")
+    kv_rpm_per_V: float = number("rpm/V", "speed constant Kv", gt=0.0)
+    resistance_ohm: float = number("ohm", "winding resistance", gt=0.0)
+    no_load_current_A: float = number("A", "no-load current I0", ge=0.0)
+    max_current_A: float = number("A", "max continuous current", gt=0.0)
+    max_power_W: float = number("W", "max electrical input power", gt=0.0)
+
+    @property
+    def kv_rad_per_s_per_V(self) -> float:
+        return self.kv_rpm_per_V * 2.0 * math.pi / 60.0
+
+    def __post_init__(self):
+        check_domains(self)
+        if self.no_load_current_A >= self.max_current_A:
+            raise DomainError("no_load_current_A", self.no_load_current_A,
+                              f"must be < max_current_A = {self.max_current_A} A")
+
+
+@dataclass(frozen=True)
+class PropellerConfig:
+    """Fixed-pitch propeller: C_T(J) polynomial, momentum-theory induced power, profile power."""
+
+    name: str = ranged(domain=TEXT, doc="propeller designation")
+    diameter_m: float = number("m", "diameter D", gt=0.0)
+    pitch_m: float = number("m", "geometric pitch", gt=0.0)
+    thrust_coefficients: tuple[float, ...] = number("-", "c0, c1, c2 of C_T(J) = c0 + c1 J + c2 J^2")
+    induced_power_factor: float = number("-", "k >= 1 on the ideal induced power", ge=1.0, le=3.0)
+    profile_power_coefficient: float = number("-", "profile C_P0 >= 0", ge=0.0, lt=1.0)
+
+    def __post_init__(self):
+        check_domains(self)
+        if len(self.thrust_coefficients) != 3:
+            raise DomainError("thrust_coefficients", list(self.thrust_coefficients),
+                              "needs exactly 3 values (c0, c1, c2)")
+        if self.thrust_coefficients[0] <= 0.0:
+            raise DomainError("thrust_coefficients[0]", self.thrust_coefficients[0],
+                              "the static thrust coefficient must be > 0")
 
 
 # ----------------------------------------------------------------------------------------------
