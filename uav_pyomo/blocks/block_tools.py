@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import typing
 from dataclasses import dataclass
 
@@ -80,8 +81,7 @@ class Domain:
     def check(self, field_name: str, value) -> None:
         """Raise :class:`DomainError` naming ``field_name`` unless ``value`` is a number in the domain."""
         kind = "an integer" if self.integer else "a number"
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
-                self.integer and not isinstance(value, int)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral if self.integer else numbers.Real):
             raise DomainError(field_name, value, f"must be {kind}; {self.describe()}")
         if not math.isfinite(value):
             raise DomainError(field_name, value, f"must be finite; {self.describe()}")

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import declare_input, require_in_range
+from uav_pyomo.blocks.block_tools import check_domains, declare_input, number, require_in_range
 
 u = pyo.units
 
@@ -55,24 +55,18 @@ class PolarConfig:
         CL_max, in (0, 3].
     """
 
-    zero_alpha_lift_coefficient: float = 0.2
-    lift_curve_slope_per_rad: float = 2 * math.pi * _BASELINE_ASPECT_RATIO / (_BASELINE_ASPECT_RATIO + 2)
-    zero_lift_drag_coefficient: float = 0.03
-    induced_drag_factor: float = 1.0 / (math.pi * 0.8 * _BASELINE_ASPECT_RATIO)
-    reference_area_m2: float = 0.5
-    max_lift_coefficient: float = 1.2
+    zero_alpha_lift_coefficient: float = number("-", "CL0", default=0.2, ge=-1.0, le=1.0)
+    lift_curve_slope_per_rad: float = number(
+        "1/rad", "CL_alpha", default=2 * math.pi * _BASELINE_ASPECT_RATIO / (_BASELINE_ASPECT_RATIO + 2),
+        gt=0.0, le=2 * math.pi)
+    zero_lift_drag_coefficient: float = number("-", "CD0", default=0.03, gt=0.0, lt=0.5)
+    induced_drag_factor: float = number("-", "k = 1 / (pi e AR)", default=1.0 / (math.pi * 0.8 * _BASELINE_ASPECT_RATIO),
+                                        gt=0.0, lt=1.0)
+    reference_area_m2: float = number("m^2", "S_ref", default=0.5, gt=0.0, lt=100.0)
+    max_lift_coefficient: float = number("-", "CL_max", default=1.2, gt=0.0, le=3.0)
 
     def __post_init__(self):
-        require_in_range("zero_alpha_lift_coefficient", self.zero_alpha_lift_coefficient, -1.0, 1.0)
-        require_in_range("lift_curve_slope_per_rad", self.lift_curve_slope_per_rad, 0.0, 2 * math.pi,
-                         low_open=True)
-        require_in_range("zero_lift_drag_coefficient", self.zero_lift_drag_coefficient, 0.0, 0.5,
-                         low_open=True, high_open=True)
-        require_in_range("induced_drag_factor", self.induced_drag_factor, 0.0, 1.0,
-                         low_open=True, high_open=True)
-        require_in_range("reference_area_m2", self.reference_area_m2, 0.0, 100.0,
-                         low_open=True, high_open=True)
-        require_in_range("max_lift_coefficient", self.max_lift_coefficient, 0.0, 3.0, low_open=True)
+        check_domains(self)
         require_in_range("max_lift_coefficient - zero_alpha_lift_coefficient",
                          self.max_lift_coefficient - self.zero_alpha_lift_coefficient, 0.0,
                          low_open=True)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import declare_input, require_in_range
+from uav_pyomo.blocks.block_tools import check_domains, declare_input, number
 
 u = pyo.units
 
@@ -45,21 +45,14 @@ class SimplePropulsionConfig:
         Energy stored in the full pack (Wh), in (0, 1e5); default 4S 5 Ah = 74 Wh.
     """
 
-    max_shaft_power_W: float = 300.0
-    propeller_efficiency: float = 0.65
-    chain_efficiency: float = 0.85
-    nominal_voltage_V: float = 14.8
-    battery_capacity_Wh: float = 74.0
+    max_shaft_power_W: float = number("W", "P_max", default=300.0, gt=0.0, lt=1e5)
+    propeller_efficiency: float = number("-", "eta_prop", default=0.65, gt=0.0, le=1.0)
+    chain_efficiency: float = number("-", "eta_chain from battery to shaft", default=0.85, gt=0.0, le=1.0)
+    nominal_voltage_V: float = number("V", "pack voltage for the battery current", default=14.8, gt=0.0, lt=1000.0)
+    battery_capacity_Wh: float = number("Wh", "energy of the full pack", default=74.0, gt=0.0, lt=1e5)
 
     def __post_init__(self):
-        require_in_range("max_shaft_power_W", self.max_shaft_power_W, 0.0, 1e5,
-                         low_open=True, high_open=True)
-        require_in_range("propeller_efficiency", self.propeller_efficiency, 0.0, 1.0, low_open=True)
-        require_in_range("chain_efficiency", self.chain_efficiency, 0.0, 1.0, low_open=True)
-        require_in_range("nominal_voltage_V", self.nominal_voltage_V, 0.0, 1000.0,
-                         low_open=True, high_open=True)
-        require_in_range("battery_capacity_Wh", self.battery_capacity_Wh, 0.0, 1e5,
-                         low_open=True, high_open=True)
+        check_domains(self)
 
     def thrust(self, throttle, airspeed_m_s):
         """Thrust (N), numpy twin."""
