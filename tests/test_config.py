@@ -11,6 +11,7 @@ from scipy.integrate import quad
 
 from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN, isa_troposphere
 from uav_pyomo.blocks.block_tools import DomainError, field_domain
+from uav_pyomo.blocks.geometry import ROOT_CHORD_DOMAIN, SPAN_DOMAIN, TAPER_DOMAIN, THICKNESS_TO_CHORD_DOMAIN
 from uav_pyomo.blocks.structures import SPAR_SIZE_DOMAIN, SparMaterial, TubeSparConfig
 from uav_pyomo.config import (
     DATA_FILES,
@@ -19,6 +20,7 @@ from uav_pyomo.config import (
     CruiseConfig,
     InitialStateConfig,
     SparConfig,
+    SurfaceConfig,
     UavConfig,
     config_from_dict,
     default_data_dir,
@@ -201,12 +203,16 @@ BAD_OVERRIDES = [
     ({"design_bounds.spar_thickness_cp_m.lower": -0.001}, "design_bounds.spar_thickness_cp_m.lower",
      "allowed range (0, inf) m"),
     ({"design_bounds.spar_radius_cp_m.lower": 0.0}, "design_bounds.spar_radius_cp_m.lower", "allowed range (0, inf) m"),
-    ({"design_bounds.wing_span_m.lower": -1.0}, "design_bounds.wing_span_m.lower", "allowed range (0, inf) m"),
+    ({"design_bounds.wing_span_m.lower": -1.0}, "design_bounds.wing_span_m.lower", "allowed range [0.001, inf) m"),
     ({"design_bounds.tail_root_chord_m.lower": -0.05}, "design_bounds.tail_root_chord_m.lower",
-     "allowed range (0, inf) m"),
-    ({"design_bounds.wing_taper.lower": 0.0}, "design_bounds.wing_taper.lower", "allowed range (0, 2]"),
+     "allowed range [0.0001, inf) m"),
+    ({"design_bounds.wing_taper.lower": 0.0}, "design_bounds.wing_taper.lower", "allowed range [0.001, 2]"),
     ({"design_bounds.wing_twist_cp_deg.upper": 40.0}, "design_bounds.wing_twist_cp_deg.upper",
      "allowed range [-30, 30] deg"),
+    # planform values below the geometry block's bounds
+    ({"wing.span_m": 0.0005}, "wing.span_m", "allowed range [0.001, inf) m"),
+    ({"tail.taper": 0.0005}, "tail.taper", "allowed range [0.001, 2]"),
+    ({"wing.thickness_to_chord": 0.0005}, "wing.thickness_to_chord", "allowed range [0.001, 0.4)"),
     ({"wing.spar.thickness_cp_m": [0.0, 0.001]}, "wing.spar.thickness_cp_m[0]", "allowed range (0, inf) m"),
     # positions within two length scales (the baseline's largest dimension: wing span 2 m) of the wing root LE
     ({"mass.battery_cg_x_m": 1e6}, "mass.battery_cg_x_m", "allowed range [-4, 4] m"),
@@ -306,6 +312,12 @@ def test_shared_domains_are_one_object():
         assert field_domain(section, name) is ALTITUDE_DOMAIN
     assert field_domain(SparConfig, "thickness_cp_m") is SPAR_SIZE_DOMAIN
     assert field_domain(SparConfig, "radius_cp_m") is SPAR_SIZE_DOMAIN
+    assert field_domain(SurfaceConfig, "span_m") is SPAN_DOMAIN
+    assert field_domain(SurfaceConfig, "root_chord_m") is ROOT_CHORD_DOMAIN
+    # narrowed, never widened: every t/c and taper the configuration accepts fits the geometry's bounds
+    assert field_domain(SurfaceConfig, "thickness_to_chord").low == THICKNESS_TO_CHORD_DOMAIN.low
+    assert field_domain(SurfaceConfig, "thickness_to_chord").high <= THICKNESS_TO_CHORD_DOMAIN.high
+    assert field_domain(SurfaceConfig, "taper").low == TAPER_DOMAIN.low
 
 
 def test_altitudes_the_configuration_accepts_are_within_the_trajectory_and_atmosphere(baseline):

@@ -32,6 +32,7 @@ from types import MappingProxyType
 
 from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN
 from uav_pyomo.blocks.block_tools import Domain, DomainError, check_domains, number
+from uav_pyomo.blocks.geometry import ROOT_CHORD_DOMAIN, SPAN_DOMAIN, TAPER_DOMAIN, THICKNESS_TO_CHORD_DOMAIN
 from uav_pyomo.blocks.mass_balance import MassConfig
 from uav_pyomo.blocks.propulsion import BatteryConfig, EscConfig, MotorConfig, PropellerConfig
 from uav_pyomo.blocks.structures import SPAR_SIZE_DOMAIN, SparMaterial
@@ -125,16 +126,17 @@ class SparConfig(_Validated):
 class SurfaceConfig(_Validated):
     """Lifting-surface planform, section and position (OAS transformation conventions)."""
 
-    span_m: float = number("m", "full span b", gt=0.0)
-    root_chord_m: float = number("m", "root chord", gt=0.0)
-    taper: float = number("-", "tip chord / root chord", gt=0.0, le=2.0)
+    span_m: float = number("m", "full span b", domain=SPAN_DOMAIN)
+    root_chord_m: float = number("m", "root chord", domain=ROOT_CHORD_DOMAIN)
+    taper: float = number("-", "tip chord / root chord", domain=dataclasses.replace(TAPER_DOMAIN, high=2.0))
     sweep_deg: float = number("deg", "quarter-chord sweep (OAS sweep input)", gt=-60.0, lt=60.0)
     dihedral_deg: float = number("deg", "dihedral", gt=-30.0, lt=30.0)
     twist_cp_deg: tuple[float, ...] = number("deg", "twist control points, tip -> root", ge=-30.0, le=30.0)
     incidence_deg: float = number("deg", "incidence of the root chord", ge=-20.0, le=20.0)
     root_leading_edge_x_m: float = number("m", "x of the root leading edge (aft of wing root LE)")
     root_leading_edge_z_m: float = number("m", "z of the root leading edge")
-    thickness_to_chord: float = number("-", "airfoil t/c", gt=0.0, lt=0.4)
+    thickness_to_chord: float = number("-", "airfoil t/c",
+                                       domain=dataclasses.replace(THICKNESS_TO_CHORD_DOMAIN, high=0.4, high_open=True))
     max_thickness_chord_fraction: float = number("-", "x/c of maximum thickness", domain=MAX_THICKNESS_POSITION_DOMAIN)
 
     @property

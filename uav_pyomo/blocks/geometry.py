@@ -50,6 +50,11 @@ __all__ = [
 
 CHORDWISE_NODES_DOMAIN = Domain(2, integer=True)  # num_x
 SPANWISE_NODES_DOMAIN = Domain(3, integer=True)  # num_y, OpenAeroStruct's full-span count, odd
+# planform inputs: the Vars' bounds, and the range of the configuration values that fix them
+SPAN_DOMAIN = Domain(1e-3, unit="m")
+ROOT_CHORD_DOMAIN = Domain(1e-4, unit="m")
+TAPER_DOMAIN = Domain(1e-3, unit="-")
+THICKNESS_TO_CHORD_DOMAIN = Domain(1e-3, 0.5, unit="-")
 
 
 def require_odd_span_nodes(num_y: int) -> None:
@@ -319,13 +324,14 @@ def _declare_planform_inputs(block, config):
     block.axes = pyo.RangeSet(0, 2)
     block.twist_points = pyo.RangeSet(0, config.num_twist_cp - 1)
 
-    block.span = pyo.Var(bounds=(1e-3, None), units=u.m, doc="full span on the quarter-chord line")
-    block.root_chord = pyo.Var(bounds=(1e-4, None), units=u.m, doc="root chord")
-    block.taper = pyo.Var(bounds=(1e-3, None), units=u.dimensionless, doc="tip chord / root chord")
+    block.span = pyo.Var(bounds=(SPAN_DOMAIN.low, None), units=u.m, doc="full span on the quarter-chord line")
+    block.root_chord = pyo.Var(bounds=(ROOT_CHORD_DOMAIN.low, None), units=u.m, doc="root chord")
+    block.taper = pyo.Var(bounds=(TAPER_DOMAIN.low, None), units=u.dimensionless, doc="tip chord / root chord")
     block.sweep = pyo.Var(bounds=(-1.4, 1.4), units=u.rad, doc="quarter-chord sweep angle")
     block.dihedral = pyo.Var(bounds=(-1.4, 1.4), units=u.rad, doc="dihedral angle")
     block.twist_cp = pyo.Var(block.twist_points, units=u.rad, doc="twist control points, tip to root")
-    block.t_over_c = pyo.Var(bounds=(1e-3, 0.5), units=u.dimensionless, doc="thickness-to-chord ratio")
+    block.t_over_c = pyo.Var(bounds=(THICKNESS_TO_CHORD_DOMAIN.low, THICKNESS_TO_CHORD_DOMAIN.high),
+                             units=u.dimensionless, doc="thickness-to-chord ratio")
     block.spar_position = pyo.Var(bounds=(0.0, 1.0), units=u.dimensionless,
                                   doc="spar chordwise position as a fraction of chord")
     block.x_offset = pyo.Var(units=u.m, doc="x of the root leading edge")

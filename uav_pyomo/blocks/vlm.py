@@ -19,8 +19,8 @@ from pyomo.common.gc_manager import PauseGC
 from pyomo.core.base.indexed_component import IndexedComponent
 
 from uav_pyomo.blocks.block_tools import FLAG, Choice, Domain, DomainError, check_domains, current_values, ranged
-from uav_pyomo.blocks.geometry import (CHORDWISE_NODES_DOMAIN, SPANWISE_NODES_DOMAIN, cos, cross, dot, norm,
-                                      panel_geometry, require_odd_span_nodes, sin)
+from uav_pyomo.blocks.geometry import (CHORDWISE_NODES_DOMAIN, SPANWISE_NODES_DOMAIN, THICKNESS_TO_CHORD_DOMAIN, cos,
+                                      cross, dot, norm, panel_geometry, require_odd_span_nodes, sin)
 from uav_pyomo.blocks.viscous import viscous_drag_coefficient
 
 u = pyo.units
@@ -725,7 +725,8 @@ def _declare_surface_geometry(layout, spec):
     sb = layout.block.surface[spec.name]
     sb.chordwise_panels = pyo.RangeSet(0, spec.num_x - 2)
     sb.strips = pyo.RangeSet(0, spec.ny - 2)
-    sb.t_over_c = pyo.Var(bounds=(1e-3, 0.5), units=u.dimensionless, doc="thickness-to-chord ratio")
+    sb.t_over_c = pyo.Var(bounds=(THICKNESS_TO_CHORD_DOMAIN.low, THICKNESS_TO_CHORD_DOMAIN.high),
+                          units=u.dimensionless, doc="thickness-to-chord ratio")
     if layout.fixed:
         mesh = np.asarray(spec.mesh, dtype=float)
     else:
