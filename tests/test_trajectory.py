@@ -15,7 +15,7 @@ from pyomo.opt import check_optimal_termination
 from pyomo.util.check_units import assert_units_consistent
 
 import uav_pyomo  # noqa: F401  (registers the solver)
-from uav_pyomo.config import BatteryConfig, EscConfig, MotorConfig, PropellerConfig
+from uav_pyomo.blocks.propulsion import BatteryConfig, EscConfig, MotorConfig, PropellerConfig
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2 as G
 from uav_pyomo.dae.dynamics import STATE_NAMES
 from uav_pyomo.dae.performance import ElectricPropulsion, PolarAircraft, SimplePropulsion
@@ -294,8 +294,18 @@ def test_resimulation_needs_a_numpy_twin():
 
 # ---------------------------------------------------------------------- bad inputs
 def test_unreachable_altitude_is_reported_before_solving():
+    limits = PhaseConfig(limits=PathLimits(altitude_max_m=3000.0))
     with pytest.raises(ValueError, match="final_altitude_m = 5000.0 m is unreachable"):
-        build_climb_problem(AIRCRAFT, ClimbRequirement(final_altitude_m=5000.0))
+        build_climb_problem(AIRCRAFT, ClimbRequirement(final_altitude_m=5000.0), config=limits)
+
+
+def test_default_ceiling_is_the_atmosphere_models():
+    """Any altitude the ISA troposphere holds (and the configuration accepts) is within the default
+    path limits: a 5000 m climb builds (the ceiling was 3000 m, below the configuration's 11 km)."""
+    assert PathLimits().altitude_max_m == 11000.0
+    problem = build_climb_problem(AIRCRAFT, ClimbRequirement(final_altitude_m=5000.0),
+                                  config=PhaseConfig(transcription=TranscriptionConfig(nfe=2)))
+    assert problem.trajectory.phases["climb"] is not None
 
 
 def test_energy_budget_below_the_mechanical_energy_is_rejected():
