@@ -22,7 +22,6 @@ converted to radians by the blocks that use them.
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 import typing
 from collections.abc import Mapping

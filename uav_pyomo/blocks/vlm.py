@@ -391,12 +391,12 @@ class VLMSurface:
             if mesh.shape != shape or not np.all(np.isfinite(mesh)):
                 raise ValueError(f"mesh of {self.name}: shape {mesh.shape}, must be finite with shape {shape}")
         panels = (self.num_x - 1) * (self.ny - 1)
-        for field, dim, per_condition in (("panel_rotation", 4, 3 * panels), ("incidence", 1, 1)):
-            value = getattr(self, field)
+        for input_name, dim, per_condition in (("panel_rotation", 4, 3 * panels), ("incidence", 1, 1)):
+            value = getattr(self, input_name)
             if value is None:
                 continue
             if not isinstance(value, IndexedComponent) or value.dim() != dim or len(value) % per_condition:
-                raise ValueError(f"{field} of {self.name}: must be a Pyomo component indexed by "
+                raise ValueError(f"{input_name} of {self.name}: must be a Pyomo component indexed by "
                                  f"{'[c, i, j, k] over the panels' if dim == 4 else '[c]'}, got {value!r}")
 
     @property
@@ -591,6 +591,11 @@ def build_vlm(block, conditions, config: VLMConfig):
     ``CM`` (all over the total reference area; CM over the wing's mean aerodynamic chord),
     ``dynamic_pressure[c]``, ``reference_area``, ``surface[s].sectional_cl[c, j]``,
     ``surface[s].lift[c]`` (N). The side force of the symmetric configuration is zero.
+
+    Built section by section, in the order of declaration (which is the NLP's order of variables
+    and constraints): inputs, surface geometry, influence coefficients (numbers, then the named
+    Expressions of a free geometry), states, the freestream wake's per-condition legs,
+    circulation equations and forces per surface, totals, per-surface outputs, coefficients.
 
     Assumptions: symmetric flight (no sideslip, no roll), incompressible (no Prandtl-Glauert),
     steady, rigid surfaces (the given mesh) unless rotated (small panel rotations, linearised), uniform
