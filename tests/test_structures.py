@@ -1,7 +1,9 @@
 """Tests of the tube-spar FEM block: config, closed forms, OpenAeroStruct agreement, sizing optimum."""
 
+import dataclasses
 import json
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -13,6 +15,7 @@ from pyomo.util.check_units import assert_units_consistent
 from scipy.optimize import brentq
 
 import uav_pyomo  # noqa: F401  (registers the solver)
+from uav_pyomo.blocks.block_tools import DomainError
 from uav_pyomo.blocks.structures import (
     SparMaterial,
     TubeSparConfig,
@@ -113,6 +116,16 @@ def test_config_defaults():
 def test_config_rejects_bad_values(field, value, message):
     with pytest.raises(ValueError, match=message):
         TubeSparConfig(**{"num_nodes": 6, "material": ALUMINIUM, field: value})
+
+
+def test_config_errors_state_the_allowed_range():
+    """Block options fail with the field, the value and the allowed range (DomainError)."""
+    with pytest.raises(DomainError, match=re.escape("num_radius_cp = 6: out of range; allowed range [1, 5]")):
+        TubeSparConfig(num_nodes=6, material=ALUMINIUM, num_radius_cp=6)
+    with pytest.raises(DomainError, match=re.escape("failure = 'max': not allowed; allowed values 'element', 'ks'")):
+        TubeSparConfig(num_nodes=6, material=ALUMINIUM, failure="max")
+    with pytest.raises(DomainError, match=re.escape("safety_factor = 0.5: out of range; allowed range [1, 10]")):
+        dataclasses.replace(ALUMINIUM, safety_factor=0.5)
 
 
 @pytest.mark.parametrize("field, value", [("youngs_modulus_Pa", -1.0), ("safety_factor", 0.5),
