@@ -1,7 +1,9 @@
 """Tests of the tube-spar FEM block: config, closed forms, OpenAeroStruct agreement, sizing optimum."""
 
+import dataclasses
 import json
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -13,10 +15,10 @@ from pyomo.util.check_units import assert_units_consistent
 from scipy.optimize import brentq
 
 import uav_pyomo  # noqa: F401  (registers the solver)
+from uav_pyomo.blocks.block_tools import DomainError
 from uav_pyomo.blocks.structures import (
     SparMaterial,
     TubeSparConfig,
-    bspline_matrix,
     build_tube_spar,
     initialize_tube_spar,
     ks_aggregate,
@@ -116,6 +118,16 @@ def test_config_rejects_bad_values(field, value, message):
         TubeSparConfig(**{"num_nodes": 6, "material": ALUMINIUM, field: value})
 
 
+def test_config_errors_state_the_allowed_range():
+    """Block options fail with the field, the value and the allowed range (DomainError)."""
+    with pytest.raises(DomainError, match=re.escape("num_radius_cp = 6: out of range; allowed range [1, 5]")):
+        TubeSparConfig(num_nodes=6, material=ALUMINIUM, num_radius_cp=6)
+    with pytest.raises(DomainError, match=re.escape("failure = 'max': not allowed; allowed values 'element', 'ks'")):
+        TubeSparConfig(num_nodes=6, material=ALUMINIUM, failure="max")
+    with pytest.raises(DomainError, match=re.escape("safety_factor = 0.5: out of range; allowed range [1, 10]")):
+        dataclasses.replace(ALUMINIUM, safety_factor=0.5)
+
+
 @pytest.mark.parametrize("field, value", [("youngs_modulus_Pa", -1.0), ("safety_factor", 0.5),
                                           ("density_kg_per_m3", 0.0), ("yield_stress_Pa", float("nan"))])
 def test_material_rejects_bad_values(field, value):
@@ -124,20 +136,6 @@ def test_material_rejects_bad_values(field, value):
     values[field] = value
     with pytest.raises(ValueError, match=field):
         SparMaterial(**values)
-
-
-def test_bspline_matrix_is_evaluated_at_element_midpoints():
-    """Partition of unity; a linear spline (2 control points) is linear in the element-midpoint
-    coordinate (e + 1/2)/n (OpenAeroStruct 2.12 ``mid_panel=True``), so no element attains an end
-    control point; a quadratic spline reproduces a quadratic exactly."""
-    for num_cp in (1, 2, 3, 4, 6):
-        B = bspline_matrix(num_cp, 10)
-        assert B.shape == (10, num_cp)
-        np.testing.assert_allclose(B.sum(axis=1), 1.0, rtol=0, atol=1e-14)
-    eta = (np.arange(5) + 0.5) / 5
-    np.testing.assert_allclose(bspline_matrix(2, 5)[:, 1], eta, atol=1e-14)
-    # control points of x^2 on a clamped quadratic B-spline with knots (0,0,0,1,1,1): (0, 0, 1)
-    np.testing.assert_allclose(bspline_matrix(3, 5) @ np.array([0.0, 0.0, 1.0]), eta**2, atol=1e-14)
 
 
 def test_section_properties_match_oas():

@@ -22,13 +22,20 @@ converted to radians by the blocks that use them.
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
+
+from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN
+from uav_pyomo.blocks.block_tools import Domain, DomainError, check_domains, number
+from uav_pyomo.blocks.geometry import ROOT_CHORD_DOMAIN, SPAN_DOMAIN, TAPER_DOMAIN, THICKNESS_TO_CHORD_DOMAIN
+from uav_pyomo.blocks.mass_balance import MassConfig
+from uav_pyomo.blocks.propulsion import BatteryConfig, EscConfig, MotorConfig, PropellerConfig
+from uav_pyomo.blocks.structures import SPAR_SIZE_DOMAIN, SparMaterial
+from uav_pyomo.blocks.vlm import MAX_THICKNESS_POSITION_DOMAIN
 
 DATA_FILES = ("baseline.toml", "propulsion.toml", "materials.toml", "mission.toml")
 PROBLEMS = ("DP", "TP", "DTP")
@@ -47,14 +54,16 @@ def default_data_dir() -> Path:
     return Path(__file__).resolve().parents[1] / "data"
 
 
-class ConfigError(ValueError):
-    """Invalid configuration value: names the field (dotted path), the value and what is allowed."""
+class ConfigError(DomainError):
+    """Invalid configuration value: names the field (dotted path), the value and what is allowed.
+
+    A :class:`~uav_pyomo.blocks.block_tools.DomainError` (so a ``ValueError``): sections that are
+    block options (the spar materials) fail with the block's own domains, re-raised as this with
+    the dotted path.
+    """
 
     def __init__(self, field_path: str, value: object, allowed: str):
-        self.field = field_path
-        self.value = value
-        self.allowed = allowed
-        super().__init__(f"{field_path} = {value!r}: {allowed}")
+        super().__init__(field_path, value, allowed)
 
     def prefixed(self, prefix: str) -> ConfigError:
         """The same error with ``prefix.`` in front of the field path."""
@@ -63,65 +72,21 @@ class ConfigError(ValueError):
         return ConfigError(f"{prefix}.{self.field}", self.value, self.allowed)
 
 
-def _spec(unit: str, doc: str, *, gt=None, ge=None, lt=None, le=None, min_len=1) -> dict:
-    return {"unit": unit, "doc": doc, "gt": gt, "ge": ge, "lt": lt, "le": le, "min_len": min_len}
-
-
-def num(unit: str, doc: str, **limits):
-    """A float field with its unit, documentation and allowed range (gt/ge/lt/le)."""
-    return field(metadata=_spec(unit, doc, **limits))
-
-
-def _range_text(spec: dict) -> str:
-    low = f"({spec['gt']}" if spec["gt"] is not None else (
-        f"[{spec['ge']}" if spec["ge"] is not None else "(-inf")
-    high = f"{spec['lt']})" if spec["lt"] is not None else (
-        f"{spec['le']}]" if spec["le"] is not None else "inf)")
-    unit = f" {spec['unit']}" if spec["unit"] not in ("", "-") else ""
-    return f"allowed range {low}, {high}{unit}"
-
-
-def _check_number(path: str, value, spec: dict, integer: bool):
-    kind = "an integer" if integer else "a number"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
-        integer and not isinstance(value, int)
-    ):
-        raise ConfigError(path, value, f"must be {kind}; {_range_text(spec)}")
-    if not math.isfinite(value):
-        raise ConfigError(path, value, f"must be finite; {_range_text(spec)}")
-    ok = (
-        (spec["gt"] is None or value > spec["gt"])
-        and (spec["ge"] is None or value >= spec["ge"])
-        and (spec["lt"] is None or value < spec["lt"])
-        and (spec["le"] is None or value <= spec["le"])
-    )
-    if not ok:
-        raise ConfigError(path, value, f"out of range; {_range_text(spec)}")
-    return value if integer else float(value)
-
-
 class _Validated:
     """Mixin: type and range checks from field metadata, then the class's own ``_check``."""
 
     def __post_init__(self):
+        try:
+            check_domains(self)
+        except DomainError as err:
+            raise ConfigError(err.field, err.value, err.allowed) from None
         hints = typing.get_type_hints(type(self))
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             hint = hints[f.name]
-            spec = f.metadata
-            if hint is float or hint is int:
-                value = _check_number(f.name, value, spec, integer=hint is int)
-            elif hint is str:
+            if hint is str:
                 if not isinstance(value, str) or not value:
                     raise ConfigError(f.name, value, "must be a non-empty string")
-            elif typing.get_origin(hint) is tuple:
-                if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-                    raise ConfigError(f.name, value, f"must be a list of numbers; {_range_text(spec)}")
-                if len(value) < spec["min_len"]:
-                    raise ConfigError(f.name, value, f"needs at least {spec['min_len']} values")
-                value = tuple(
-                    _check_number(f"{f.name}[{i}]", v, spec, integer=False) for i, v in enumerate(value)
-                )
             elif dataclasses.is_dataclass(hint):
                 if not isinstance(value, hint):
                     raise ConfigError(f.name, value, f"must be a {hint.__name__}")
@@ -131,8 +96,7 @@ class _Validated:
                     isinstance(v, item_type) for v in value.values()
                 ):
                     raise ConfigError(f.name, value, f"must map names to {item_type.__name__}")
-                value = MappingProxyType(dict(value))
-            object.__setattr__(self, f.name, value)
+                object.__setattr__(self, f.name, MappingProxyType(dict(value)))
         self._check()
 
     def _check(self) -> None:
@@ -145,29 +109,14 @@ class _Validated:
 
 
 @dataclass(frozen=True)
-class MaterialConfig(_Validated):
-    """Isotropic spar material."""
-
-    youngs_modulus_Pa: float = num("Pa", "Young's modulus E", gt=0.0)
-    shear_modulus_Pa: float = num("Pa", "shear modulus G", gt=0.0)
-    yield_stress_Pa: float = num("Pa", "yield stress", gt=0.0)
-    density_kg_per_m3: float = num("kg/m^3", "density", gt=0.0)
-    safety_factor: float = num("-", "divides the yield stress for the allowable", ge=1.0)
-
-    @property
-    def allowable_stress_Pa(self) -> float:
-        """Yield stress / safety factor."""
-        return self.yield_stress_Pa / self.safety_factor
-
-
-@dataclass(frozen=True)
 class SparConfig(_Validated):
     """Tube spar of the wing; control points ordered tip -> root (as twist)."""
 
-    chord_fraction: float = num("-", "chordwise position of the spar (x/c)", gt=0.0, lt=1.0)
+    chord_fraction: float = number("-", "chordwise position of the spar (x/c)", gt=0.0, lt=1.0)
     material: str = field(metadata={"doc": "name of a section of materials.toml"})
-    radius_cp_m: tuple[float, ...] = num("m", "outer radius control points, tip -> root", gt=0.0)
-    thickness_cp_m: tuple[float, ...] = num("m", "wall thickness control points, tip -> root", gt=0.0)
+    radius_cp_m: tuple[float, ...] = number("m", "outer radius control points, tip -> root", domain=SPAR_SIZE_DOMAIN)
+    thickness_cp_m: tuple[float, ...] = number("m", "wall thickness control points, tip -> root",
+                                            domain=SPAR_SIZE_DOMAIN)
 
     def _check(self):
         if len(self.thickness_cp_m) != len(self.radius_cp_m):
@@ -183,17 +132,18 @@ class SparConfig(_Validated):
 class SurfaceConfig(_Validated):
     """Lifting-surface planform, section and position (OAS transformation conventions)."""
 
-    span_m: float = num("m", "full span b", gt=0.0)
-    root_chord_m: float = num("m", "root chord", gt=0.0)
-    taper: float = num("-", "tip chord / root chord", gt=0.0, le=2.0)
-    sweep_deg: float = num("deg", "quarter-chord sweep (OAS sweep input)", gt=-60.0, lt=60.0)
-    dihedral_deg: float = num("deg", "dihedral", gt=-30.0, lt=30.0)
-    twist_cp_deg: tuple[float, ...] = num("deg", "twist control points, tip -> root", ge=-30.0, le=30.0)
-    incidence_deg: float = num("deg", "incidence of the root chord", ge=-20.0, le=20.0)
-    root_leading_edge_x_m: float = num("m", "x of the root leading edge (aft of wing root LE)")
-    root_leading_edge_z_m: float = num("m", "z of the root leading edge")
-    thickness_to_chord: float = num("-", "airfoil t/c", gt=0.0, lt=0.4)
-    max_thickness_chord_fraction: float = num("-", "x/c of maximum thickness", gt=0.0, lt=1.0)
+    span_m: float = number("m", "full span b", domain=SPAN_DOMAIN)
+    root_chord_m: float = number("m", "root chord", domain=ROOT_CHORD_DOMAIN)
+    taper: float = number("-", "tip chord / root chord", domain=dataclasses.replace(TAPER_DOMAIN, high=2.0))
+    sweep_deg: float = number("deg", "quarter-chord sweep (OAS sweep input)", gt=-60.0, lt=60.0)
+    dihedral_deg: float = number("deg", "dihedral", gt=-30.0, lt=30.0)
+    twist_cp_deg: tuple[float, ...] = number("deg", "twist control points, tip -> root", ge=-30.0, le=30.0)
+    incidence_deg: float = number("deg", "incidence of the root chord", ge=-20.0, le=20.0)
+    root_leading_edge_x_m: float = number("m", "x of the root leading edge (aft of wing root LE)")
+    root_leading_edge_z_m: float = number("m", "z of the root leading edge")
+    thickness_to_chord: float = number("-", "airfoil t/c",
+                                       domain=dataclasses.replace(THICKNESS_TO_CHORD_DOMAIN, high=0.4, high_open=True))
+    max_thickness_chord_fraction: float = number("-", "x/c of maximum thickness", domain=MAX_THICKNESS_POSITION_DOMAIN)
 
     @property
     def tip_chord_m(self) -> float:
@@ -218,134 +168,18 @@ class WingConfig(SurfaceConfig):
 
 
 @dataclass(frozen=True)
-class MassConfig(_Validated):
-    """Masses and component positions (x aft of the wing root leading edge)."""
-
-    mtow_kg: float = num("kg", "maximum take-off mass", gt=0.0)
-    empty_mass_kg: float = num("kg", "empty mass without battery, payload and spar", gt=0.0)
-    payload_mass_kg: float = num("kg", "payload mass", ge=0.0)
-    empty_cg_ahead_of_wing_trailing_edge_m: float = num("m", "empty CG distance ahead of root TE")
-    battery_cg_x_m: float = num("m", "battery CG x")
-    payload_cg_x_m: float = num("m", "payload CG x")
-    skin_areal_mass_kg_per_m2: float = num("kg/m^2", "skin/rib mass per planform area", ge=0.0)
-
-
-@dataclass(frozen=True)
 class DragConfig(_Validated):
     """Parasitic drag not computed by the wing and tail viscous model."""
 
-    fuselage_cd0: float = num("-", "fuselage CD0 on the wing reference area", ge=0.0, lt=0.2)
-
-
-@dataclass(frozen=True)
-class BatteryConfig(_Validated):
-    """Battery pack: cells in series and parallel, OCV(state of charge) curve per cell."""
-
-    mass_kg: float = num("kg", "pack mass", gt=0.0)
-    specific_energy_Wh_per_kg: float = num("Wh/kg", "pack specific energy", gt=0.0, le=1000.0)
-    cells_in_series: int = num("-", "cells in series", ge=1, le=100)
-    cells_in_parallel: int = num("-", "cells in parallel", ge=1, le=1000)
-    cell_resistance_ohm: float = num("ohm", "internal resistance of one cell", ge=0.0, lt=10.0)
-    max_c_rate_per_h: float = num("1/h", "max discharge current / capacity", gt=0.0)
-    min_state_of_charge: float = num("-", "lowest allowed state of charge", ge=0.0, lt=1.0)
-    ocv_exp_coefficient_V: float = num("V", "a in V_oc = a exp(b s) + poly(s)")
-    ocv_exp_rate: float = num("-", "b in V_oc = a exp(b s) + poly(s)")
-    ocv_polynomial_V: tuple[float, ...] = num("V", "c0..ck of poly(s) = sum c_k s^k")
-
-    def cell_ocv_V(self, state_of_charge):
-        """Open-circuit voltage of one cell (numpy-friendly)."""
-        import numpy as np
-
-        s = np.asarray(state_of_charge, dtype=float)
-        poly = sum(c * s**k for k, c in enumerate(self.ocv_polynomial_V))
-        return self.ocv_exp_coefficient_V * np.exp(self.ocv_exp_rate * s) + poly
-
-    def mean_cell_ocv_V(self, s_low: float = 0.0, s_high: float = 1.0) -> float:
-        """Mean of the cell OCV over [s_low, s_high], in closed form."""
-        a, b = self.ocv_exp_coefficient_V, self.ocv_exp_rate
-        exp_part = a / b * (math.exp(b * s_high) - math.exp(b * s_low))
-        poly_part = sum(
-            c / (k + 1) * (s_high ** (k + 1) - s_low ** (k + 1))
-            for k, c in enumerate(self.ocv_polynomial_V))
-        return (exp_part + poly_part) / (s_high - s_low)
-
-    @property
-    def energy_Wh(self) -> float:
-        """Pack energy = mass x specific energy."""
-        return self.mass_kg * self.specific_energy_Wh_per_kg
-
-    @property
-    def capacity_Ah(self) -> float:
-        """Capacity such that a full open-circuit discharge (s 1 -> 0) delivers energy_Wh."""
-        return self.energy_Wh / (self.cells_in_series * self.mean_cell_ocv_V())
-
-    @property
-    def pack_resistance_ohm(self) -> float:
-        return self.cells_in_series * self.cell_resistance_ohm / self.cells_in_parallel
-
-    def _check(self):
-        ocv = self.cell_ocv_V([self.min_state_of_charge, 0.5 * (1 + self.min_state_of_charge), 1.0])
-        if not all(v > 0 for v in ocv) or not (ocv[0] < ocv[1] < ocv[2]):
-            raise ConfigError(
-                "ocv_polynomial_V", list(self.ocv_polynomial_V),
-                "the cell OCV curve must be positive and increase with state of charge "
-                f"on [min_state_of_charge, 1]; got {[round(float(v), 4) for v in ocv]} V")
-
-
-@dataclass(frozen=True)
-class EscConfig(_Validated):
-    """Electronic speed controller."""
-
-    efficiency: float = num("-", "motor power / battery power", gt=0.0, le=1.0)
-
-
-@dataclass(frozen=True)
-class MotorConfig(_Validated):
-    """Brushless DC motor (datasheet units; SI conversions as properties)."""
-
-    name: str = field(metadata={"doc": "motor designation"})
-    kv_rpm_per_V: float = num("rpm/V", "speed constant Kv", gt=0.0)
-    resistance_ohm: float = num("ohm", "winding resistance", gt=0.0)
-    no_load_current_A: float = num("A", "no-load current I0", ge=0.0)
-    max_current_A: float = num("A", "max continuous current", gt=0.0)
-    max_power_W: float = num("W", "max electrical input power", gt=0.0)
-
-    @property
-    def kv_rad_per_s_per_V(self) -> float:
-        return self.kv_rpm_per_V * 2.0 * math.pi / 60.0
-
-    def _check(self):
-        if self.no_load_current_A >= self.max_current_A:
-            raise ConfigError("no_load_current_A", self.no_load_current_A,
-                              f"must be < max_current_A = {self.max_current_A} A")
-
-
-@dataclass(frozen=True)
-class PropellerConfig(_Validated):
-    """Fixed-pitch propeller: C_T(J) polynomial, momentum-theory induced power, profile power."""
-
-    name: str = field(metadata={"doc": "propeller designation"})
-    diameter_m: float = num("m", "diameter D", gt=0.0)
-    pitch_m: float = num("m", "geometric pitch", gt=0.0)
-    thrust_coefficients: tuple[float, ...] = num("-", "c0, c1, c2 of C_T(J) = c0 + c1 J + c2 J^2")
-    induced_power_factor: float = num("-", "k >= 1 on the ideal induced power", ge=1.0, le=3.0)
-    profile_power_coefficient: float = num("-", "profile C_P0 >= 0", ge=0.0, lt=1.0)
-
-    def _check(self):
-        if len(self.thrust_coefficients) != 3:
-            raise ConfigError("thrust_coefficients", list(self.thrust_coefficients),
-                              "needs exactly 3 values (c0, c1, c2)")
-        if self.thrust_coefficients[0] <= 0.0:
-            raise ConfigError("thrust_coefficients[0]", self.thrust_coefficients[0],
-                              "the static thrust coefficient must be > 0")
+    fuselage_cd0: float = number("-", "fuselage CD0 on the wing reference area", ge=0.0, lt=0.2)
 
 
 @dataclass(frozen=True)
 class Bound(_Validated):
     """Lower and upper bound of a design variable (same unit as the variable)."""
 
-    lower: float = num("", "lower bound")
-    upper: float = num("", "upper bound")
+    lower: float = number("", "lower bound")
+    upper: float = number("", "upper bound")
 
     def _check(self):
         if not self.lower < self.upper:
@@ -371,34 +205,46 @@ class DesignBoundsConfig(_Validated):
     tail_root_leading_edge_x_m: Bound = field(metadata={"baseline": "tail.root_leading_edge_x_m"})
     tail_incidence_deg: Bound = field(metadata={"baseline": "tail.incidence_deg"})
 
+    def _check(self):
+        """Both limits of every bound lie in the physical domain of the value they bound."""
+        for f in dataclasses.fields(self):
+            path = f.metadata["baseline"]
+            domain = _domain_at(path)
+            bound = getattr(self, f.name)
+            for side in ("lower", "upper"):
+                value = getattr(bound, side)
+                if not domain.contains(value):
+                    raise ConfigError(f"{f.name}.{side}", value,
+                                      f"out of range; {domain.describe()} (the physical domain of {path})")
+
 
 @dataclass(frozen=True)
 class InitialStateConfig(_Validated):
-    x_m: float = num("m", "initial horizontal position")
-    altitude_m: float = num("m", "initial altitude", ge=-500.0, le=11000.0)
-    airspeed_m_per_s: float = num("m/s", "initial airspeed", gt=0.0)
-    flight_path_angle_deg: float = num("deg", "initial flight-path angle", gt=-90.0, lt=90.0)
-    state_of_charge: float = num("-", "initial battery state of charge", gt=0.0, le=1.0)
+    x_m: float = number("m", "initial horizontal position")
+    altitude_m: float = number("m", "initial altitude", domain=ALTITUDE_DOMAIN)
+    airspeed_m_per_s: float = number("m/s", "initial airspeed", gt=0.0)
+    flight_path_angle_deg: float = number("deg", "initial flight-path angle", gt=-90.0, lt=90.0)
+    state_of_charge: float = number("-", "initial battery state of charge", gt=0.0, le=1.0)
 
 
 @dataclass(frozen=True)
 class ClimbConfig(_Validated):
-    target_altitude_m: float = num("m", "altitude to reach", ge=-500.0, le=11000.0)
+    target_altitude_m: float = number("m", "altitude to reach", domain=ALTITUDE_DOMAIN)
 
 
 @dataclass(frozen=True)
 class CruiseConfig(_Validated):
-    energy_budget_Wh: float = num("Wh", "battery energy available for the range mission", gt=0.0)
-    altitude_m: float = num("m", "cruise altitude", ge=-500.0, le=11000.0)
+    energy_budget_Wh: float = number("Wh", "battery energy available for the range mission", gt=0.0)
+    altitude_m: float = number("m", "cruise altitude", domain=ALTITUDE_DOMAIN)
 
 
 @dataclass(frozen=True)
 class LimitsConfig(_Validated):
-    load_factor: float = num("-", "structural sizing load factor n", ge=1.0, le=20.0)
-    airspeed_min_m_per_s: float = num("m/s", "lowest airspeed", gt=0.0)
-    airspeed_max_m_per_s: float = num("m/s", "highest airspeed", gt=0.0, lt=340.0)
-    alpha_min_deg: float = num("deg", "lowest angle of attack", ge=-30.0, le=30.0)
-    alpha_max_deg: float = num("deg", "highest angle of attack", ge=-30.0, le=30.0)
+    load_factor: float = number("-", "structural sizing load factor n", ge=1.0, le=20.0)
+    airspeed_min_m_per_s: float = number("m/s", "lowest airspeed", gt=0.0)
+    airspeed_max_m_per_s: float = number("m/s", "highest airspeed", gt=0.0, lt=340.0)
+    alpha_min_deg: float = number("deg", "lowest angle of attack", ge=-30.0, le=30.0)
+    alpha_max_deg: float = number("deg", "highest angle of attack", ge=-30.0, le=30.0)
 
     def _check(self):
         if not self.airspeed_min_m_per_s < self.airspeed_max_m_per_s:
@@ -418,9 +264,9 @@ class BaselineTrajectoryConfig(_Validated):
     follows from the target altitude. Cruise: level at a constant airspeed; the duration is free.
     """
 
-    climb_max_flight_path_angle_deg: float = num(
+    climb_max_flight_path_angle_deg: float = number(
         "deg", "largest flight-path angle of the baseline climb", gt=0.0, lt=45.0)
-    cruise_airspeed_m_per_s: float = num("m/s", "airspeed of the baseline cruise", gt=0.0)
+    cruise_airspeed_m_per_s: float = number("m/s", "airspeed of the baseline cruise", gt=0.0)
 
 
 @dataclass(frozen=True)
@@ -467,11 +313,11 @@ class UavConfig(_Validated):
     esc: EscConfig = field(metadata={"file": "propulsion.toml"})
     motor: MotorConfig = field(metadata={"file": "propulsion.toml"})
     propeller: PropellerConfig = field(metadata={"file": "propulsion.toml"})
-    materials: Mapping[str, MaterialConfig] = field(metadata={"file": "materials.toml"})
+    materials: Mapping[str, SparMaterial] = field(metadata={"file": "materials.toml"})
     mission: MissionConfig = field(metadata={"file": "mission.toml"})
 
     @property
-    def spar_material(self) -> MaterialConfig:
+    def spar_material(self) -> SparMaterial:
         return self.materials[self.wing.spar.material]
 
     def _check(self):
@@ -485,6 +331,7 @@ class UavConfig(_Validated):
                 "mass.mtow_kg", m.mtow_kg,
                 f"must exceed empty + battery + payload = {m.empty_mass_kg} + {self.battery.mass_kg}"
                 f" + {m.payload_mass_kg} = {fixed:.6g} kg (spar mass comes on top)")
+        self._check_positions_within_length_scale()
         self._check_spar_fits_airfoil()
         self._check_baseline_within_bounds()
         soc0 = self.mission.initial_state.state_of_charge
@@ -492,6 +339,24 @@ class UavConfig(_Validated):
             raise ConfigError("mission.initial_state.state_of_charge", soc0,
                               f"must be > battery.min_state_of_charge = "
                               f"{self.battery.min_state_of_charge}")
+
+    def _check_positions_within_length_scale(self):
+        """Positions lie within POSITION_RANGE_LENGTHS length scales of the wing root leading edge.
+
+        The length scale is the largest planform dimension in the data (span or root chord of
+        the wing or the tail; the wing span for this class of aircraft), so positions are judged
+        by sizes, never by other positions.
+        """
+        scale = max(self.wing.span_m, self.wing.root_chord_m, self.tail.span_m, self.tail.root_chord_m)
+        limit = POSITION_RANGE_LENGTHS * scale
+        bound = self.design_bounds.tail_root_leading_edge_x_m
+        for path, value in ([(p, self.get(p)) for p in POSITION_FIELDS]
+                            + [("design_bounds.tail_root_leading_edge_x_m.lower", bound.lower),
+                               ("design_bounds.tail_root_leading_edge_x_m.upper", bound.upper)]):
+            if abs(value) > limit:
+                raise ConfigError(path, value, f"out of range; allowed range [{-limit:g}, {limit:g}] m "
+                                  f"({POSITION_RANGE_LENGTHS:g} x the aircraft's length scale {scale:g} m, "
+                                  "its largest span or root chord, from the wing root leading edge)")
 
     def _check_spar_fits_airfoil(self):
         """Radius <= (t/c) c / 2 at each control point (evenly spaced tip -> root)."""
@@ -533,6 +398,21 @@ class UavConfig(_Validated):
     def with_overrides(self, overrides: Mapping[str, object]) -> UavConfig:
         """A new, fully re-validated configuration with dotted-path overrides applied."""
         return config_from_dict(apply_overrides(self.to_dict(), overrides))
+
+
+POSITION_FIELDS = ("mass.empty_cg_ahead_of_wing_trailing_edge_m", "mass.battery_cg_x_m", "mass.payload_cg_x_m",
+                   "wing.root_leading_edge_x_m", "wing.root_leading_edge_z_m",
+                   "tail.root_leading_edge_x_m", "tail.root_leading_edge_z_m")
+POSITION_RANGE_LENGTHS = 2.0  # positions within this many aircraft length scales of the wing root LE
+
+
+def _domain_at(path: str) -> Domain:
+    """The domain of the number field at dotted ``path`` of :class:`UavConfig` (e.g. ``wing.span_m``)."""
+    cls = UavConfig
+    *sections, name = path.split(".")
+    for part in sections:
+        cls = typing.get_type_hints(cls)[part]
+    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata["domain"]
 
 
 def _to_plain(obj):
@@ -577,6 +457,8 @@ def _build(cls, data, path: str):
         return cls(**kwargs)
     except ConfigError as err:
         raise err.prefixed(path) from None
+    except DomainError as err:  # a block option's own domain (e.g. a spar material)
+        raise ConfigError(join(err.field), err.value, err.allowed) from None
 
 
 def config_from_dict(data: Mapping) -> UavConfig:

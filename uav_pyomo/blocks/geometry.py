@@ -30,6 +30,8 @@ import numpy as np
 import pyomo.environ as pyo
 from scipy.interpolate import BSpline
 
+from uav_pyomo.blocks.block_tools import Choice, Domain, DomainError, check_domains, ranged
+
 __all__ = [
     "cross",
     "dot",
@@ -44,6 +46,21 @@ __all__ = [
     "initialize_lifting_surface",
     "mesh_values",
 ]
+
+
+CHORDWISE_NODES_DOMAIN = Domain(2, integer=True)  # num_x
+SPANWISE_NODES_DOMAIN = Domain(3, integer=True)  # num_y, OpenAeroStruct's full-span count, odd
+# planform inputs: the Vars' bounds, and the range of the configuration values that fix them
+SPAN_DOMAIN = Domain(1e-3, unit="m")
+ROOT_CHORD_DOMAIN = Domain(1e-4, unit="m")
+TAPER_DOMAIN = Domain(1e-3, unit="-")
+THICKNESS_TO_CHORD_DOMAIN = Domain(1e-3, 0.5, unit="-")
+
+
+def require_odd_span_nodes(num_y: int) -> None:
+    """Raise :class:`DomainError` unless the full-span node count ``num_y`` is odd (a root node)."""
+    if num_y % 2 == 0:
+        raise DomainError("num_y", num_y, f"must be odd; {SPANWISE_NODES_DOMAIN.describe()}")
 
 
 def _is_number(x) -> bool:
@@ -122,16 +139,38 @@ def bspline_basis(num_cp: int, eta) -> np.ndarray:
     return BSpline.design_matrix(eta, knots, degree).toarray()
 
 
-def bspline_matrix(num_cp: int, num_points: int) -> np.ndarray:
-    """Basis matrix ``B[num_points, num_cp]`` of OpenAeroStruct's twist B-spline.
+BSPLINE_SAMPLINGS = ("nodes", "element_midpoints")
 
-    :func:`bspline_basis` evaluated at ``linspace(0, 1, num_points)`` (the normalised spanwise
-    node coordinate of a uniformly spaced mesh, tip first); two control points give linear
-    interpolation. ``values = B @ control_points``.
+
+def bspline_matrix(num_cp: int, num_nodes: int, sampling: str = "nodes") -> np.ndarray:
+    """Basis matrix of OpenAeroStruct's spanwise B-splines on uniformly spaced nodes, tip first.
+
+    :func:`bspline_basis` (order ``min(num_cp, 4)``, clamped uniform knots) evaluated at the
+    normalised spanwise coordinates of ``num_nodes`` uniformly spaced nodes. ``values = B @
+    control_points``.
+
+    Parameters
+    ----------
+    num_cp : int
+        Control points (tip -> root), >= 1.
+    num_nodes : int
+        Nodes along the span, >= 2.
+    sampling : str
+        'nodes': at the nodes, ``eta = linspace(0, 1, num_nodes)``, ``B[num_nodes, num_cp]`` (the
+        twist, OpenAeroStruct 2.12's node coordinates); 'element_midpoints': at the midpoints of
+        the ``num_nodes - 1`` elements between them, ``eta_e = (e + 1/2) / (num_nodes - 1)``,
+        ``B[num_nodes - 1, num_cp]`` (spar radius and wall thickness, OpenAeroStruct 2.12's
+        ``get_normalized_span_coords(surface, mid_panel=True)``: the end control points are then
+        not attained by the end elements).
     """
-    if num_cp < 2:
-        raise ValueError(f"num_cp = {num_cp}: a twist B-spline needs at least 2 control points")
-    return bspline_basis(num_cp, np.linspace(0.0, 1.0, num_points))
+    if sampling not in BSPLINE_SAMPLINGS:
+        raise ValueError(f"sampling = {sampling!r}: allowed values are {', '.join(map(repr, BSPLINE_SAMPLINGS))}")
+    if not isinstance(num_nodes, int) or num_nodes < 2:
+        raise ValueError(f"num_nodes = {num_nodes!r}: must be an integer >= 2")
+    if sampling == "nodes":
+        return bspline_basis(num_cp, np.linspace(0.0, 1.0, num_nodes))
+    num_elements = num_nodes - 1
+    return bspline_basis(num_cp, (np.arange(num_elements) + 0.5) / num_elements)
 
 
 def surface_mesh(num_x, ny, span, root_chord, taper, sweep, dihedral, twist,
@@ -232,20 +271,14 @@ class LiftingSurfaceConfig:
         mesh surface) or 'projected' (area projected on the x-y plane).
     """
 
-    num_x: int = 3
-    num_y: int = 11
-    num_twist_cp: int = 2
-    s_ref_type: str = "wetted"
+    num_x: int = ranged(3, domain=CHORDWISE_NODES_DOMAIN)
+    num_y: int = ranged(11, domain=SPANWISE_NODES_DOMAIN)
+    num_twist_cp: int = ranged(2, domain=Domain(2, integer=True))
+    s_ref_type: str = ranged("wetted", domain=Choice(("wetted", "projected")))
 
     def __post_init__(self):
-        if not isinstance(self.num_x, int) or self.num_x < 2:
-            raise ValueError(f"num_x = {self.num_x!r}: must be an integer >= 2")
-        if not isinstance(self.num_y, int) or self.num_y < 3 or self.num_y % 2 == 0:
-            raise ValueError(f"num_y = {self.num_y!r}: must be an odd integer >= 3")
-        if not isinstance(self.num_twist_cp, int) or self.num_twist_cp < 2:
-            raise ValueError(f"num_twist_cp = {self.num_twist_cp!r}: must be an integer >= 2")
-        if self.s_ref_type not in ("wetted", "projected"):
-            raise ValueError(f"s_ref_type = {self.s_ref_type!r}: allowed values are 'wetted', 'projected'")
+        check_domains(self)
+        require_odd_span_nodes(self.num_y)
 
     @property
     def ny(self) -> int:
@@ -274,6 +307,15 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
     Assumptions: uniform spanwise and chordwise spacing, symmetric surface, one thickness-to-chord
     ratio for the surface.
     """
+    _declare_planform_inputs(block, config)
+    named_mesh = _declare_mesh(block, config)
+    _declare_surface_properties(block, config, named_mesh)
+    block.config = config
+    return block
+
+
+def _declare_planform_inputs(block, config):
+    """Inputs section of :func:`build_lifting_surface`: index sets and the planform Vars."""
     u = pyo.units
     nx, ny = config.num_x, config.ny
     block.chordwise_nodes = pyo.RangeSet(0, nx - 1)
@@ -282,18 +324,23 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
     block.axes = pyo.RangeSet(0, 2)
     block.twist_points = pyo.RangeSet(0, config.num_twist_cp - 1)
 
-    block.span = pyo.Var(bounds=(1e-3, None), units=u.m, doc="full span on the quarter-chord line")
-    block.root_chord = pyo.Var(bounds=(1e-4, None), units=u.m, doc="root chord")
-    block.taper = pyo.Var(bounds=(1e-3, None), units=u.dimensionless, doc="tip chord / root chord")
+    block.span = pyo.Var(bounds=(SPAN_DOMAIN.low, None), units=u.m, doc="full span on the quarter-chord line")
+    block.root_chord = pyo.Var(bounds=(ROOT_CHORD_DOMAIN.low, None), units=u.m, doc="root chord")
+    block.taper = pyo.Var(bounds=(TAPER_DOMAIN.low, None), units=u.dimensionless, doc="tip chord / root chord")
     block.sweep = pyo.Var(bounds=(-1.4, 1.4), units=u.rad, doc="quarter-chord sweep angle")
     block.dihedral = pyo.Var(bounds=(-1.4, 1.4), units=u.rad, doc="dihedral angle")
     block.twist_cp = pyo.Var(block.twist_points, units=u.rad, doc="twist control points, tip to root")
-    block.t_over_c = pyo.Var(bounds=(1e-3, 0.5), units=u.dimensionless, doc="thickness-to-chord ratio")
+    block.t_over_c = pyo.Var(bounds=(THICKNESS_TO_CHORD_DOMAIN.low, THICKNESS_TO_CHORD_DOMAIN.high),
+                             units=u.dimensionless, doc="thickness-to-chord ratio")
     block.spar_position = pyo.Var(bounds=(0.0, 1.0), units=u.dimensionless,
                                   doc="spar chordwise position as a fraction of chord")
     block.x_offset = pyo.Var(units=u.m, doc="x of the root leading edge")
     block.z_offset = pyo.Var(units=u.m, doc="z of the root leading edge")
 
+
+def _declare_mesh(block, config):
+    """Mesh section of :func:`build_lifting_surface`: twist and mesh nodes; returns the named mesh array."""
+    nx, ny = config.num_x, config.ny
     basis = bspline_matrix(config.num_twist_cp, ny)
     cps = [block.twist_cp[k] for k in block.twist_points]
     block.twist = pyo.Expression(
@@ -305,8 +352,13 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
                         twist, block.x_offset, block.z_offset)
     block.mesh = pyo.Expression(block.chordwise_nodes, block.spanwise_nodes, block.axes,
                                 rule=lambda b, i, j, k: mesh[i, j, k], doc="mesh nodes (m)")
-    named = np.array([[[block.mesh[i, j, k] for k in range(3)] for j in range(ny)] for i in range(nx)],
-                     dtype=object)
+    return np.array([[[block.mesh[i, j, k] for k in range(3)] for j in range(ny)] for i in range(nx)],
+                    dtype=object)
+
+
+def _declare_surface_properties(block, config, named):
+    """Properties section of :func:`build_lifting_surface`: areas, chords, strips, MAC, spar line."""
+    nx = config.num_x
     wetted = panel_geometry(named, "wetted")
     block.wetted_area = pyo.Expression(expr=wetted["s_ref"], doc="wetted (mesh) area of the full surface")
     block.projected_area = pyo.Expression(expr=panel_geometry(named, "projected")["s_ref"],
@@ -341,8 +393,6 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
         block.spanwise_nodes, rule=lambda b, j: 0.5 * b.t_over_c * b.chord[j],
         doc="largest spar outer radius the airfoil allows at each spar station",
     )
-    block.config = config
-    return block
 
 
 def initialize_lifting_surface(block):
