@@ -533,7 +533,7 @@ def test_config_lists_every_key_with_units_value_and_range(capsys):
     lines = capsys.readouterr().out.splitlines()
     rows = {line.split()[0]: line for line in lines[1:]}
     assert "1.25" in rows["battery.mass_kg"] and "kg" in rows["battery.mass_kg"]
-    assert "(0.0, inf)" in rows["battery.mass_kg"]
+    assert "(0, inf)" in rows["battery.mass_kg"]
     assert "mission.climb.target_altitude_m" in rows
     assert main(["config", "--set", "battery.mass_kg=-1"]) == 2
 

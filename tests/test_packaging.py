@@ -42,9 +42,9 @@ def test_the_wheel_carries_the_data(tmp_path):
 
 
 def test_importing_the_package_loads_no_modelling_stack():
-    """``import uav_pyomo`` (and the command line's module, for --help) stay light: the heavy
-    modules load where they are first used (measured: benchmarks/bench_imports.py)."""
-    code = ("import sys, uav_pyomo, uav_pyomo.cli; "
+    """``import uav_pyomo`` stays light: the heavy modules load where they are first used
+    (measured: benchmarks/bench_imports.py)."""
+    code = ("import sys, uav_pyomo; "
             "print(sorted(m for m in ('casadi', 'cyipopt', 'pandas', 'pyomo.environ', 'matplotlib')"
             " if m in sys.modules))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -567,14 +567,10 @@ def describe_fields(config: UavConfig) -> list[tuple[str, str, str, str]]:
             if dataclasses.is_dataclass(value) or isinstance(value, Mapping):
                 walk(value, key)
                 continue
-            spec = f.metadata
-            unit = spec.get("unit", "") if spec.get("unit") not in (None, "-") else ""
-            if isinstance(value, str):
-                allowed = "text"
-            elif "gt" in spec:
-                allowed = _range_text(spec).removeprefix("allowed range ")
-            else:
-                allowed = "see the data file's comments"
+            unit = f.metadata.get("unit") or ""
+            domain = f.metadata.get("domain")
+            allowed = ("see the data file's comments" if domain is None
+                       else domain.describe().removeprefix("allowed range "))
             shown = ", ".join(f"{v:g}" for v in value) if isinstance(value, tuple) else (
                 f"{value:g}" if isinstance(value, float) else str(value))
             rows.append((key, unit, f"[{shown}]" if isinstance(value, tuple) else shown, allowed))
