@@ -68,7 +68,7 @@ path is the fallback for everything else.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -83,7 +83,9 @@ from uav_pyomo.solver.evaluation import SweepWorkspace, evaluator, mapped_evalua
 from uav_pyomo.solver.jacobian import lagrangian_hessian, structured_jacobian
 from uav_pyomo.solver.row_templates import AssembledMatrix, RowTemplates
 from uav_pyomo.solver.sparse_plan import (
+    Pattern,
     PatternUnion,
+    Scatter,
     pattern,
     pattern_of_keys,
     plan_product,
@@ -559,6 +561,138 @@ class TemplatingConverter(PyomoToCasadi):
         )
 
 
+@dataclass(frozen=True)
+class _KernelMap:
+    """One template block's kernel and its derivatives, mapped over the block's entries.
+
+    Attributes
+    ----------
+    values : callable
+        ``(u, c) -> [a]``: the kernel at every entry (:func:`mapped_evaluator` convention).
+    derivatives : callable
+        ``(u, c) -> [dK/du, lower triangle of d2K/du2]`` at every entry, entry after entry;
+        the second output only with the exact Hessian.
+    n_entries, n_arguments : int
+        Entries of the block and variable arguments of each.
+    constants : numpy.ndarray
+        The entries' constant arguments, flat column-major (entry after entry).
+    diagonal_factor : numpy.ndarray
+        Per lower-triangle Hessian value of an entry, 0.5 on the diagonal and 1 below it: the
+        values of ``T_k`` (module docstring, item 3). Empty without the exact Hessian.
+    """
+
+    values: Callable
+    derivatives: Callable
+    n_entries: int
+    n_arguments: int
+    constants: np.ndarray
+    diagonal_factor: np.ndarray
+
+    @property
+    def n_slots(self) -> int:
+        """Argument slots of the block: its entries times their arguments."""
+        return self.n_entries * self.n_arguments
+
+    @property
+    def n_hessian_values(self) -> int:
+        """Lower-triangle kernel Hessian values of all entries."""
+        return self.n_entries * self.diagonal_factor.size
+
+
+@dataclass(frozen=True)
+class _Values:
+    """The kernels' inputs and outputs at one point.
+
+    Attributes
+    ----------
+    slots : numpy.ndarray
+        Argument slot values ``U(x)``, block after block, entry after entry.
+    a : numpy.ndarray
+        Placeholder values.
+    b : numpy.ndarray
+        Outer placeholders ``(a, s)``: ``a`` followed by the bilinear sums.
+    """
+
+    slots: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Point:
+    """What every derivative at one point shares (module docstring, items 3 and 4).
+
+    Attributes
+    ----------
+    a, b : numpy.ndarray
+        As in :class:`_Values`.
+    d : numpy.ndarray
+        Kernel gradients ``D``, one per argument slot.
+    kernel_hessians : list of numpy.ndarray
+        Per block, the lower-triangle kernel Hessian values of its entries, entry after entry
+        (the evaluators' buffers: valid until the next evaluation at another point).
+    v_x, a_x, b_x : numpy.ndarray
+        Nonzeros of ``v_x``, ``A_x`` and ``B_x`` in the order of their planned patterns.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    d: np.ndarray
+    kernel_hessians: list
+    v_x: np.ndarray
+    a_x: np.ndarray
+    b_x: np.ndarray
+
+
+@dataclass(frozen=True)
+class _LagrangianPoint:
+    """The outer Lagrangian's derivatives at one point, row templates included: the inputs of
+    every Hessian term.
+
+    Attributes
+    ----------
+    x : numpy.ndarray
+        The point.
+    point : _Point
+        The kernels' values and derivatives there.
+    l_b, l_xb, l_xx, l_bb : numpy.ndarray
+        ``dL/db`` and the nonzeros of ``d2L/dxdb``, ``L_xx`` (lower) and ``L_bb`` in the order
+        of their assembled patterns.
+    mu : numpy.ndarray
+        Total placeholder weights ``mu_a + s_a' mu_s``.
+    """
+
+    x: np.ndarray
+    point: _Point
+    l_b: np.ndarray
+    l_xb: np.ndarray
+    l_xx: np.ndarray
+    l_bb: np.ndarray
+    mu: np.ndarray
+
+
+@dataclass(frozen=True)
+class _HessianTerm:
+    """One term of the Hessian of the Lagrangian (module docstring, item 3).
+
+    Attributes
+    ----------
+    name : str
+        The term in the module docstring's notation.
+    kind : str
+        How it enters the lower triangle (:meth:`PatternUnion.add_term`).
+    pattern : Pattern
+        Its pattern.
+    values : callable
+        Its nonzeros at a :class:`_LagrangianPoint`, in the order of ``pattern``.
+    """
+
+    name: str
+    kind: str
+    pattern: Pattern
+    values: Callable[[_LagrangianPoint], np.ndarray]
+
+
 class TemplatedDerivatives:
     """Evaluation and bridge-assembled derivatives of an NLP with template blocks.
 
@@ -597,7 +731,26 @@ class TemplatedDerivatives:
         # The outer graph's placeholders b = (a, s): kernel entries, then bilinear sums.
         b = ca.vertcat(a, *self.bilinear.symbols) if self.bilinear else a
 
-        # Distinct arguments v and the selection of every argument slot (U = P v).
+        v = self._plan_arguments(x, blocks)
+        kernel_hessian_keys = self._plan_kernels(blocks, exact_hessian)
+        symbolic_g, g_x = self._plan_outer_graph(x, b, f, g, row_blocks or [], exact_hessian)
+        self._plan_jacobian()
+        self.hessian_pattern = pattern([], [], (self.n, self.n))
+        self._hessian_terms: list[tuple[_HessianTerm, Scatter]] = []
+        if exact_hessian:
+            if row_groups is None:
+                row_groups = [np.arange(self.m)]
+            self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(kernel_hessian_keys),
+                               self.row_templates.symbolic_groups(row_groups))
+        # the kernel Hessians weighted: reused, not reallocated
+        self._weighted_hessians = np.empty(sum(kernel.n_hessian_values for kernel in self._maps))
+        self._cache_x = None
+        self._values_x = None
+
+    # ------------------------------------------------------------------ planning
+    def _plan_arguments(self, x, blocks) -> ca.SX:
+        """Number the distinct arguments ``v`` and select every argument slot (``U = P v``);
+        return ``v``."""
         slot_arguments = [arg for b in blocks for column in b.arguments for arg in column]
         # slots mostly share their SX objects: by id first (in order of first appearance),
         # then the distinct objects by the (slower) element hash
@@ -610,9 +763,8 @@ class TemplatedDerivatives:
             if index == len(distinct_arguments):
                 distinct_arguments.append(argument)
             index_of_object[key] = index
-        select = np.fromiter(map(index_of_object.__getitem__, map(id, slot_arguments)),
-                             dtype=np.int64, count=len(slot_arguments))
-        self._select = select
+        self._select = np.fromiter(map(index_of_object.__getitem__, map(id, slot_arguments)),
+                                   dtype=np.int64, count=len(slot_arguments))
         self.nu = len(slot_arguments)
         self.nv = len(distinct_arguments)
         v = ca.vertcat(*distinct_arguments) if distinct_arguments else ca.SX(0, 1)
@@ -620,11 +772,16 @@ class TemplatedDerivatives:
         v_x = ca.jacobian(v, x)
         self._v_x_pattern = sparsity_pattern(v_x)
         self._v_x_fun = evaluator(ca.Function("arguments_x", [x], [v_x.nz[:]]))
+        return v
 
-        # Mapped kernels: values, gradients and Hessians of every entry (evaluated one at a
-        # time, so their sweeps share one workspace).
-        self._maps = []
+    def _plan_kernels(self, blocks, exact_hessian: bool) -> list[np.ndarray]:
+        """Map every kernel with its gradient (and Hessian) over its entries and plan ``D P``;
+        return, per block, the key of each kernel Hessian value in the lower triangle over the
+        distinct arguments (empty without the exact Hessian)."""
+        # evaluated one at a time, so their sweeps share one workspace
+        self._maps: list[_KernelMap] = []
         workspace = SweepWorkspace()
+        select = self._select
         d_rows, d_slots, h_keys = [], [], []
         a_offset = u_offset = 0
         for block in blocks:
@@ -636,9 +793,9 @@ class TemplatedDerivatives:
             n_e, n_u = block.n_entries, block.n_arguments
             diagonal_factor = np.zeros(0)
             if exact_hessian:
-                # the structural nonzeros of the lower triangle only (147 of 324 values for a ring
-                # entry), as the Jacobian of the gradient: 13 % fewer instructions and 40 % fewer
-                # registers than casadi.hessian's symmetric colouring for the Biot-Savart kernels
+                # the structural nonzeros of the lower triangle only, as the Jacobian of the
+                # gradient: fewer instructions and registers than casadi.hessian's colouring
+                # (benchmarks/TUNING_solver.md)
                 hessian = ca.tril(ca.jacobian(gradient, uk))
                 outputs.append(hessian.nz[:])
                 lower_r, lower_c = (np.asarray(i, dtype=np.int64)
@@ -653,10 +810,12 @@ class TemplatedDerivatives:
                 cols = select[(lower_c[None, :] + offsets).ravel()]
                 h_keys.append(np.minimum(rows, cols) * self.nv + np.maximum(rows, cols))
             derivative = ca.Function(f"{kernel.name()}_derivatives", [uk, ck], outputs)
-            self._maps.append((mapped_evaluator(kernel, n_e, workspace),
-                               mapped_evaluator(derivative, n_e, workspace),
-                               n_e, n_u,
-                               np.asarray(block.constants).ravel(order="F"), diagonal_factor))
+            self._maps.append(_KernelMap(
+                values=mapped_evaluator(kernel, n_e, workspace),
+                derivatives=mapped_evaluator(derivative, n_e, workspace),
+                n_entries=n_e, n_arguments=n_u,
+                constants=np.asarray(block.constants).ravel(order="F"),
+                diagonal_factor=diagonal_factor))
             d_rows.append(a_offset + np.repeat(np.arange(n_e), n_u))
             d_slots.append(u_offset + np.arange(n_e * n_u))
             a_offset += n_e
@@ -666,13 +825,16 @@ class TemplatedDerivatives:
         union = PatternUnion((self.na, self.nv))
         union.add_term(pattern(self._d_entry, select[np.concatenate(d_slots)], (self.na, self.nv)))
         self._dp_pattern, (self._dp_scatter,) = union.finalize()
+        return h_keys
 
-        # Outer graph in (x, b).
+    def _plan_outer_graph(self, x, b, f, g, row_blocks, exact_hessian: bool):
+        """Compile the outer graph in ``(x, b)``: ``f`` and ``g``, ``grad f`` and the
+        constraint Jacobian, repeated row blocks as row templates and the rest symbolically.
+        Return the symbolic rows of ``g`` and their ``g_x``."""
         self._fg = evaluator(ca.Function("fg_outer", [x, b], [f, g]))
         f_x, f_b = ca.gradient(f, x), ca.gradient(f, b)
         self._grad_fun = evaluator(ca.Function("grad_outer", [x, b], [f_x, f_b]))
-        # Repeated row blocks are differentiated as row templates, the rest symbolically.
-        self.row_templates = RowTemplates(g, ca.vertcat(x, b), row_blocks or [], exact_hessian)
+        self.row_templates = RowTemplates(g, ca.vertcat(x, b), row_blocks, exact_hessian)
         symbolic_g = self.row_templates.symbolic_rows(g)
         nb = self.na + self.ns
         g_x, g_b = structured_jacobian(symbolic_g, x), structured_jacobian(symbolic_g, b)
@@ -681,9 +843,11 @@ class TemplatedDerivatives:
                                     *self.row_templates.jacobian_block(0, self.n))
         self._g_b_entries = self.row_templates.jacobian_block(self.n, nb)
         self._g_b = AssembledMatrix(sparsity_pattern(g_b), *self._g_b_entries)
-        g_x_pattern, g_b_pattern = self._g_x.pattern, self._g_b.pattern
+        return symbolic_g, g_x
 
-        # B_x = [A_x; S_x] with A_x = (D P) v_x and S_x = s_x + s_a A_x; J = g_x + g_b B_x
+    def _plan_jacobian(self) -> None:
+        """Plan ``B_x = [A_x; S_x]`` with ``A_x = (D P) v_x`` and ``S_x = s_x + s_a A_x``, and
+        ``J = g_x + g_b B_x``."""
         self._a_x_plan = plan_product(self._dp_pattern, self._v_x_pattern)
         a_x = self._a_x_plan.result
         b_x = a_x
@@ -699,25 +863,15 @@ class TemplatedDerivatives:
                           np.concatenate([a_x.cols, s_x.cols]), (self.na + self.ns, self.n))
             self._s_x_nnz = s_x.nnz
         self._b_x_pattern = b_x
-        self._gb_bx_plan = plan_product(g_b_pattern, b_x)
+        self._gb_bx_plan = plan_product(self._g_b.pattern, b_x)
         union = PatternUnion((self.m, self.n))
-        union.add_term(g_x_pattern)
+        union.add_term(self._g_x.pattern)
         union.add_term(self._gb_bx_plan.result)
         self.jacobian_pattern, self._jac_scatter = union.finalize()
 
-        self.hessian_pattern = pattern([], [], (self.n, self.n))
-        if exact_hessian:
-            if row_groups is None:
-                row_groups = [np.arange(self.m)]
-            self._plan_hessian(x, b, v, f, symbolic_g, g_x, np.concatenate(h_keys),
-                               self.row_templates.symbolic_groups(row_groups))
-        # the kernel Hessians weighted: reused, not reallocated
-        self._weighted_hessians = np.empty(
-            sum(n_e * factor.size for _, _, n_e, _, _, factor in self._maps))
-        self._cache_x = None
-        self._values_x = None
-
     def _plan_hessian(self, x, b, v, f, g, g_x, kernel_hessian_keys, row_groups) -> None:
+        """Compile the outer Lagrangian's derivatives and plan ``H`` as a list of named terms,
+        which both the pattern union here and :meth:`hessian_values` walk."""
         sigma = ca.SX.sym("sigma")
         lam = ca.SX.sym("lambda", self.m)
         lagrangian = sigma * f + (ca.dot(lam, g) if self.m else 0)
@@ -737,46 +891,66 @@ class TemplatedDerivatives:
         self._l_bb = AssembledMatrix(sparsity_pattern(l_bb), *templates.hessian_block(n, nb, n, nb))
         weights = ca.SX.sym("w", self.nv)
         w_v_hessian = ca.tril(ca.hessian(ca.dot(weights, v), x)[0])
-        self._wv_fun = evaluator(
+        weighted_arguments_xx = evaluator(
             ca.Function("weighted_arguments_xx", [x, weights], [w_v_hessian.nz[:]]))
 
-        b_x = self._b_x_pattern
-        self._c_plan = plan_product(self._l_xb.pattern, b_x)
-        self._lbb_bx_plan = plan_product(self._l_bb.pattern, b_x)
-        self._bx_lbb_bx_plan = plan_product(b_x.transpose(), self._lbb_bx_plan.result)
-        # P' blockdiag(mu_k H_k) P = M + M' on the distinct arguments, M = P' blockdiag(mu_k T_k) P
-        # gathered onto the lower triangle, then v_x' M v_x + its transpose.
-        self._m_pattern, self._m_slots = pattern_of_keys(kernel_hessian_keys, (self.nv, self.nv))
-        self._m_vx_plan = plan_product(self._m_pattern, self._v_x_pattern)
-        self._vx_m_vx_plan = plan_product(self._v_x_pattern.transpose(), self._m_vx_plan.result)
-        union = PatternUnion((self.n, self.n), lower=True)
-        union.add_term(self._l_xx.pattern, "lower")
-        union.add_term(self._c_plan.result, "plus_transpose")
-        union.add_term(self._bx_lbb_bx_plan.result, "symmetric")
-        union.add_term(self._vx_m_vx_plan.result, "plus_transpose")
-        union.add_term(sparsity_pattern(w_v_hessian), "lower")
+        b_x, v_x = self._b_x_pattern, self._v_x_pattern
+        c_plan = plan_product(self._l_xb.pattern, b_x)
+        lbb_bx_plan = plan_product(self._l_bb.pattern, b_x)
+        bx_lbb_bx_plan = plan_product(b_x.transpose(), lbb_bx_plan.result)
+        # U_x' blockdiag(mu_k T_k) U_x = v_x' Q v_x with Q = P' blockdiag(mu_k T_k) P gathered
+        # onto the lower triangle over the distinct arguments
+        q_pattern, q_slots = pattern_of_keys(kernel_hessian_keys, (self.nv, self.nv))
+        q_vx_plan = plan_product(q_pattern, v_x)
+        vx_q_vx_plan = plan_product(v_x.transpose(), q_vx_plan.result)
+
+        def argument_space_term(at: _LagrangianPoint) -> np.ndarray:
+            q_values = np.bincount(
+                q_slots, weights=self._weighted_kernel_hessians(at.point.kernel_hessians, at.mu),
+                minlength=q_pattern.nnz)
+            return vx_q_vx_plan(at.point.v_x, q_vx_plan(q_values, at.point.v_x))
+
+        terms = [
+            _HessianTerm("L_xx", "lower", self._l_xx.pattern, lambda at: at.l_xx),
+            _HessianTerm("C + C'", "plus_transpose", c_plan.result,
+                         lambda at: c_plan(at.l_xb, at.point.b_x)),
+            _HessianTerm("B_x' L_bb B_x", "symmetric", bx_lbb_bx_plan.result,
+                         lambda at: bx_lbb_bx_plan(at.point.b_x,
+                                                   lbb_bx_plan(at.l_bb, at.point.b_x))),
+            _HessianTerm("Q + Q'", "plus_transpose", vx_q_vx_plan.result, argument_space_term),
+            _HessianTerm("d2(w'v)/dx2", "lower", sparsity_pattern(w_v_hessian),
+                         lambda at: weighted_arguments_xx(
+                             at.x, self._argument_weights(at.point.d, at.mu))[0]),
+        ]
         if self.bilinear:
             # sum_q mu_q d2 s_q / dx2 beyond the placeholders' own second derivatives:
             # E + E' with E = sum_t mu_q(t) e_v(t) A_x[p(t), :]
-            terms = self.bilinear
-            self._e_plan = plan_product(
-                pattern(terms.variable_index, terms.placeholder_index, (self.n, self.na)),
+            bilinear, na = self.bilinear, self.na
+            e_plan = plan_product(
+                pattern(bilinear.variable_index, bilinear.placeholder_index, (self.n, na)),
                 self._a_x_plan.result)
-            union.add_term(self._e_plan.result, "plus_transpose")
-        self.hessian_pattern, self._hess_scatter = union.finalize()
+            terms.append(_HessianTerm(
+                "E + E'", "plus_transpose", e_plan.result,
+                lambda at: e_plan(at.l_b[na:][bilinear.sum_index], at.point.a_x)))
+        union = PatternUnion((self.n, self.n), lower=True)
+        for term in terms:
+            union.add_term(term.pattern, term.kind)
+        self.hessian_pattern, scatters = union.finalize()
+        self._hessian_terms = list(zip(terms, scatters))
 
     # ------------------------------------------------------------------ evaluation
-    def _values(self, x: np.ndarray):
+    def _values(self, x: np.ndarray) -> _Values:
         """Argument slots, placeholder values ``a`` and outer placeholders ``b = (a, s)`` at x
         (cached per point)."""
         if self._values_x is not None and np.array_equal(x, self._values_x):
             return self._values_cache
-        u_values = self._v_fun(x)[0][self._select] if self.nv else np.zeros(0)
+        slots = self._v_fun(x)[0][self._select] if self.nv else np.zeros(0)
         parts = []
         offset = 0
-        for values_map, _, n_e, n_u, constants, _ in self._maps:
-            parts.append(values_map(u_values[offset: offset + n_e * n_u], constants)[0])
-            offset += n_e * n_u
+        for kernel in self._maps:
+            parts.append(kernel.values(slots[offset: offset + kernel.n_slots],
+                                       kernel.constants)[0])
+            offset += kernel.n_slots
         a = np.concatenate(parts)
         b = a
         if self.bilinear:
@@ -785,24 +959,25 @@ class TemplatedDerivatives:
                                weights=a[terms.placeholder_index] * x[terms.variable_index],
                                minlength=self.ns)
             b = np.concatenate([a, sums])
-        self._values_cache = (u_values, a, b)
+        self._values_cache = _Values(slots, a, b)
         self._values_x = x.copy()
         return self._values_cache
 
-    def _point(self, x: np.ndarray):
+    def _point(self, x: np.ndarray) -> _Point:
         """Placeholder values, kernel gradients and Hessians, ``v_x`` and ``B_x`` at x (cached)."""
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache
-        u_values, a, b = self._values(x)
+        values = self._values(x)
         gradients, hessians = [], []
         offset = 0
-        for _, derivative_map, n_e, n_u, constants, _ in self._maps:
-            outputs = derivative_map(u_values[offset: offset + n_e * n_u], constants)
+        for kernel in self._maps:
+            outputs = kernel.derivatives(values.slots[offset: offset + kernel.n_slots],
+                                         kernel.constants)
             # the gradients copied by concatenate below; the Hessians kept in the evaluators'
             # buffers, valid until their next call, which only this method makes
             gradients.append(outputs[0])
             hessians.extend(outputs[1:])
-            offset += n_e * n_u
+            offset += kernel.n_slots
         d = np.concatenate(gradients)
         dp = np.zeros(self._dp_pattern.nnz)
         self._dp_scatter.add_into(dp, d)
@@ -812,16 +987,15 @@ class TemplatedDerivatives:
         if self.bilinear:
             terms = self.bilinear
             s_x = np.zeros(self._s_x_nnz)
-            self._s_x_scatter[0].add_into(s_x, a[terms.placeholder_index])
+            self._s_x_scatter[0].add_into(s_x, values.a[terms.placeholder_index])
             self._s_x_scatter[1].add_into(s_x, self._sa_ax_plan(x[terms.variable_index], a_x))
             b_x = np.concatenate([a_x, s_x])
-        self._cache = (a, b, d, hessians, v_x, a_x, b_x)
+        self._cache = _Point(values.a, values.b, d, hessians, v_x, a_x, b_x)
         self._cache_x = x.copy()
         return self._cache
 
     def objective_and_constraints(self, x):
-        _, _, b = self._values(x)
-        f, g = self._fg(x, b)
+        f, g = self._fg(x, self._values(x).b)
         return float(f[0]) if f.size else 0.0, g
 
     def _argument_weights(self, d, entry_weights):
@@ -842,68 +1016,61 @@ class TemplatedDerivatives:
             minlength=self.na)
 
     def objective_gradient(self, x):
-        a, b, d, _, v_x, _, _ = self._point(x)
-        f_x, f_b = self._grad_fun(x, b)
-        w = self._argument_weights(d, self._placeholder_weights(x, f_b))
+        point = self._point(x)
+        f_x, f_b = self._grad_fun(x, point.b)
+        w = self._argument_weights(point.d, self._placeholder_weights(x, f_b))
         v_x_pattern = self._v_x_pattern
-        gradient = f_x + np.bincount(v_x_pattern.cols, weights=v_x * w[v_x_pattern.rows],
+        gradient = f_x + np.bincount(v_x_pattern.cols, weights=point.v_x * w[v_x_pattern.rows],
                                      minlength=self.n)
         if self.bilinear:
             terms = self.bilinear
             gradient += np.bincount(
                 terms.variable_index,
-                weights=f_b[self.na:][terms.sum_index] * a[terms.placeholder_index],
+                weights=f_b[self.na:][terms.sum_index] * point.a[terms.placeholder_index],
                 minlength=self.n)
         return gradient
 
     def jacobian_values(self, x):
-        _, b, _, _, _, _, b_x = self._point(x)
-        g_x, g_b = self._jac_fun(x, b)
-        templated = self.row_templates.jacobian_values(np.concatenate([x, b]))
+        point = self._point(x)
+        g_x, g_b = self._jac_fun(x, point.b)
+        templated = self.row_templates.jacobian_values(np.concatenate([x, point.b]))
         g_x, g_b = self._g_x.values(g_x, templated), self._g_b.values(g_b, templated)
         values = np.zeros(self.jacobian_pattern.nnz)
         self._jac_scatter[0].add_into(values, g_x)
-        self._jac_scatter[1].add_into(values, self._gb_bx_plan(g_b, b_x))
+        self._jac_scatter[1].add_into(values, self._gb_bx_plan(g_b, point.b_x))
         return values
 
     def hessian_values(self, x, sigma, lam):
-        _, b, d, hessians, v_x, a_x, b_x = self._point(x)
-        l_b, l_xb, l_xx, l_bb = self._lag_fun(x, b, sigma, lam)
-        y = np.concatenate([x, b])
+        point = self._point(x)
+        l_b, l_xb, l_xx, l_bb = self._lag_fun(x, point.b, sigma, lam)
+        y = np.concatenate([x, point.b])
         templated_jacobian = self.row_templates.jacobian_values(y)
         templated_hessian = self.row_templates.hessian_values(y, lam)
         g_rows, b_cols, source = self._g_b_entries
         l_b = l_b + np.bincount(b_cols, weights=templated_jacobian[source] * lam[g_rows],
                                 minlength=l_b.size)
-        l_xb = self._l_xb.values(l_xb, templated_hessian)
-        l_xx = self._l_xx.values(l_xx, templated_hessian)
-        l_bb = self._l_bb.values(l_bb, templated_hessian)
-        mu = self._placeholder_weights(x, l_b)
-        m_values = np.bincount(self._m_slots, weights=self._weighted_kernel_hessians(hessians, mu),
-                               minlength=self._m_pattern.nnz)
+        at = _LagrangianPoint(
+            x=x, point=point, l_b=l_b,
+            l_xb=self._l_xb.values(l_xb, templated_hessian),
+            l_xx=self._l_xx.values(l_xx, templated_hessian),
+            l_bb=self._l_bb.values(l_bb, templated_hessian),
+            mu=self._placeholder_weights(x, l_b))
         values = np.zeros(self.hessian_pattern.nnz)
-        scatter = self._hess_scatter
-        scatter[0].add_into(values, l_xx)
-        scatter[1].add_into(values, self._c_plan(l_xb, b_x))
-        scatter[2].add_into(values, self._bx_lbb_bx_plan(b_x, self._lbb_bx_plan(l_bb, b_x)))
-        scatter[3].add_into(values, self._vx_m_vx_plan(v_x, self._m_vx_plan(m_values, v_x)))
-        scatter[4].add_into(values, self._wv_fun(x, self._argument_weights(d, mu))[0])
-        if self.bilinear:
-            terms = self.bilinear
-            scatter[5].add_into(values, self._e_plan(l_b[self.na:][terms.sum_index], a_x))
+        for term, scatter in self._hessian_terms:
+            scatter.add_into(values, term.values(at))
         return values
 
-    def _weighted_kernel_hessians(self, hessians, l_a):
+    def _weighted_kernel_hessians(self, hessians, mu):
         """The lower-triangle Hessian values of every entry k (``hessians``: one array per
         block) weighted by mu_k and halved on the diagonal (the values of mu_k T_k,
         ``H_k = T_k + T_k'``), in a reused buffer."""
         weighted = self._weighted_hessians
         offset = h_offset = 0
-        for (_, _, n_e, _, _, diagonal_factor), hessian in zip(self._maps, hessians):
-            n_h = diagonal_factor.size
+        for kernel, hessian in zip(self._maps, hessians):
+            n_e, n_h = kernel.n_entries, kernel.diagonal_factor.size
             block = weighted[h_offset: h_offset + n_e * n_h].reshape(n_e, n_h)
-            np.multiply(hessian.reshape(n_e, n_h), l_a[offset: offset + n_e, None], out=block)
-            block *= diagonal_factor
+            np.multiply(hessian.reshape(n_e, n_h), mu[offset: offset + n_e, None], out=block)
+            block *= kernel.diagonal_factor
             offset += n_e
             h_offset += n_e * n_h
         return weighted
