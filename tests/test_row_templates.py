@@ -10,7 +10,7 @@ from test_templates import _compare_at_random_points, _dense, _scaled_difference
 
 from uav_pyomo.solver import solve
 from uav_pyomo.solver.nlp import CasadiNLP
-from uav_pyomo.solver.row_templates import MIN_ROW_TEMPLATE_MEMBERS, _fingerprint
+from uav_pyomo.solver.row_templates import MIN_ROW_TEMPLATE_MEMBERS, fingerprint
 
 
 def repeated_conditions_model(n_conditions=16, n_nodes=4):
@@ -98,27 +98,35 @@ def test_rows_differing_in_a_constant_are_not_merged():
     assert sorted(map(tuple, parities)) == [(0,), (1,)]
 
 
-def test_fingerprint_sees_constants_beyond_the_printed_digits():
+def test_fingerprint_sees_constants_to_the_last_bit():
     z = ca.SX.sym("z")
     third = ca.Function("rows", [z], [z / 3.0 + 1.0 / 3.0])
-    nearly_third = ca.Function("rows", [z], [z / 3.0 + (1.0 / 3.0 + 1e-12)])
-    assert _fingerprint(third)[0] == _fingerprint(nearly_third)[0]  # rounded listings alike
-    assert _fingerprint(third) != _fingerprint(nearly_third)
+    nearly_third = ca.Function("rows", [z], [z / 3.0 + (1.0 / 3.0 + 1e-16)])
+    assert 1.0 / 3.0 + 1e-16 != 1.0 / 3.0
+    assert fingerprint(third)[0] == fingerprint(nearly_third)[0]  # one program
+    assert fingerprint(third) != fingerprint(nearly_third)
     # the same program in other symbols is the same template
     w = ca.SX.sym("w")
-    assert _fingerprint(ca.Function("rows", [w], [w / 3.0 + 1.0 / 3.0])) == _fingerprint(third)
+    assert fingerprint(ca.Function("rows", [w], [w / 3.0 + 1.0 / 3.0])) == fingerprint(third)
 
 
-def test_every_operation_has_its_own_listing():
-    """The proof of identity rests on the listing naming every operation unambiguously."""
+def test_fingerprint_sees_registers_and_outputs():
+    """Programs of the same operations that read other registers or write other outputs."""
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    programs = [ca.Function("rows", [x, y], [expr]) for expr in (
+        x - y, y - x, ca.vertcat(x * y, x), ca.vertcat(x, x * y), ca.vertcat(x * y, y))]
+    assert len({fingerprint(function) for function in programs}) == len(programs)
+
+
+def test_every_operation_has_its_own_fingerprint():
+    """The proof of identity rests on the fingerprint naming every operation unambiguously."""
     x, y = ca.SX.sym("x"), ca.SX.sym("y")
     programs = {}
     for op in range(max(getattr(ca, name) for name in dir(ca) if name.startswith("OP_")) + 1):
         for expr in (ca.SX.binary(op, x, y), ca.SX.unary(op, x)):
             function = ca.Function("rows", [x, y], [expr])
             operations = tuple(function.instruction_id(k) for k in range(function.n_instructions()))
-            listing = _fingerprint(function)[0]
-            assert programs.setdefault(listing, operations) == operations, listing.decode()
+            assert programs.setdefault(fingerprint(function), operations) == operations, operations
     assert len(programs) > 50
 
 

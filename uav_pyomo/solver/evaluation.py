@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+from enum import Enum, auto
+
 import casadi as ca
 import numpy as np
 
@@ -111,6 +113,26 @@ _WORK_VALUES = 1 << 22
 MIN_SWEEP_COLUMNS = 128
 
 
+class _Step(Enum):
+    """Kinds of the steps of a :func:`column_evaluator` program, one per CasADi instruction.
+
+    A step is ``(kind, first, second, register)``, with ``register`` the work register the
+    step writes (``OUTPUT``: reads) and, per kind:
+
+    - ``INPUT``: input index and nonzero copied into the register;
+    - ``OUTPUT``: output index and nonzero the register is copied to;
+    - ``CONSTANT``: the number, ``None``;
+    - ``BINARY``: the numpy operation and its two operand registers;
+    - ``UNARY``: the numpy operation and its operand register.
+    """
+
+    INPUT = auto()
+    OUTPUT = auto()
+    CONSTANT = auto()
+    BINARY = auto()
+    UNARY = auto()
+
+
 class SweepWorkspace:
     """Scratch memory (registers, staged arguments and results) shared by column evaluators
     that never run at the same time, such as the kernels of one NLP: 160 MB of separate work
@@ -149,20 +171,21 @@ def column_evaluator(function: ca.Function, n_columns: int,
     """
     if not isinstance(function, ca.Function) or not function.is_a("SXFunction"):
         return None
+    # (kind, first, second, register); see _Step for what first and second are per kind
     program = []
     for k in range(function.n_instructions()):
         op = function.instruction_id(k)
         inputs, outputs = function.instruction_input(k), function.instruction_output(k)
         if op == ca.OP_INPUT:
-            program.append((0, inputs[0], inputs[1], outputs[0]))
+            program.append((_Step.INPUT, inputs[0], inputs[1], outputs[0]))
         elif op == ca.OP_OUTPUT:
-            program.append((1, outputs[0], outputs[1], inputs[0]))
+            program.append((_Step.OUTPUT, outputs[0], outputs[1], inputs[0]))
         elif op == ca.OP_CONST:
-            program.append((2, function.instruction_constant(k), None, outputs[0]))
+            program.append((_Step.CONSTANT, function.instruction_constant(k), None, outputs[0]))
         elif op in _BINARY:
-            program.append((3, _BINARY[op], (inputs[0], inputs[1]), outputs[0]))
+            program.append((_Step.BINARY, _BINARY[op], (inputs[0], inputs[1]), outputs[0]))
         elif op in _UNARY:
-            program.append((4, _UNARY[op], inputs[0], outputs[0]))
+            program.append((_Step.UNARY, _UNARY[op], inputs[0], outputs[0]))
         else:
             return None
     n_registers = function.sz_w()
@@ -188,21 +211,21 @@ def column_evaluator(function: ca.Function, n_columns: int,
         ins, outs = staged[: len(in_rows)], staged[len(in_rows):]
         w, in_views, out_views = list(work), [list(a) for a in ins], [list(r) for r in outs]
         operations, operands = [], []
-        for kind, first, second, target in program:
-            if kind == 3:
+        for kind, first, second, register in program:
+            if kind is _Step.BINARY:
                 operations.append(first)
-                operands.append((w[second[0]], w[second[1]], w[target]))
-            elif kind == 4:
+                operands.append((w[second[0]], w[second[1]], w[register]))
+            elif kind is _Step.UNARY:
                 operations.append(first)
-                operands.append((w[second], w[target]))
-            elif kind == 0:
+                operands.append((w[second], w[register]))
+            elif kind is _Step.INPUT:
                 operations.append(np.copyto)
-                operands.append((w[target], in_views[first][second]))
-            elif kind == 1:
+                operands.append((w[register], in_views[first][second]))
+            elif kind is _Step.OUTPUT:
                 operations.append(np.copyto)
-                operands.append((out_views[first][second], w[target]))
+                operands.append((out_views[first][second], w[register]))
             else:
-                operations.append(w[target].fill)
+                operations.append(w[register].fill)
                 operands.append((first,))
         return operations, operands, ins, outs
 

@@ -10,9 +10,10 @@ of conditions although the rows repeat. Here:
    ``G(z) = rows(z)`` of its symbols ``z = symvar(rows)`` (NLP variables and the template
    placeholders of :mod:`uav_pyomo.solver.templates`).
 2. **Proof of identity.** Two blocks share a template only if their CasADi functions are the
-   same program: the same instruction listing (operations, registers, inputs and outputs) and
-   bitwise the same constants (the listing prints constants rounded, so they are compared
-   exactly on their own). Then ``G_k(z) = G_0(z)`` for every ``z``.
+   same program (:func:`fingerprint`, read from CasADi's instruction API): the same numbers of
+   inputs and outputs, the same instructions (operation, operand registers or input nonzeros,
+   result register or output nonzero) and bitwise the same constants. Then
+   ``G_k(z) = G_0(z)`` for every ``z``.
 3. **Derivatives.** With at least :data:`MIN_ROW_TEMPLATE_MEMBERS` members, the template's
    Jacobian ``dG/dz`` and the lower triangle of ``d2(mu'G)/dz2`` are built once, evaluated over
    the members' input columns (:func:`uav_pyomo.solver.evaluation.mapped_evaluator`) and
@@ -21,7 +22,6 @@ of conditions although the rows repeat. Here:
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 import casadi as ca
@@ -33,10 +33,6 @@ from uav_pyomo.solver.sparse_plan import Pattern, PatternUnion, pattern
 # Fewer copies than this stay symbolic, so small models keep the symbolic path (a choice,
 # not a measured break-even).
 MIN_ROW_TEMPLATE_MEMBERS = 8
-
-# A constant's line in CasADi's instruction listing (``@2 = -2.5;``): the only instructions
-# that read no register and no input, whatever the number's printed form.
-_CONSTANT_LINE = re.compile(rb"^@\d+ = (?!input)[^@\n]*;$", re.MULTILINE)
 
 
 @dataclass
@@ -72,17 +68,23 @@ class RowTemplate:
         return int(self.rows.shape[0])
 
 
-def _fingerprint(function: ca.Function) -> tuple[bytes, bytes]:
-    """The instruction listing of ``function`` (with its signature) and its constants, exact
-    (see module docstring)."""
-    listing = function.str(True).encode()
-    body = listing.index(b"\n", listing.index(b"Algorithm:")) + 1
-    line_starts = np.concatenate(([0], np.flatnonzero(
-        np.frombuffer(listing, dtype=np.uint8)[body:] == ord("\n")) + 1))
-    constant_lines = np.searchsorted(
-        line_starts, [m.start() - body for m in _CONSTANT_LINE.finditer(listing, body)])
-    constants = np.array([function.instruction_constant(int(k)) for k in constant_lines])
-    return listing, constants.tobytes()
+def fingerprint(function: ca.Function) -> tuple[bytes, bytes]:
+    """What identifies the program of the SX function ``function`` (module docstring, item 2).
+
+    The codes of the program (the numbers of inputs and outputs and the output's shape, then
+    per instruction its operation, operands and results: registers, or input and output
+    nonzeros for the copies in and out) and the constants' bits. Two functions with equal fingerprints compute the same outputs
+    from the same inputs by the same operations.
+    """
+    codes = [function.n_in(), function.n_out(), *function.size_out(0)]
+    constants = []
+    for k in range(function.n_instructions()):
+        operation = function.instruction_id(k)
+        operands, results = function.instruction_input(k), function.instruction_output(k)
+        codes += (operation, len(operands), *operands, len(results), *results)
+        if operation == ca.OP_CONST:
+            constants.append(function.instruction_constant(k))
+    return np.array(codes, dtype=np.int64).tobytes(), np.array(constants, dtype=np.float64).tobytes()
 
 
 class RowTemplates:
@@ -118,7 +120,7 @@ class RowTemplates:
                     continue
                 # one scalar input per symbol: no column of them to build
                 function = ca.Function("rows", inputs, [expr])
-                members.setdefault(_fingerprint(function), []).append(
+                members.setdefault(fingerprint(function), []).append(
                     (rows, [position[s.element_hash()] for s in inputs], function))
         self.templates = [self._template(found, exact_hessian)
                           for found in members.values() if len(found) >= min_members]
