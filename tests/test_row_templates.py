@@ -51,10 +51,6 @@ def repeated_conditions_model(n_conditions=16, n_nodes=4):
     return m
 
 
-def _row_templates(nlp):
-    return nlp._templated.row_templates
-
-
 def _names_of_rows(nlp, rows):
     return {nlp.constraints[r].parent_component().name for r in rows}
 
@@ -72,12 +68,12 @@ def _assert_same_derivatives(reference, other, x, sigma, lam):
 def test_row_templates_equal_flat_and_symbolic_templated_paths():
     model = repeated_conditions_model()
     _, templated = _compare_at_random_points(model, n_points=2)
-    found = _row_templates(templated)
+    found = templated.templated_rows
     # every row is in a template: 16 node blocks, 16 lift rows, 2 x 8 limit rows
     assert found.rows.size == templated.m
     assert sorted(t.n_members for t in found.templates) == [8, 8, 16, 16]
     symbolic = CasadiNLP(model, row_templates=False)
-    assert _row_templates(symbolic).templates == []
+    assert symbolic.templated_rows.templates == []
     assert set(zip(symbolic.jacobian_rows, symbolic.jacobian_cols)) == set(
         zip(templated.jacobian_rows, templated.jacobian_cols))
     assert set(zip(symbolic.hessian_rows, symbolic.hessian_cols)) == set(
@@ -90,7 +86,7 @@ def test_row_templates_equal_flat_and_symbolic_templated_paths():
 
 def test_rows_differing_in_a_constant_are_not_merged():
     templated = CasadiNLP(repeated_conditions_model())
-    limit_templates = [t for t in _row_templates(templated).templates
+    limit_templates = [t for t in templated.templated_rows.templates
                        if _names_of_rows(templated, t.rows.ravel()) == {"limit"}]
     assert len(limit_templates) == 2
     parities = [{templated.constraints[r].index() % 2 for r in t.rows.ravel()}
@@ -135,7 +131,7 @@ def test_too_few_conditions_keep_the_symbolic_path():
                     min_template_size=8)
     assert nlp.template_blocks
     # the limit rows' 4 + 3 copies are too few; 7 node blocks and lift rows too
-    assert _row_templates(nlp).templates == []
+    assert nlp.templated_rows.templates == []
 
 
 @pytest.mark.parametrize("min_template_size", [32, 10 ** 6], ids=["kernels", "no kernels"])
@@ -144,7 +140,7 @@ def test_row_templates_same_iterations_as_flat(min_template_size):
     for templates in (False, True):
         model = repeated_conditions_model()
         nlp = CasadiNLP(model, templates=templates, min_template_size=min_template_size)
-        assert (_row_templates(nlp) if nlp._templated else nlp._row_templates).rows.size == (
+        assert nlp.templated_rows.rows.size == (
             nlp.m if templates else 0)
         result = solve(model, options={"tol": 1e-9}, nlp=nlp)
         assert check_optimal_termination(result)
@@ -158,9 +154,9 @@ def test_row_templates_without_kernels_equal_flat():
     model = repeated_conditions_model()
     flat = CasadiNLP(model, templates=False)
     rows_only = CasadiNLP(model, min_template_size=10 ** 6)
-    assert rows_only.template_blocks == [] and rows_only._templated is None
-    assert rows_only._row_templates.rows.size == rows_only.m
-    assert flat._row_templates.templates == []
+    assert rows_only.template_blocks == [] and rows_only.templated_derivatives is None
+    assert rows_only.templated_rows.rows.size == rows_only.m
+    assert flat.templated_rows.templates == []
     assert set(zip(flat.jacobian_rows, flat.jacobian_cols)) == set(
         zip(rows_only.jacobian_rows, rows_only.jacobian_cols))
     assert set(zip(flat.hessian_rows, flat.hessian_cols)) == set(

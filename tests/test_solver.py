@@ -11,6 +11,7 @@ from scipy.optimize import minimize_scalar
 
 import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.solver import (
+    ReverseTape,
     UnsupportedExpressionError,
     assert_kkt,
     kkt_certificate,
@@ -282,6 +283,8 @@ def test_every_expression_type_matches_pyomo_values():
 
 
 def test_named_expressions_are_converted_once():
+    """Two uses of a named Expression share its converted graph; the same sub-expression
+    written out twice (Pyomo builds two trees) converts twice: exp, sin and their product."""
     m = pyo.ConcreteModel()
     m.x = pyo.Var(initialize=1.0)
     m.shared = pyo.Expression(expr=pyo.exp(m.x) * pyo.sin(m.x))
@@ -289,7 +292,10 @@ def test_named_expressions_are_converted_once():
     a = converter.convert(m.shared + 1)
     b = converter.convert(m.shared * 2)
     assert ca.depends_on(a, converter.symbols[0]) and ca.depends_on(b, converter.symbols[0])
-    assert len(converter._named) == 1
+    converter = PyomoToCasadi()
+    written_out = [converter.convert(pyo.exp(m.x) * pyo.sin(m.x) + 1),
+                   converter.convert(pyo.exp(m.x) * pyo.sin(m.x) * 2)]
+    assert ca.n_nodes(ca.vertcat(a, b)) == ca.n_nodes(ca.vertcat(*written_out)) - 3
 
 
 def test_unsupported_components_raise_naming_the_component():
@@ -463,8 +469,6 @@ def test_pyomo_cyipopt_interface_cross_check():
 
 
 def test_reverse_tape_matches_finite_differences():
-    from uav_pyomo.solver.pyomo_ad import ReverseTape
-
     m, terms = _expression_zoo()
     rng = np.random.default_rng(4)
     for _ in range(3):
@@ -489,8 +493,6 @@ def test_reverse_tape_matches_finite_differences():
 def test_reverse_tape_on_a_deep_shared_graph_matches_the_analytic_gradient():
     """A chain of 300 named Expressions, each used by the next and by a root of its own: every
     node's adjoint must be complete before it passes to its children (level order)."""
-    from uav_pyomo.solver.pyomo_ad import ReverseTape
-
     m = pyo.ConcreteModel()
     m.x = pyo.Var(initialize=1.3)
     m.y = pyo.Var(initialize=0.4)

@@ -2,7 +2,6 @@
 walk and the flat path without walking every entry; wrong declarations fall back, malformed ones
 are rejected with the field named."""
 
-import collections
 import sys
 import warnings
 from pathlib import Path
@@ -19,8 +18,7 @@ from uav_pyomo.solver.templates import (
     DECLARATION_ATTRIBUTE,
     DECLARATION_SAMPLES,
     TemplateDeclarationWarning,
-    TemplatingConverter,
-    _sample_positions,
+    sample_positions,
 )
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -84,29 +82,6 @@ def kernels(nlp):
                   for b in nlp.template_blocks)
 
 
-@pytest.fixture
-def walks(monkeypatch):
-    """Signature walks per Expression component during conversions."""
-    counts = collections.Counter()
-    components = []
-    templatize, signature = TemplatingConverter._templatize, TemplatingConverter._signature
-
-    def counting_templatize(self, component):
-        components.append(component.name)
-        try:
-            templatize(self, component)
-        finally:
-            components.pop()
-
-    def counting_signature(self, expr):
-        counts[components[-1]] += 1
-        return signature(self, expr)
-
-    monkeypatch.setattr(TemplatingConverter, "_templatize", counting_templatize)
-    monkeypatch.setattr(TemplatingConverter, "_signature", counting_signature)
-    return counts
-
-
 def assert_same_functions(declared, automatic, n_points=2):
     """Declared and automatic paths: the same kernels, argument tables and patterns, hence the
     same f, g, grad f, Jacobian and Hessian values, bit for bit, at random points."""
@@ -125,11 +100,11 @@ def assert_same_functions(declared, automatic, n_points=2):
         assert declared.objective_and_constraints(x)[0] == automatic.objective_and_constraints(x)[0]
 
 
-def test_declared_groups_equal_flat_with_a_sample_walked(walks):
+def test_declared_groups_equal_flat_with_a_sample_walked():
     _, declared = _compare_at_random_points(two_shape_model())
     assert declared.declaration_fallbacks == []
     assert [(b.name, b.n_entries) for b in declared.template_blocks] == [("kernel", N_ENTRIES // 2)] * 2
-    assert walks["kernel"] == 2 * (DECLARATION_SAMPLES + 2)
+    assert declared.signature_walks["kernel"] == 2 * (DECLARATION_SAMPLES + 2)
 
 
 def test_declared_groups_give_the_automatic_functions_and_iterations():
@@ -146,16 +121,17 @@ def test_declared_groups_give_the_automatic_functions_and_iterations():
     assert optima[0] == pytest.approx(optima[2], rel=1e-10) and optima[1] == pytest.approx(optima[2], rel=1e-10)
 
 
-def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked(walks):
+def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked():
     """The free-planform wing and tail: the declared aic and force influence give the automatic
     walk's kernels, flat-equal values and patterns, and only samples are walked."""
     _, declared = _compare_at_random_points(wing_and_tail(3, 11, 2, "free"), n_points=2)
-    declared_walks = walks.copy()
     assert declared.declaration_fallbacks == []
-    assert_same_functions(declared, CasadiNLP(without_declarations(wing_and_tail(3, 11, 2, "free"))))
+    automatic = CasadiNLP(without_declarations(wing_and_tail(3, 11, 2, "free")))
+    assert_same_functions(declared, automatic)
     for name in ("aero.surface[wing].aic", "aero.surface[wing].force_influence"):
         n_kernels = sum(b.name == name for b in declared.template_blocks)
-        assert 0 < declared_walks[name] <= n_kernels * (DECLARATION_SAMPLES + 2) < walks[name]
+        walked, walked_without = declared.signature_walks[name], automatic.signature_walks[name]
+        assert 0 < walked <= n_kernels * (DECLARATION_SAMPLES + 2) < walked_without
 
 
 def test_vlm_declared_solve_takes_the_automatic_iterations():
@@ -177,12 +153,12 @@ def test_vlm_declared_solve_takes_the_automatic_iterations():
                    "force_wake_influence_from_wing")),
     # panel rotations on the jig: vector collocation influence
     ("linear", ("collocation_influence", "force_influence"))])
-def test_aerostructure_influence_is_declared(walks, coupling, declared):
+def test_aerostructure_influence_is_declared(coupling, declared):
     nlp = CasadiNLP(spar_mass_problem(3, 11, coupling))
     assert nlp.declaration_fallbacks == []
     for name in (f"aero.vlm.surface[wing].{local}" for local in declared):
         n_kernels = sum(b.name == name for b in nlp.template_blocks)
-        assert 0 < walks[name] <= n_kernels * (DECLARATION_SAMPLES + 2)
+        assert 0 < nlp.signature_walks[name] <= n_kernels * (DECLARATION_SAMPLES + 2)
     assert_same_functions(nlp, CasadiNLP(without_declarations(spar_mass_problem(3, 11, coupling))))
 
 
@@ -212,7 +188,7 @@ def _numbers_differ(model):
 def _root_differs_where_not_walked(model):
     """One even entry the verification does not walk gains a term at its root."""
     even = list(range(0, N_ENTRIES, 2))
-    walked = {even[k] for k in _sample_positions(len(even))}
+    walked = {even[k] for k in sample_positions(len(even))}
     k = next(i for i in even if i not in walked)
     model.kernel[k].set_value(model.kernel[k].expr + model.p * model.q)
 
@@ -290,8 +266,8 @@ def test_malformed_declaration_names_the_field(corrupt, field):
 
 
 def test_sample_positions_hold_first_last_and_drawn_entries():
-    positions = _sample_positions(100)
+    positions = sample_positions(100)
     assert positions[0] == 0 and positions[-1] == 99
     assert len(positions) == DECLARATION_SAMPLES + 2 and positions == sorted(set(positions))
-    assert _sample_positions(1) == [0] and _sample_positions(3) == [0, 1, 2]
-    assert np.array_equal(_sample_positions(100), positions)  # repeatable
+    assert sample_positions(1) == [0] and sample_positions(3) == [0, 1, 2]
+    assert np.array_equal(sample_positions(100), positions)  # repeatable

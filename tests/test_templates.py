@@ -16,7 +16,7 @@ from uav_pyomo.solver.sparse_plan import (
     DenseColumnsPlan,
     PatternUnion,
     ProductPlan,
-    _number_keys,
+    number_keys,
     pattern,
     plan_product,
 )
@@ -223,7 +223,7 @@ def test_entries_reading_one_argument_in_two_roles_equal_flat():
         m.i, rule=lambda m, i: m.kernel[i] * m.y[i] + m.y[i] ** 3 == 0.01 * (i - n / 2))
     m.obj = pyo.Objective(expr=sum(m.kernel[i] ** 2 for i in m.i) / n + (m.p - 1.1) ** 2)
     _, templated = _compare_at_random_points(m)
-    bridge = templated._templated
+    bridge = templated.templated_derivatives
     assert [b.name for b in templated.template_blocks] == ["kernel"]
     # three slots per entry: its node, and q as the left and as the right argument
     assert bridge.nu == 3 * (bridge.nv - 1)
@@ -416,7 +416,7 @@ def test_product_plans_match_dense_product(density, kind):
 @pytest.mark.parametrize("key_range", [50, 10**9])  # numbered by a table, by sorting
 def test_key_numbering_equals_numpy_unique(key_range):
     keys = np.random.default_rng(5).integers(0, key_range, 400)
-    distinct, positions = _number_keys(keys, key_range)
+    distinct, positions = number_keys(keys, key_range)
     expected, inverse = np.unique(keys, return_inverse=True)
     assert np.array_equal(distinct, expected) and np.array_equal(positions, inverse.ravel())
 

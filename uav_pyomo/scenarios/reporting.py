@@ -33,7 +33,7 @@ from uav_pyomo.results.plots import (
 )
 from uav_pyomo.results.tables import design_table
 from uav_pyomo.scenarios.airframe import SIZING
-from uav_pyomo.solver.pyomo_ad import ReverseTape
+from uav_pyomo.solver import ReverseTape
 
 JOULE_PER_WH = 3600.0
 

@@ -20,6 +20,7 @@ from uav_pyomo.solver.diagnostics import (
 )
 from uav_pyomo.solver.kkt import KKTReport, assert_kkt, kkt_certificate
 from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem
+from uav_pyomo.solver.pyomo_ad import ReverseTape
 
 __all__ = [
     "SOLVER_NAME",
@@ -29,6 +30,7 @@ __all__ = [
     "KKTReport",
     "FeasibilityProblem",
     "Multipliers",
+    "ReverseTape",
     "StructuralReport",
     "UnsupportedExpressionError",
     "assert_kkt",

@@ -19,7 +19,7 @@ objective as stated to each bound), the KKT conditions checked are
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -161,6 +161,147 @@ def _multiplier_maps(model, results):
     return tuple(maps)
 
 
+@dataclass
+class _Residuals:
+    """Per-entry residuals as ``(component name, value)``, collected by kind."""
+
+    feasibility: list = field(default_factory=list)
+    feasibility_scaled: list = field(default_factory=list)
+    complementarity: list = field(default_factory=list)
+    signs: list = field(default_factory=list)
+
+
+@dataclass
+class _Derivatives:
+    """The values and first derivatives the certificate needs, from the Pyomo graph.
+
+    Attributes
+    ----------
+    variables : list of VarData
+        The variables the objective and the constraints depend on, in the tape's order.
+    bodies : numpy.ndarray
+        The constraint bodies' values.
+    objective_size : float
+        ``|f|`` (0 without an objective).
+    y : numpy.ndarray
+        The constraint multipliers.
+    objective_gradient, constraint_term : numpy.ndarray
+        ``grad f`` and ``J' y`` over ``variables``.
+    """
+
+    variables: list
+    bodies: np.ndarray
+    objective_size: float
+    y: np.ndarray
+    objective_gradient: np.ndarray
+    constraint_term: np.ndarray
+
+
+def _derivatives(objective, constraints, duals) -> _Derivatives:
+    """Constraint bodies, ``grad f`` and ``J' y`` by two reverse sweeps of one tape."""
+    roots = ([objective.expr] if objective is not None else []) + [c.body for c in constraints]
+    tape = ReverseTape(roots)
+    bodies = tape.root_values[1:] if objective is not None else tape.root_values
+    objective_size = abs(float(tape.root_values[0])) if objective is not None else 0.0
+    y = np.array([float(duals.get(con, 0.0) or 0.0) for con in constraints])
+    offset = 1 if objective is not None else 0
+    weights = np.zeros(len(roots))
+    if objective is not None:
+        weights[0] = 1.0
+    objective_gradient = tape.gradient(weights)
+    weights[:] = 0.0
+    weights[offset:] = y
+    return _Derivatives(tape.variables, bodies, objective_size, y, objective_gradient,
+                        tape.gradient(weights))
+
+
+def _check_constraints(constraints, derivatives, sense, scaling, residuals) -> None:
+    """Feasibility, complementarity and multiplier signs of the constraints."""
+    objective_size = derivatives.objective_size
+    for con, body, multiplier in zip(constraints, derivatives.bodies, derivatives.y):
+        lb = -np.inf if con.lb is None else float(con.lb)
+        ub = np.inf if con.ub is None else float(con.ub)
+        violation = max(lb - body, body - ub, 0.0)
+        residuals.feasibility.append((con.name, violation))
+        scaled_violation = _relative(violation, body, lb, ub, scaling.find(con))
+        if lb != ub:
+            scaled_violation = min(scaled_violation, _relative(violation, body, lb, ub, 1.0))
+        residuals.feasibility_scaled.append((con.name, scaled_violation))
+        if lb != ub:
+            lower_part, upper_part = max(sense * multiplier, 0.0), max(-sense * multiplier, 0.0)
+            if lower_part > 0.0:
+                if np.isfinite(lb):
+                    residuals.complementarity.append((con.name, _complementarity(
+                        lower_part, body - lb, lb, objective_size)))
+                else:
+                    residuals.signs.append((con.name, lower_part))
+            if upper_part > 0.0:
+                if np.isfinite(ub):
+                    residuals.complementarity.append((con.name, _complementarity(
+                        upper_part, ub - body, ub, objective_size)))
+                else:
+                    residuals.signs.append((con.name, upper_part))
+
+
+def _check_variables(derivatives, lower_duals, upper_duals, sense, residuals):
+    """Bound feasibility, complementarity and signs of the variables; return the gradient of
+    the Lagrangian and the size of its largest part, per variable."""
+    objective_gradient, constraint_term = derivatives.objective_gradient, derivatives.constraint_term
+    residual = objective_gradient - constraint_term
+    scale = np.maximum(np.abs(objective_gradient), np.abs(constraint_term))
+    for j, var in enumerate(derivatives.variables):
+        zl = float(lower_duals.get(var, 0.0) or 0.0)
+        zu = float(upper_duals.get(var, 0.0) or 0.0)
+        residual[j] -= zl + zu
+        scale[j] = max(scale[j], abs(zl), abs(zu))
+        val = float(var.value)
+        lb, ub = var.lb, var.ub
+        bound_violation = max((lb - val) if lb is not None else 0.0,
+                              (val - ub) if ub is not None else 0.0, 0.0)
+        if bound_violation > 0.0:
+            residuals.feasibility.append((var.name, bound_violation))
+            residuals.feasibility_scaled.append((var.name, _relative(
+                bound_violation, val, -np.inf if lb is None else lb, np.inf if ub is None else ub,
+                1.0)))
+        for z, bound, wrong_sign in ((zl, lb, sense * zl < 0.0), (zu, ub, sense * zu > 0.0)):
+            if z == 0.0:
+                continue
+            if bound is None or wrong_sign:
+                residuals.signs.append((var.name, abs(z)))
+            else:
+                residuals.complementarity.append((var.name, _complementarity(
+                    z, val - bound, bound, derivatives.objective_size)))
+    return residual, scale
+
+
+def _report(residuals, variables, residual, scale, n_constraints, n_worst) -> KKTReport:
+    """The largest residual of every kind and the table of the worst entries."""
+    stationarity = np.abs(residual)
+    stationarity_relative = stationarity / (1.0 + scale)
+    rows = []  # kind, component, value
+
+    def worst(kind, entries):
+        entries = sorted(entries, key=lambda item: -item[1])[:n_worst]
+        rows.extend((kind, name, val) for name, val in entries if val > 0.0)
+        return entries[0][1] if entries else 0.0
+
+    order = np.argsort(-stationarity_relative)[:n_worst]
+    return KKTReport(
+        primal_infeasibility=worst("primal_infeasibility", residuals.feasibility),
+        primal_infeasibility_scaled=max((v for _, v in residuals.feasibility_scaled), default=0.0),
+        stationarity=float(stationarity.max(initial=0.0)),
+        stationarity_relative=worst(
+            "stationarity_relative",
+            [(variables[j].name, float(stationarity_relative[j])) for j in order],
+        ),
+        complementarity=worst("complementarity", residuals.complementarity),
+        sign_violation=worst("sign_violation", residuals.signs),
+        worst=pd.DataFrame(rows, columns=["kind", "component", "value"]),
+        n_variables=len(variables),
+        n_constraints=n_constraints,
+    )
+
+
 def kkt_certificate(model, results=None, n_worst: int = 10) -> KKTReport:
     """Check the KKT conditions of ``model`` at its current variable values.
 
@@ -185,104 +326,16 @@ def kkt_certificate(model, results=None, n_worst: int = 10) -> KKTReport:
     objective = objectives[0] if objectives else None
     sense = 1.0 if objective is None or objective.sense == pyo.minimize else -1.0
     scaling = SuffixFinder("scaling_factor", default=1.0, context=model)
-
     constraints = [
         con for con in model.component_data_objects(pyo.Constraint, active=True, descend_into=True)
         if con.has_lb() or con.has_ub()
     ]
-    roots = ([objective.expr] if objective is not None else []) + [c.body for c in constraints]
-    tape = ReverseTape(roots)
-    variables = tape.variables
-    bodies = tape.root_values[1:] if objective is not None else tape.root_values
-    objective_size = abs(float(tape.root_values[0])) if objective is not None else 0.0
-    y = np.array([float(duals.get(con, 0.0) or 0.0) for con in constraints])
-    offset = 1 if objective is not None else 0
-    weights = np.zeros(len(roots))
-    if objective is not None:
-        weights[0] = 1.0
-    objective_gradient = tape.gradient(weights)
-    weights[:] = 0.0
-    weights[offset:] = y
-    constraint_term = tape.gradient(weights)  # J' y
-
-    rows = []  # kind, component, value
-    feasibility = []
-    feasibility_scaled = []
-    complementarity = []
-    signs = []
-    for con, body, multiplier in zip(constraints, bodies, y):
-        lb = -np.inf if con.lb is None else float(con.lb)
-        ub = np.inf if con.ub is None else float(con.ub)
-        violation = max(lb - body, body - ub, 0.0)
-        feasibility.append((con.name, violation))
-        scaled_violation = _relative(violation, body, lb, ub, scaling.find(con))
-        if lb != ub:
-            scaled_violation = min(scaled_violation, _relative(violation, body, lb, ub, 1.0))
-        feasibility_scaled.append((con.name, scaled_violation))
-        if lb != ub:
-            lower_part, upper_part = max(sense * multiplier, 0.0), max(-sense * multiplier, 0.0)
-            if lower_part > 0.0:
-                if np.isfinite(lb):
-                    complementarity.append((con.name, _complementarity(
-                        lower_part, body - lb, lb, objective_size)))
-                else:
-                    signs.append((con.name, lower_part))
-            if upper_part > 0.0:
-                if np.isfinite(ub):
-                    complementarity.append((con.name, _complementarity(
-                        upper_part, ub - body, ub, objective_size)))
-                else:
-                    signs.append((con.name, upper_part))
-
-    n = len(variables)
-    residual = objective_gradient - constraint_term
-    scale = np.maximum(np.abs(objective_gradient), np.abs(constraint_term))
-    for j, var in enumerate(variables):
-        zl = float(lower_duals.get(var, 0.0) or 0.0)
-        zu = float(upper_duals.get(var, 0.0) or 0.0)
-        residual[j] -= zl + zu
-        scale[j] = max(scale[j], abs(zl), abs(zu))
-        val = float(var.value)
-        lb, ub = var.lb, var.ub
-        bound_violation = max((lb - val) if lb is not None else 0.0,
-                              (val - ub) if ub is not None else 0.0, 0.0)
-        if bound_violation > 0.0:
-            feasibility.append((var.name, bound_violation))
-            feasibility_scaled.append((var.name, _relative(
-                bound_violation, val, -np.inf if lb is None else lb, np.inf if ub is None else ub,
-                1.0)))
-        for z, bound, wrong_sign in ((zl, lb, sense * zl < 0.0), (zu, ub, sense * zu > 0.0)):
-            if z == 0.0:
-                continue
-            if bound is None or wrong_sign:
-                signs.append((var.name, abs(z)))
-            else:
-                complementarity.append((var.name, _complementarity(z, val - bound, bound, objective_size)))
-
-    stationarity = np.abs(residual)
-    stationarity_relative = stationarity / (1.0 + scale)
-
-    def worst(kind, entries):
-        entries = sorted(entries, key=lambda item: -item[1])[:n_worst]
-        rows.extend((kind, name, val) for name, val in entries if val > 0.0)
-        return entries[0][1] if entries else 0.0
-
-    order = np.argsort(-stationarity_relative)[:n_worst]
-    report = KKTReport(
-        primal_infeasibility=worst("primal_infeasibility", feasibility),
-        primal_infeasibility_scaled=max((v for _, v in feasibility_scaled), default=0.0),
-        stationarity=float(stationarity.max(initial=0.0)),
-        stationarity_relative=worst(
-            "stationarity_relative",
-            [(variables[j].name, float(stationarity_relative[j])) for j in order],
-        ),
-        complementarity=worst("complementarity", complementarity),
-        sign_violation=worst("sign_violation", signs),
-        worst=pd.DataFrame(rows, columns=["kind", "component", "value"]),
-        n_variables=n,
-        n_constraints=len(constraints),
-    )
-    return report
+    derivatives = _derivatives(objective, constraints, duals)
+    residuals = _Residuals()
+    # constraints before variables: the order in which equal residuals are reported
+    _check_constraints(constraints, derivatives, sense, scaling, residuals)
+    residual, scale = _check_variables(derivatives, lower_duals, upper_duals, sense, residuals)
+    return _report(residuals, derivatives.variables, residual, scale, len(constraints), n_worst)
 
 
 def assert_kkt(

@@ -17,6 +17,7 @@ left out.
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -94,12 +95,6 @@ class _BakedValues:
         return None
 
 
-def _violated(rows, values, lower, upper, constraints, tolerance):
-    excess = np.maximum(lower[rows] - values, values - upper[rows])
-    return [(constraints[row], float(value))
-            for row, value, e in zip(rows, values, excess) if e > tolerance]
-
-
 def _values(items) -> np.ndarray:
     return np.array([np.nan if item.value is None else float(item.value) for item in items],
                     dtype=float)
@@ -132,6 +127,9 @@ class CasadiNLP:
     declaration_fallbacks : list of (str, str)
         Component name and reason of every template declaration that did not match its
         entries and was replaced by the automatic detection.
+    signature_walks : collections.Counter
+        Entries visited by the templates' signature walk, per component name (empty on the
+        flat path): a template declaration keeps this to its verification samples.
     """
 
     model: pyo.Block
@@ -193,6 +191,7 @@ class CasadiNLP:
         self.refresh_bounds()
         self.template_blocks = getattr(converter, "template_blocks", [])
         self.declaration_fallbacks = getattr(converter, "declaration_fallbacks", [])
+        self.signature_walks = getattr(converter, "signature_walks", Counter())
         self.bilinear_sums = converter.bilinear_sums() if self.templates else None
         self.times.conversion = time.perf_counter() - start
 
@@ -217,11 +216,21 @@ class CasadiNLP:
         self.g_lower = np.array([_numeric_bound(lb, -np.inf) for lb, _, _ in bounds], dtype=float)
         self.g_upper = np.array([_numeric_bound(ub, np.inf) for _, _, ub in bounds], dtype=float)
 
-    def violated_constant_rows(self, tolerance: float) -> list[tuple[ConstraintData, float]]:
+    def violated_constant_rows(self, tolerance: float, g_lower: np.ndarray | None = None,
+                               g_upper: np.ndarray | None = None,
+                               ) -> list[tuple[ConstraintData, float]]:
         """Constraints whose variables are all fixed and whose bounds their value violates by
-        more than ``tolerance``, with that value: no solver can satisfy them."""
-        return _violated(self._constant_rows, self._constant_values, self.g_lower, self.g_upper,
-                         self.constraints, tolerance)
+        more than ``tolerance``, with that value: no solver can satisfy them.
+
+        ``g_lower`` and ``g_upper`` are the row bounds to check against (default: the NLP's),
+        for problems that share this NLP's rows with other bounds (:class:`FeasibilityProblem`).
+        """
+        lower = self.g_lower if g_lower is None else g_lower
+        upper = self.g_upper if g_upper is None else g_upper
+        rows, values = self._constant_rows, self._constant_values
+        excess = np.maximum(lower[rows] - values, values - upper[rows])
+        return [(self.constraints[row], float(value))
+                for row, value, e in zip(rows, values, excess) if e > tolerance]
 
     def stale_reason(self) -> str | None:
         """Why the converted functions no longer describe the model, or ``None`` if they do.
@@ -250,6 +259,18 @@ class CasadiNLP:
             pyo.Constraint, active=True, descend_into=True)]
 
     # ------------------------------------------------------------------ structure
+    @property
+    def templated_derivatives(self) -> TemplatedDerivatives | None:
+        """The derivatives assembled through the template kernels
+        (:mod:`uav_pyomo.solver.templates`), or ``None`` where no kernel was found."""
+        return self._templated
+
+    @property
+    def templated_rows(self) -> RowTemplates:
+        """The row templates found (:mod:`uav_pyomo.solver.row_templates`), with or without
+        template kernels."""
+        return self._templated.row_templates if self._templated is not None else self._row_templates
+
     @property
     def n(self) -> int:
         """Number of NLP variables."""
@@ -443,9 +464,7 @@ class FeasibilityProblem:
 
     def violated_constant_rows(self, tolerance: float) -> list[tuple[ConstraintData, float]]:
         """As :meth:`CasadiNLP.violated_constant_rows`, with this problem's row bounds."""
-        nlp = self.nlp
-        return _violated(nlp._constant_rows, nlp._constant_values, self.g_lower, self.g_upper,
-                         nlp.constraints, tolerance)
+        return self.nlp.violated_constant_rows(tolerance, self.g_lower, self.g_upper)
 
     def initial_point(self) -> np.ndarray:
         return self.nlp.initial_point()

@@ -110,6 +110,15 @@ class ReverseTape:
     computed in bulk by kind, and adjoints are accumulated level by level (a node's level is one
     more than its highest child's, so every parent is swept before its children).
 
+    Public as ``uav_pyomo.solver.ReverseTape``: besides the KKT certificate, reporting evaluates
+    many quantities built on shared named Expressions with it (``ReverseTape([])``, then
+    :meth:`value` per quantity), walking each shared node once.
+
+    Parameters
+    ----------
+    roots : iterable of Pyomo expressions
+        The expressions whose weighted gradients :meth:`gradient` gives (may be empty).
+
     Attributes
     ----------
     variables : list of VarData

@@ -134,7 +134,7 @@ def plan_product(left: Pattern, right: Pattern) -> ProductPlan | DenseColumnsPla
         empty = np.zeros(0, dtype=np.int64)
         return ProductPlan(pattern(empty, empty, shape), empty, empty, empty)
     # the result's columns numbered among the right factor's distinct columns (often a few)
-    columns, column_codes = _number_keys(right.cols, right.shape[1])
+    columns, column_codes = number_keys(right.cols, right.shape[1])
     if (right.shape[0] * columns.size <= DENSE_KEY_FACTOR * right.nnz
             and left.shape[0] * columns.size <= DENSE_KEY_FACTOR * total):
         return DenseColumnsPlan(left, right, columns, column_codes)
@@ -146,12 +146,12 @@ def plan_product(left: Pattern, right: Pattern) -> ProductPlan | DenseColumnsPla
     q_index += np.repeat(starts[left.cols] - (np.cumsum(repeats) - repeats), repeats)
     q_index = order[q_index]
     keys = left.rows[p_index] * columns.size + column_codes[q_index]
-    unique_keys, out = _number_keys(keys, left.shape[0] * columns.size)
+    unique_keys, out = number_keys(keys, left.shape[0] * columns.size)
     result = Pattern(unique_keys // columns.size, columns[unique_keys % columns.size], shape)
     return ProductPlan(result, out, p_index, q_index)
 
 
-def _number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarray]:
+def number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarray]:
     """Sorted distinct values of non-negative integer ``keys`` below ``key_range``, and the
     position of every key among them (module docstring)."""
     if key_range <= DENSE_KEY_FACTOR * keys.size:
@@ -172,7 +172,7 @@ def _number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarr
 def pattern_of_keys(keys: np.ndarray, shape) -> tuple[Pattern, np.ndarray]:
     """The pattern of the distinct column-major keys ``col * shape[0] + row`` (sorted
     column-major) and the position of every key's entry in it."""
-    distinct, slots = _number_keys(keys, shape[0] * shape[1])
+    distinct, slots = number_keys(keys, shape[0] * shape[1])
     return Pattern(distinct % shape[0], distinct // shape[0], (int(shape[0]), int(shape[1]))), slots
 
 

@@ -68,6 +68,7 @@ path is the fallback for everything else.
 from __future__ import annotations
 
 import warnings
+from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -262,7 +263,7 @@ def _declared_groups(component, declaration) -> dict:
     return groups
 
 
-def _sample_positions(size: int) -> list[int]:
+def sample_positions(size: int) -> list[int]:
     """Positions of the entries of a declared group that are walked: the first, the last and
     :data:`DECLARATION_SAMPLES` others drawn at random (seeded: conversions are repeatable)."""
     inner = np.random.default_rng(size).permutation(np.arange(1, size - 1))[:DECLARATION_SAMPLES]
@@ -285,6 +286,8 @@ class TemplatingConverter(PyomoToCasadi):
         self.template_blocks: list[TemplateBlock] = []
         # (component name, reason) of every template declaration replaced by the automatic walk
         self.declaration_fallbacks: list[tuple[str, str]] = []
+        # entries walked by the signature walk, per component name: what a declaration saves
+        self.signature_walks: Counter[str] = Counter()
         self._visited_components: set[int] = set()
         self._placeholder_symbols: list[ca.SX] = []
         self._placeholder_hashes: set[int] = set()  # element hashes of the placeholder symbols
@@ -448,10 +451,11 @@ class TemplatingConverter(PyomoToCasadi):
         return (tuple(tokens), kinds), (arguments, constants)
 
     def _templatize(self, component) -> None:
+        name = component.name
         declaration = getattr(component, DECLARATION_ATTRIBUTE, None)
         if declaration is not None:
             try:
-                verified = [self._verified_group(members)
+                verified = [self._verified_group(members, name)
                             for members in _declared_groups(component, declaration).values()
                             if len(members) >= self.min_size]
             except _DeclarationMismatch as mismatch:
@@ -470,6 +474,7 @@ class TemplatingConverter(PyomoToCasadi):
             if entry.expr is None:
                 continue
             found = self._signature(entry.expr)
+            self.signature_walks[name] += 1
             if found is None:
                 return
             signature, leaves = found
@@ -479,8 +484,9 @@ class TemplatingConverter(PyomoToCasadi):
             if len(members) >= self.min_size and has_arguments:
                 self._build_block(component.name, kinds, members)
 
-    def _verified_group(self, members):
-        """``(kinds, members)`` of a declared group as :meth:`_build_block` takes them.
+    def _verified_group(self, members, name: str):
+        """``(kinds, members)`` of a declared group of component ``name`` as
+        :meth:`_build_block` takes them.
 
         The first entry's signature walk gives the kernel's shape, its numbers and the order in
         which the kernel reads its arguments; the declared roles are matched to that order by
@@ -490,6 +496,7 @@ class TemplatingConverter(PyomoToCasadi):
         """
         first, first_arguments = members[0]
         found = self._signature(first.expr)
+        self.signature_walks[name] += 1
         if found is None:
             raise _DeclarationMismatch(f"{first.name} has an operator the converter does not know")
         signature, (walked, constants) = found
@@ -504,9 +511,10 @@ class TemplatingConverter(PyomoToCasadi):
             if self._root_shape(entry.expr) != root:
                 raise _DeclarationMismatch(f"{entry.name} and {first.name} are declared alike "
                                            "but their root operators differ")
-        for position in _sample_positions(len(members))[1:]:
+        for position in sample_positions(len(members))[1:]:
             entry, arguments = members[position]
             found = self._signature(entry.expr)
+            self.signature_walks[name] += 1
             if (found is None or found[0] != signature or found[1][1] != constants
                     or len(found[1][0]) != len(walked)
                     or any(a is not arguments[r] for a, r in zip(found[1][0], order))):
