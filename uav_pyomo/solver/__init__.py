@@ -2,6 +2,7 @@
 
 This layer knows nothing of aircraft. ``import uav_pyomo`` registers the solver with Pyomo as
 ``SolverFactory('cyipopt_casadi')``; :func:`solve` is the same solve as a plain function.
+``README.md`` in this folder draws the chain from a Pyomo model to IPOPT's callbacks.
 """
 
 from uav_pyomo.solver.convert import UnsupportedExpressionError

@@ -42,8 +42,8 @@ _SX = ca.SX
 _binary = ca.SX.binary
 _unary = ca.SX.unary
 
-# CasADi's Python operators resolve overloads in SWIG (~15-25 us per call); SX.binary and
-# SX.unary on SX arguments cost ~2 us, so every operation goes through them.
+# Every operation goes through SX.binary and SX.unary: CasADi's Python operators resolve
+# overloads in SWIG, several times slower (benchmarks/TUNING_solver.md).
 _UNARY_OPS = {
     "sin": ca.OP_SIN,
     "cos": ca.OP_COS,
@@ -249,8 +249,8 @@ class PyomoToCasadi:
         return total
 
     def _linear(self, node):
-        """Sum of constant-coefficient terms: one vectorised dot product in CasADi (3x faster
-        than a chain of binary operations for the long rows of circulation systems)."""
+        """Sum of constant-coefficient terms: one vectorised dot product in CasADi (faster
+        than a chain of binary operations for the long rows of circulation systems: benchmarks/TUNING_solver.md)."""
         coefficients: list[float] = []
         symbols: list = []
         constant = 0.0

@@ -5,10 +5,9 @@
   it applies, else by CasADi's map.
 - :func:`column_evaluator`: one SX function applied to many argument columns (a template's
   kernel over its entries), run as one numpy operation per instruction over all columns at once.
-  CasADi's ``Function.map`` runs its virtual machine once per column instead: for the
-  Biot-Savart kernels (7,400 instructions of gradient and Hessian per influence coefficient,
-  40,000 coefficients at the published mesh) the numpy sweep is 6x faster, with the same
-  correctly rounded IEEE operations in the same order: bitwise equal results.
+  CasADi's ``Function.map`` runs its virtual machine once per column instead, several times
+  slower over thousands of columns (benchmarks/TUNING_solver.md); the sweep does the same correctly rounded IEEE
+  operations in the same order: bitwise equal results.
 - :class:`SweepWorkspace`: scratch memory shared by column evaluators that run one at a time.
 """
 
@@ -104,12 +103,8 @@ _UNARY[ca.OP_ASSIGN] = _assign
 _WORK_VALUES = 1 << 22
 
 
-#: Fewest columns for which the column sweep beats CasADi's map: the sweep pays one numpy call
-#: per instruction (about 0.4 us), the map about 4 ns per instruction and column, so they break
-#: even near 100 columns (Biot-Savart kernel derivatives of 58-180 entries: 58 and 70 columns
-#: ran 1.5x faster mapped, 176-180 columns 1.7x faster swept). Row templates over the 25 flight
-#: conditions of the default DTP ran their Jacobian and Hessian 2-4x slower swept than mapped;
-#: the Biot-Savart kernels' 40,000 columns run 6x faster swept.
+#: Fewest columns for which the column sweep (one numpy call per instruction) beats CasADi's
+#: map (a cost per instruction and column): their break-even (benchmarks/TUNING_solver.md).
 MIN_SWEEP_COLUMNS = 128
 
 
@@ -135,8 +130,8 @@ class _Step(Enum):
 
 class SweepWorkspace:
     """Scratch memory (registers, staged arguments and results) shared by column evaluators
-    that never run at the same time, such as the kernels of one NLP: 160 MB of separate work
-    arrays for the wing + tail VLM at 7 x 31 nodes and 20 conditions, 27 MB shared.
+    that never run at the same time, such as the kernels of one NLP (a fraction of the
+    memory of one work array each: benchmarks/TUNING_solver.md).
 
     Every evaluator reserves its size when it is made; the buffer, of the largest reservation,
     is allocated at the first use, so evaluators made before any of them runs share it (one
@@ -158,20 +153,10 @@ class SweepWorkspace:
         return self._buffer
 
 
-def column_evaluator(function: ca.Function, n_columns: int,
-                     workspace: SweepWorkspace | None = None):
-    """Evaluator of ``function`` on ``n_columns`` argument columns at once, or ``None``.
-
-    Same call convention as :func:`evaluator` applied to ``function.map(n_columns)``: every
-    argument flat and column-major (input ``i`` is ``nnz_in(i) x n_columns``), every result
-    likewise, bitwise equal to CasADi's. ``None`` when the function uses an operation whose
-    result is not exactly rounded (transcendental functions, powers) or that this evaluator does
-    not implement (calls of other functions); then use CasADi's map. ``workspace``: scratch
-    memory shared with other evaluators that never run at the same time (default: its own).
-    """
-    if not isinstance(function, ca.Function) or not function.is_a("SXFunction"):
-        return None
-    # (kind, first, second, register); see _Step for what first and second are per kind
+def _program(function: ca.Function) -> list[tuple] | None:
+    """The steps (:class:`_Step`) of the SX function ``function``, one per instruction, read
+    from CasADi's instruction API; ``None`` if an instruction has no exactly rounded numpy
+    counterpart."""
     program = []
     for k in range(function.n_instructions()):
         op = function.instruction_id(k)
@@ -188,6 +173,25 @@ def column_evaluator(function: ca.Function, n_columns: int,
             program.append((_Step.UNARY, _UNARY[op], inputs[0], outputs[0]))
         else:
             return None
+    return program
+
+
+def column_evaluator(function: ca.Function, n_columns: int,
+                     workspace: SweepWorkspace | None = None):
+    """Evaluator of ``function`` on ``n_columns`` argument columns at once, or ``None``.
+
+    Same call convention as :func:`evaluator` applied to ``function.map(n_columns)``: every
+    argument flat and column-major (input ``i`` is ``nnz_in(i) x n_columns``), every result
+    likewise, bitwise equal to CasADi's. ``None`` when the function uses an operation whose
+    result is not exactly rounded (transcendental functions, powers) or that this evaluator does
+    not implement (calls of other functions); then use CasADi's map. ``workspace``: scratch
+    memory shared with other evaluators that never run at the same time (default: its own).
+    """
+    if not isinstance(function, ca.Function) or not function.is_a("SXFunction"):
+        return None
+    program = _program(function)
+    if program is None:
+        return None
     n_registers = function.sz_w()
     in_rows = [function.nnz_in(i) for i in range(function.n_in())]
     out_rows = [function.nnz_out(i) for i in range(function.n_out())]

@@ -29,8 +29,7 @@ _MAX_GROUPS = 2000
 
 def _row_groups(rows: np.ndarray, cols: np.ndarray, n_rows: int, n_cols: int) -> np.ndarray:
     """Greedy colouring of rows so that rows of one colour share no column (CasADi's colouring
-    of the transposed pattern's columns, in C++: the Python loop it replaced took 11 s for the
-    34,000 rows of a DTP at wing 4 x 15 nodes)."""
+    of the transposed pattern's columns, in C++)."""
     transposed = ca.Sparsity.triplet(n_cols, n_rows, cols.tolist(), rows.tolist())
     members, colours = transposed.uni_coloring().get_triplet()
     colour = np.zeros(n_rows, dtype=np.int64)
@@ -103,8 +102,7 @@ def lagrangian_hessian(x: ca.SX, sigma: ca.SX, f: ca.SX, lam: ca.SX, g: ca.SX, r
     design variables couple every flight condition, so the colouring needs about a hundred
     colours, and every sweep walks the whole graph. Differentiated group by group (one group per
     constraint component, whose rows share one shape), each sweep walks only the group's
-    sub-graph and each group needs few colours (DTP scenario, default resolution: 103 colours
-    over 361 k nodes for the whole model against at most 29 per group; 3.5 s against 12 s).
+    sub-graph and each group needs few colours (measured in benchmarks/TUNING_solver.md).
 
     For every group the gradient is the smaller of two graphs: one reverse sweep of its
     Lagrangian, or ``J_b' lam_b`` from the Jacobian rows already built (smaller for dense

@@ -158,8 +158,7 @@ def number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarra
         present = np.zeros(key_range, dtype=bool)
         present[keys] = True
         return np.flatnonzero(present), (np.cumsum(present) - 1)[keys]
-    # sorting: for integer keys in the millions some 50x faster than the hash table
-    # numpy.unique uses (numpy 2.4)
+    # sorted: the distinct keys and every key's position in one pass (benchmarks/TUNING_solver.md)
     order = np.argsort(keys)
     sorted_keys = keys[order]
     first = np.ones(keys.size, dtype=bool)
@@ -190,7 +189,7 @@ class Scatter:
         selected = values[self.source]
         if self.weights is not None:
             selected = selected * self.weights
-        # bincount sums repeated slots some 10x faster than numpy.add.at
+        # bincount sums repeated slots faster than numpy.add.at (benchmarks/TUNING_solver.md)
         target += np.bincount(self.slots, weights=selected, minlength=target.size)
 
 

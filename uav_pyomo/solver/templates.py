@@ -94,9 +94,7 @@ from uav_pyomo.solver.sparse_plan import (
 )
 
 DEFAULT_MIN_TEMPLATE_SIZE = 32
-# A kernel smaller than this (CasADi instructions) is cheaper to differentiate flat than to map:
-# measured on the trajectory problems, whose per-node lift and drag (6 instructions) ran 40 %
-# slower as kernels, while Biot-Savart coefficients (hundreds of instructions) gain 10-30x.
+# A kernel smaller than this (CasADi instructions) is cheaper to differentiate flat (benchmarks/TUNING_solver.md).
 MIN_KERNEL_INSTRUCTIONS = 40
 
 # A sum with at least this many placeholder-times-variable terms (a row of a circulation system)
@@ -801,9 +799,8 @@ class TemplatedDerivatives:
             n_e, n_u = block.n_entries, block.n_arguments
             diagonal_factor = np.zeros(0)
             if exact_hessian:
-                # the structural nonzeros of the lower triangle only, as the Jacobian of the
-                # gradient: fewer instructions and registers than casadi.hessian's colouring
-                # (benchmarks/TUNING_solver.md)
+                # the lower triangle's structural nonzeros as the Jacobian of the gradient:
+                # fewer instructions and registers than casadi.hessian (benchmarks/TUNING_solver.md)
                 hessian = ca.tril(ca.jacobian(gradient, uk))
                 outputs.append(hessian.nz[:])
                 lower_r, lower_c = (np.asarray(i, dtype=np.int64)
