@@ -2,13 +2,13 @@
 
 Each subcommand re-measures one number of that document on this machine and prints it:
 
-    python benchmarks/tune_solver.py kernel-hessian   # lower-triangle kernel Hessian vs casadi.hessian
-    python benchmarks/tune_solver.py sweep            # column sweep vs CasADi's map (MIN_SWEEP_COLUMNS)
-    python benchmarks/tune_solver.py min-kernel       # small kernels vs flat (MIN_KERNEL_INSTRUCTIONS)
-    python benchmarks/tune_solver.py keys             # key numbering and scatter sums (sparse_plan)
-    python benchmarks/tune_solver.py operators        # CasADi operators vs SX.binary (convert)
-    python benchmarks/tune_solver.py hessian-groups   # L_xx group by group vs whole (jacobian)
-    python benchmarks/tune_solver.py fingerprint      # row-template fingerprints on the default DTP
+    python benchmarks/tune_solver.py kernel-hessian   # tril(jacobian(gradient)) vs hessian
+    python benchmarks/tune_solver.py sweep            # column sweep vs CasADi's map
+    python benchmarks/tune_solver.py min-kernel       # small kernels vs flat
+    python benchmarks/tune_solver.py keys             # key numbering, scatter sums
+    python benchmarks/tune_solver.py operators        # CasADi operators vs SX.binary
+    python benchmarks/tune_solver.py hessian-groups   # L_xx group by group vs whole
+    python benchmarks/tune_solver.py fingerprint      # row-template fingerprints, default DTP
     python benchmarks/tune_solver.py workspace [NX NY K]  # shared vs separate sweep memory
 
 Timings are the best of a few repeats; the machine's load moves them by tens of percent.
@@ -144,7 +144,8 @@ def operators(_) -> None:
     def chain():
         total = ca.SX(0)
         for coefficient, symbol in zip(coefficients, symbols):
-            total = ca.SX.binary(ca.OP_ADD, total, ca.SX.binary(ca.OP_MUL, ca.SX(coefficient), symbol))
+            term = ca.SX.binary(ca.OP_MUL, ca.SX(coefficient), symbol)
+            total = ca.SX.binary(ca.OP_ADD, total, term)
         return total
 
     t_chain = _best(chain, 3)

@@ -249,8 +249,9 @@ class PyomoToCasadi:
         return total
 
     def _linear(self, node):
-        """Sum of constant-coefficient terms: one vectorised dot product in CasADi (faster
-        than a chain of binary operations for the long rows of circulation systems: benchmarks/TUNING_solver.md)."""
+        """Sum of constant-coefficient terms: one vectorised dot product in CasADi, faster than
+        a chain of binary operations for the long rows of circulation systems
+        (benchmarks/TUNING_solver.md)."""
         coefficients: list[float] = []
         symbols: list = []
         constant = 0.0

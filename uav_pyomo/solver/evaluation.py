@@ -6,8 +6,8 @@
 - :func:`column_evaluator`: one SX function applied to many argument columns (a template's
   kernel over its entries), run as one numpy operation per instruction over all columns at once.
   CasADi's ``Function.map`` runs its virtual machine once per column instead, several times
-  slower over thousands of columns (benchmarks/TUNING_solver.md); the sweep does the same correctly rounded IEEE
-  operations in the same order: bitwise equal results.
+  slower over thousands of columns (benchmarks/TUNING_solver.md); the sweep does the same
+  correctly rounded IEEE operations in the same order: bitwise equal results.
 - :class:`SweepWorkspace`: scratch memory shared by column evaluators that run one at a time.
 """
 

@@ -246,7 +246,8 @@ def _check_constraints(constraints, derivatives, sense, scaling, residuals) -> N
 def _check_variables(derivatives, lower_duals, upper_duals, sense, residuals):
     """Bound feasibility, complementarity and signs of the variables; return the gradient of
     the Lagrangian and the size of its largest part, per variable."""
-    objective_gradient, constraint_term = derivatives.objective_gradient, derivatives.constraint_term
+    objective_gradient = derivatives.objective_gradient
+    constraint_term = derivatives.constraint_term
     residual = objective_gradient - constraint_term
     scale = np.maximum(np.abs(objective_gradient), np.abs(constraint_term))
     for j, var in enumerate(derivatives.variables):

@@ -73,8 +73,8 @@ def fingerprint(function: ca.Function) -> tuple[bytes, bytes]:
 
     The codes of the program (the numbers of inputs and outputs and the output's shape, then
     per instruction its operation, operands and results: registers, or input and output
-    nonzeros for the copies in and out) and the constants' bits. Two functions with equal fingerprints compute the same outputs
-    from the same inputs by the same operations.
+    nonzeros for the copies in and out) and the constants' bits. Two functions with equal
+    fingerprints compute the same outputs from the same inputs by the same operations.
     """
     codes = [function.n_in(), function.n_out(), *function.size_out(0)]
     constants = []
@@ -84,7 +84,8 @@ def fingerprint(function: ca.Function) -> tuple[bytes, bytes]:
         codes += (operation, len(operands), *operands, len(results), *results)
         if operation == ca.OP_CONST:
             constants.append(function.instruction_constant(k))
-    return np.array(codes, dtype=np.int64).tobytes(), np.array(constants, dtype=np.float64).tobytes()
+    return (np.array(codes, dtype=np.int64).tobytes(),
+            np.array(constants, dtype=np.float64).tobytes())
 
 
 class RowTemplates:

@@ -94,7 +94,8 @@ from uav_pyomo.solver.sparse_plan import (
 )
 
 DEFAULT_MIN_TEMPLATE_SIZE = 32
-# A kernel smaller than this (CasADi instructions) is cheaper to differentiate flat (benchmarks/TUNING_solver.md).
+# A kernel smaller than this (CasADi instructions) is cheaper to differentiate flat
+# (benchmarks/TUNING_solver.md).
 MIN_KERNEL_INSTRUCTIONS = 40
 
 # A sum with at least this many placeholder-times-variable terms (a row of a circulation system)
