@@ -924,7 +924,7 @@ class TemplatedDerivatives:
                          lambda at: bx_lbb_bx_plan(at.point.b_x,
                                                    lbb_bx_plan(at.l_bb, at.point.b_x))),
             _HessianTerm("Q + Q'", "plus_transpose", vx_q_vx_plan.result, argument_space_term),
-            _HessianTerm("d2(w'v)/dx2", "lower", sparsity_pattern(w_v_hessian),
+            _HessianTerm("d2(w'U)/dx2", "lower", sparsity_pattern(w_v_hessian),
                          lambda at: weighted_arguments_xx(
                              at.x, self._argument_weights(at.point.d, at.mu))[0]),
         ]
