@@ -2,6 +2,7 @@
 
 This layer knows nothing of aircraft. ``import uav_pyomo`` registers the solver with Pyomo as
 ``SolverFactory('cyipopt_casadi')``; :func:`solve` is the same solve as a plain function.
+``README.md`` in this folder draws the chain from a Pyomo model to IPOPT's callbacks.
 """
 
 from uav_pyomo.solver.convert import UnsupportedExpressionError
@@ -21,6 +22,7 @@ from uav_pyomo.solver.diagnostics import (
 from uav_pyomo.solver.interruption import ipopt_running, stop_when
 from uav_pyomo.solver.kkt import KKTReport, assert_kkt, kkt_certificate
 from uav_pyomo.solver.nlp import CasadiNLP, FeasibilityProblem
+from uav_pyomo.solver.pyomo_ad import ReverseTape
 
 __all__ = [
     "SOLVER_NAME",
@@ -30,6 +32,7 @@ __all__ = [
     "KKTReport",
     "FeasibilityProblem",
     "Multipliers",
+    "ReverseTape",
     "StructuralReport",
     "UnsupportedExpressionError",
     "assert_kkt",

@@ -5,14 +5,15 @@
   it applies, else by CasADi's map.
 - :func:`column_evaluator`: one SX function applied to many argument columns (a template's
   kernel over its entries), run as one numpy operation per instruction over all columns at once.
-  CasADi's ``Function.map`` runs its virtual machine once per column instead: for the
-  Biot-Savart kernels (7,400 instructions of gradient and Hessian per influence coefficient,
-  40,000 coefficients at the published mesh) the numpy sweep is 6x faster, with the same
+  CasADi's ``Function.map`` runs its virtual machine once per column instead, several times
+  slower over thousands of columns (benchmarks/TUNING_solver.md); the sweep does the same
   correctly rounded IEEE operations in the same order: bitwise equal results.
 - :class:`SweepWorkspace`: scratch memory shared by column evaluators that run one at a time.
 """
 
 from __future__ import annotations
+
+from enum import Enum, auto
 
 import casadi as ca
 import numpy as np
@@ -102,19 +103,35 @@ _UNARY[ca.OP_ASSIGN] = _assign
 _WORK_VALUES = 1 << 22
 
 
-#: Fewest columns for which the column sweep beats CasADi's map: the sweep pays one numpy call
-#: per instruction (about 0.4 us), the map about 4 ns per instruction and column, so they break
-#: even near 100 columns (Biot-Savart kernel derivatives of 58-180 entries: 58 and 70 columns
-#: ran 1.5x faster mapped, 176-180 columns 1.7x faster swept). Row templates over the 25 flight
-#: conditions of the default DTP ran their Jacobian and Hessian 2-4x slower swept than mapped;
-#: the Biot-Savart kernels' 40,000 columns run 6x faster swept.
+#: Fewest columns for which the column sweep (one numpy call per instruction) beats CasADi's
+#: map (a cost per instruction and column): their break-even (benchmarks/TUNING_solver.md).
 MIN_SWEEP_COLUMNS = 128
+
+
+class _Step(Enum):
+    """Kinds of the steps of a :func:`column_evaluator` program, one per CasADi instruction.
+
+    A step is ``(kind, first, second, register)``, with ``register`` the work register the
+    step writes (``OUTPUT``: reads) and, per kind:
+
+    - ``INPUT``: input index and nonzero copied into the register;
+    - ``OUTPUT``: output index and nonzero the register is copied to;
+    - ``CONSTANT``: the number, ``None``;
+    - ``BINARY``: the numpy operation and its two operand registers;
+    - ``UNARY``: the numpy operation and its operand register.
+    """
+
+    INPUT = auto()
+    OUTPUT = auto()
+    CONSTANT = auto()
+    BINARY = auto()
+    UNARY = auto()
 
 
 class SweepWorkspace:
     """Scratch memory (registers, staged arguments and results) shared by column evaluators
-    that never run at the same time, such as the kernels of one NLP: 160 MB of separate work
-    arrays for the wing + tail VLM at 7 x 31 nodes and 20 conditions, 27 MB shared.
+    that never run at the same time, such as the kernels of one NLP (a fraction of the
+    memory of one work array each: benchmarks/TUNING_solver.md).
 
     Every evaluator reserves its size when it is made; the buffer, of the largest reservation,
     is allocated at the first use, so evaluators made before any of them runs share it (one
@@ -136,6 +153,29 @@ class SweepWorkspace:
         return self._buffer
 
 
+def _program(function: ca.Function) -> list[tuple] | None:
+    """The steps (:class:`_Step`) of the SX function ``function``, one per instruction, read
+    from CasADi's instruction API; ``None`` if an instruction has no exactly rounded numpy
+    counterpart."""
+    program = []
+    for k in range(function.n_instructions()):
+        op = function.instruction_id(k)
+        inputs, outputs = function.instruction_input(k), function.instruction_output(k)
+        if op == ca.OP_INPUT:
+            program.append((_Step.INPUT, inputs[0], inputs[1], outputs[0]))
+        elif op == ca.OP_OUTPUT:
+            program.append((_Step.OUTPUT, outputs[0], outputs[1], inputs[0]))
+        elif op == ca.OP_CONST:
+            program.append((_Step.CONSTANT, function.instruction_constant(k), None, outputs[0]))
+        elif op in _BINARY:
+            program.append((_Step.BINARY, _BINARY[op], (inputs[0], inputs[1]), outputs[0]))
+        elif op in _UNARY:
+            program.append((_Step.UNARY, _UNARY[op], inputs[0], outputs[0]))
+        else:
+            return None
+    return program
+
+
 def column_evaluator(function: ca.Function, n_columns: int,
                      workspace: SweepWorkspace | None = None):
     """Evaluator of ``function`` on ``n_columns`` argument columns at once, or ``None``.
@@ -149,22 +189,9 @@ def column_evaluator(function: ca.Function, n_columns: int,
     """
     if not isinstance(function, ca.Function) or not function.is_a("SXFunction"):
         return None
-    program = []
-    for k in range(function.n_instructions()):
-        op = function.instruction_id(k)
-        inputs, outputs = function.instruction_input(k), function.instruction_output(k)
-        if op == ca.OP_INPUT:
-            program.append((0, inputs[0], inputs[1], outputs[0]))
-        elif op == ca.OP_OUTPUT:
-            program.append((1, outputs[0], outputs[1], inputs[0]))
-        elif op == ca.OP_CONST:
-            program.append((2, function.instruction_constant(k), None, outputs[0]))
-        elif op in _BINARY:
-            program.append((3, _BINARY[op], (inputs[0], inputs[1]), outputs[0]))
-        elif op in _UNARY:
-            program.append((4, _UNARY[op], inputs[0], outputs[0]))
-        else:
-            return None
+    program = _program(function)
+    if program is None:
+        return None
     n_registers = function.sz_w()
     in_rows = [function.nnz_in(i) for i in range(function.n_in())]
     out_rows = [function.nnz_out(i) for i in range(function.n_out())]
@@ -188,21 +215,21 @@ def column_evaluator(function: ca.Function, n_columns: int,
         ins, outs = staged[: len(in_rows)], staged[len(in_rows):]
         w, in_views, out_views = list(work), [list(a) for a in ins], [list(r) for r in outs]
         operations, operands = [], []
-        for kind, first, second, target in program:
-            if kind == 3:
+        for kind, first, second, register in program:
+            if kind is _Step.BINARY:
                 operations.append(first)
-                operands.append((w[second[0]], w[second[1]], w[target]))
-            elif kind == 4:
+                operands.append((w[second[0]], w[second[1]], w[register]))
+            elif kind is _Step.UNARY:
                 operations.append(first)
-                operands.append((w[second], w[target]))
-            elif kind == 0:
+                operands.append((w[second], w[register]))
+            elif kind is _Step.INPUT:
                 operations.append(np.copyto)
-                operands.append((w[target], in_views[first][second]))
-            elif kind == 1:
+                operands.append((w[register], in_views[first][second]))
+            elif kind is _Step.OUTPUT:
                 operations.append(np.copyto)
-                operands.append((out_views[first][second], w[target]))
+                operands.append((out_views[first][second], w[register]))
             else:
-                operations.append(w[target].fill)
+                operations.append(w[register].fill)
                 operands.append((first,))
         return operations, operands, ins, outs
 

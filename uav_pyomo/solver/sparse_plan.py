@@ -134,7 +134,7 @@ def plan_product(left: Pattern, right: Pattern) -> ProductPlan | DenseColumnsPla
         empty = np.zeros(0, dtype=np.int64)
         return ProductPlan(pattern(empty, empty, shape), empty, empty, empty)
     # the result's columns numbered among the right factor's distinct columns (often a few)
-    columns, column_codes = _number_keys(right.cols, right.shape[1])
+    columns, column_codes = number_keys(right.cols, right.shape[1])
     if (right.shape[0] * columns.size <= DENSE_KEY_FACTOR * right.nnz
             and left.shape[0] * columns.size <= DENSE_KEY_FACTOR * total):
         return DenseColumnsPlan(left, right, columns, column_codes)
@@ -146,20 +146,19 @@ def plan_product(left: Pattern, right: Pattern) -> ProductPlan | DenseColumnsPla
     q_index += np.repeat(starts[left.cols] - (np.cumsum(repeats) - repeats), repeats)
     q_index = order[q_index]
     keys = left.rows[p_index] * columns.size + column_codes[q_index]
-    unique_keys, out = _number_keys(keys, left.shape[0] * columns.size)
+    unique_keys, out = number_keys(keys, left.shape[0] * columns.size)
     result = Pattern(unique_keys // columns.size, columns[unique_keys % columns.size], shape)
     return ProductPlan(result, out, p_index, q_index)
 
 
-def _number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarray]:
+def number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarray]:
     """Sorted distinct values of non-negative integer ``keys`` below ``key_range``, and the
     position of every key among them (module docstring)."""
     if key_range <= DENSE_KEY_FACTOR * keys.size:
         present = np.zeros(key_range, dtype=bool)
         present[keys] = True
         return np.flatnonzero(present), (np.cumsum(present) - 1)[keys]
-    # sorting: for integer keys in the millions some 50x faster than the hash table
-    # numpy.unique uses (numpy 2.4)
+    # sorted: the distinct keys and every key's position in one pass (benchmarks/TUNING_solver.md)
     order = np.argsort(keys)
     sorted_keys = keys[order]
     first = np.ones(keys.size, dtype=bool)
@@ -172,7 +171,7 @@ def _number_keys(keys: np.ndarray, key_range: int) -> tuple[np.ndarray, np.ndarr
 def pattern_of_keys(keys: np.ndarray, shape) -> tuple[Pattern, np.ndarray]:
     """The pattern of the distinct column-major keys ``col * shape[0] + row`` (sorted
     column-major) and the position of every key's entry in it."""
-    distinct, slots = _number_keys(keys, shape[0] * shape[1])
+    distinct, slots = number_keys(keys, shape[0] * shape[1])
     return Pattern(distinct % shape[0], distinct // shape[0], (int(shape[0]), int(shape[1]))), slots
 
 
@@ -190,7 +189,7 @@ class Scatter:
         selected = values[self.source]
         if self.weights is not None:
             selected = selected * self.weights
-        # bincount sums repeated slots some 10x faster than numpy.add.at
+        # bincount sums repeated slots faster than numpy.add.at (benchmarks/TUNING_solver.md)
         target += np.bincount(self.slots, weights=selected, minlength=target.size)
 
 
