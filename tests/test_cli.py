@@ -548,3 +548,27 @@ def test_objective_scripts_accept_every_option_form(registry, tmp_path, monkeypa
     assert summary["details"] == {"steps": DEFAULT_STEPS} and not (tmp_path / "results").exists()
     assert objective_script("min-energy", ["--quiet"], registry=registry) == 0  # the comparison
     assert (tmp_path / "results" / "min_energy" / "comparison.csv").exists()
+
+
+class InterruptedWhileWriting(Figure):
+    """A figure whose writing is interrupted by SIGTERM (the run's signal handler raises
+    ``RunInterrupted`` wherever the main thread is when the signal arrives)."""
+
+    def savefig(self, *args, **kwargs):
+        import signal
+
+        from uav_pyomo.scenarios.run import RunInterrupted
+
+        raise RunInterrupted(signal.SIGTERM)
+
+
+class ToyInterruptedWhileWriting(ToyClimb):
+    def figures(self):
+        return {"zz_interrupted": InterruptedWhileWriting()}
+
+
+def test_a_signal_while_writing_leaves_no_partial_folder(registry, tmp_path, capsys):
+    registry.register("TP", "max_range")(ToyInterruptedWhileWriting)
+    assert run_recorded(registry, tmp_path / "out") == 143
+    assert "no results folder written" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []  # no staging folder, no lock file, no folder
