@@ -102,7 +102,7 @@ def _add_run_arguments(run: argparse.ArgumentParser, *, script: str | None = Non
     noise.add_argument("--quiet", action="store_true",
                        help="print the summary only (no stage or iteration lines)")
     noise.add_argument("--verbose", action="store_true",
-                       help="also print the stages of the coarse start and the timings")
+                       help="also print every timing of the summary")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -156,8 +156,7 @@ class _Printer:
         self._header_done = False
 
     def stage(self, name: str, seconds: float) -> None:
-        if self.quiet or (name.startswith("coarse ") and name != "coarse solve"
-                          and not self.verbose):
+        if self.quiet:
             return
         self.line(f"{self.label}: {name:<24} {seconds:8.2f} s")
 

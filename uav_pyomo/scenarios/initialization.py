@@ -417,7 +417,8 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
         airframe.initialize_aerostructure()
 
     _stage("aerostructure", timings, aerostructure, log)
-    scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(scenario.model), log)
+    nlp_log = None if log is None else (lambda step, seconds: log(f"nlp {step}", seconds))
+    scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(scenario.model, log=nlp_log), log)
     _stage("trimmed flight", timings, lambda: _trimmed_flight(scenario), log)
     _stage("scaling", timings, lambda: _scale_trajectory(scenario), log)
     timings["initialization"] = sum(timings.values())

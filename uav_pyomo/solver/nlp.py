@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -119,6 +120,9 @@ class CasadiNLP:
     row_templates : bool
         With templates: differentiate blocks of constraint rows repeated per flight condition
         once each (:mod:`uav_pyomo.solver.row_templates`), with or without template kernels.
+    log : callable, optional
+        ``log(step, seconds)`` when the ``conversion`` and the ``derivatives`` are done (a
+        progress line for a long conversion).
 
     Attributes
     ----------
@@ -137,6 +141,7 @@ class CasadiNLP:
     templates: bool = True
     min_template_size: int = DEFAULT_MIN_TEMPLATE_SIZE
     row_templates: bool = True
+    log: Callable[[str, float], None] | None = field(default=None, repr=False, compare=False)
     variables: list[VarData] = field(init=False)
     constraints: list[ConstraintData] = field(init=False)
     objective: object = field(init=False)
@@ -194,6 +199,8 @@ class CasadiNLP:
         self.signature_walks = getattr(converter, "signature_walks", Counter())
         self.bilinear_sums = converter.bilinear_sums() if self.templates else None
         self.times.conversion = time.perf_counter() - start
+        if self.log is not None:
+            self.log("conversion", self.times.conversion)
 
         start = time.perf_counter()
         self._templated = None
@@ -202,6 +209,8 @@ class CasadiNLP:
         else:
             self._build_functions()
         self.times.derivatives = time.perf_counter() - start
+        if self.log is not None:
+            self.log("derivatives", self.times.derivatives)
 
     # ------------------------------------------------------------------ reuse
     def refresh_bounds(self) -> None:
