@@ -127,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     config.add_argument("--config", metavar="DATA_DIR", help="data folder (default: shipped data)")
     config.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         dest="overrides", help="override a value first (repeatable)")
+    _add_study_parsers(commands)
     return parser
 
 
@@ -322,6 +323,8 @@ def _dispatch(args, stream) -> int:
     try:
         if args.command == "config":
             return _config_listing(args, stream)
+        if args.command in STUDY_COMMANDS:
+            return _study(args, stream)
         return _run(args, stream)
     except BadInput as err:
         print(f"uav-pyomo: error: {err}", file=sys.stderr)
@@ -336,6 +339,146 @@ def _dispatch(args, stream) -> int:
             print(f"uav-pyomo: {err}; no results folder written", file=sys.stderr)
             return 128 + err.signum
         raise
+
+
+STUDY_COMMANDS = ("sweep", "pareto")
+
+
+def _add_study_options(parser: argparse.ArgumentParser) -> None:
+    """Options a sweep and a front share: data, resolution, output and execution."""
+    parser.add_argument("--out", required=True, metavar="STUDY_DIR",
+                        help="study folder (created; an existing one is resumed: points "
+                        "already finished in its study.csv are not run again)")
+    parser.add_argument("--config", metavar="DATA_DIR",
+                        help="data folder (default: the data shipped with the package)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        dest="overrides", help="override a configuration value at every point "
+                        "(repeatable)")
+    parser.add_argument("--nfe", type=int, help="finite elements of the phase, as for `run`")
+    parser.add_argument("--mesh", type=int, nargs=2, metavar=("NX", "NY"),
+                        help="wing mesh, as for `run`")
+    parser.add_argument("--start", choices=START_CHOICES, default="auto",
+                        help="initialization's start of points that no neighbour starts")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="start a local Dask cluster of N worker processes, one thread each "
+                       "(default: the number of cores); 0 runs the points in this process")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
+    parser.add_argument("--quiet", action="store_true", help="print the summary only")
+
+
+def _add_study_parsers(commands) -> None:
+    sweep = commands.add_parser(
+        "sweep", help="solve a problem over a grid or a list of configuration values",
+        description="Each point is a full run (its results folder under STUDY_DIR and a row of "
+        "STUDY_DIR/study.csv as soon as it ends). Exit code 0 every point optimal, 1 some not, "
+        "2 bad input (nothing run).")
+    sweep.add_argument("--problem", required=True, choices=PROBLEM_CHOICES)
+    sweep.add_argument("--objective", required=True, choices=OBJECTIVE_CHOICES)
+    sweep.add_argument("--vary", action="append", required=True, metavar="KEY=SPEC",
+                       help="a swept key: KEY=A:B:N (N values from A to B) or KEY=V1,V2,... "
+                       "(repeatable)")
+    sweep.add_argument("--combine", choices=("grid", "zip"), default="grid",
+                       help="grid: every combination of the axes; zip: the i-th values of all "
+                       "axes together (a list of points)")
+    sweep.add_argument("--warm-start", action="store_true",
+                       help="start each point from its neighbour's optimum along the first "
+                       "axis (chains outward from its middle value)")
+    _add_study_options(sweep)
+    pareto = commands.add_parser(
+        "pareto", help="the front between minimum climb energy and minimum time to climb",
+        description="Epsilon constraint: the two single-objective optima, and between them the "
+        "minimum energy with the climb's duration bounded, each point started from its "
+        "neighbour's optimum.")
+    pareto.add_argument("--problem", choices=("tp", "dtp"), default="dtp")
+    pareto.add_argument("--objectives", nargs=2, required=True, metavar=("F1", "F2"),
+                        help="the two objectives: min-energy min-time")
+    pareto.add_argument("--points", type=int, default=5,
+                        help="points on the front, its two ends included (at least 3)")
+    _add_study_options(pareto)
+
+
+def _study_inputs(args):
+    """Everything a study needs, checked before any solve: (points or None, base configuration,
+    options); bad input raises :class:`BadInput`."""
+    from uav_pyomo.scenarios import studies
+
+    try:
+        options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
+                             start=args.start)
+        base = load_config(args.config, overrides=_overrides(args.overrides))
+        if args.workers is not None and args.workers < 0:
+            raise ConfigError("--workers", args.workers, "must be 0 (this process) or more")
+        if args.command == "sweep":
+            axes = [studies.SweepAxis.parse(text) for text in args.vary]
+            points = studies.sweep_points(base, args.problem, args.objective, axes, options,
+                                          combine=args.combine, warm_start=args.warm_start)
+        else:
+            goals = sorted(g.replace("-", "_") for g in args.objectives)
+            if goals != sorted(studies.PARETO_OBJECTIVES):
+                raise ConfigError("--objectives", args.objectives,
+                                  "the front is posed between min-energy and min-time")
+            if args.points < 3:
+                raise ConfigError("--points", args.points, "at least 3 (the two ends and one "
+                                  "point between)")
+            studies.pareto_ends(base, args.problem, options)  # validates the problem
+            points = None
+    except ConfigError as err:
+        raise BadInput(str(err)) from None
+    except (FileNotFoundError, ValueError) as err:
+        raise BadInput(str(err)) from None
+    from pathlib import Path
+
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise BadInput(f"--out: {args.out} exists and is not a folder")
+    return points, base, options
+
+
+def _study_client(args):
+    """(cluster or None, client or None) for the study's execution."""
+    if args.workers == 0:
+        return None, None
+    if args.scheduler is not None:
+        from distributed import Client
+
+        return None, Client(args.scheduler)
+    from uav_pyomo.scenarios.studies import local_cluster
+
+    return local_cluster(args.workers)
+
+
+def _study(args, stream) -> int:
+    from uav_pyomo.scenarios import studies
+
+    points, base, options = _study_inputs(args)
+    printer = _Printer(stream, args.quiet, False)
+    progress = None if args.quiet else printer.line
+    cluster, client = _study_client(args)
+    try:
+        if client is not None and not args.quiet:
+            printer.line(f"uav-pyomo: Dask scheduler {client.scheduler.address}, "
+                         f"{len(client.scheduler_info()['workers'])} workers")
+        if args.command == "sweep":
+            table = studies.sweep(args.out, points, client=client, registry=args.registry,
+                                  progress=progress)
+            keys = list(points[0].values)
+            studies.write_sweep_outputs(args.out, table, keys)
+            shown = ["point", *keys, "outcome", "objective_value", "iterations"]
+        else:
+            table = studies.pareto_study(args.out, base, args.problem, args.points, options,
+                                         client=client, progress=progress)
+            studies.write_front_outputs(args.out, table)
+            shown = ["point", "objective", "duration_max_s", "duration_s",
+                     "battery_energy_used_W_h", "outcome", "kkt_passed", "iterations"]
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    printer.line(table[[c for c in shown if c in table]].to_string(index=False))
+    printer.line(f"  study written to {args.out}")
+    return EXIT_OPTIMAL if bool(table["optimal"].astype(bool).all()) else EXIT_NOT_OPTIMAL
 
 
 def main(argv: Sequence[str] | None = None, registry=None) -> int:

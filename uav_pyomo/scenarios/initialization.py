@@ -433,11 +433,17 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None) -> di
     return timings
 
 
+def solution_values(model: pyo.Block) -> dict:
+    """Every variable value of ``model`` by name, in the form :func:`save_solution` writes
+    (``{"model": name, "values": {variable name: value}}``)."""
+    values = {var.name: var.value for var in model.component_data_objects(pyo.Var, descend_into=True)}
+    return {"model": model.name, "values": values}
+
+
 def save_solution(model: pyo.Block, path: str | Path) -> Path:
     """Write every variable value of ``model`` to a JSON file (a warm start for the same model)."""
-    values = {var.name: var.value for var in model.component_data_objects(pyo.Var, descend_into=True)}
     path = Path(path)
-    path.write_text(json.dumps({"model": model.name, "values": values}))
+    path.write_text(json.dumps(solution_values(model)))
     return path
 
 

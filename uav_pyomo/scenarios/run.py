@@ -272,7 +272,8 @@ def report(problem, results, config, options: RunOptions, timings: dict, *, cert
 
 def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
                 label: str = "", progress: Callable[[dict], None] | None = None,
-                log: StageLog | None = None, guard: InterruptGuard | None = None) -> RunRecord:
+                log: StageLog | None = None, guard: InterruptGuard | None = None,
+                start: Scenario | None = None) -> RunRecord:
     """Build, initialise, solve, certify and report one problem.
 
     Parameters
@@ -289,6 +290,10 @@ def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
         ``log(stage, seconds)`` as each stage ends (build, initialization stages, solve, ...).
     guard : InterruptGuard, optional
         The guard whose signal marks the run ``interrupted``.
+    start : Scenario, optional
+        A solved scenario of the same problem and objective that starts the initialization
+        (:meth:`Scenario.initialize`; e.g. a trade study's neighbouring point). Only for
+        builders that return a :class:`Scenario`.
 
     Raises
     ------
@@ -313,8 +318,11 @@ def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
         problem = builder(config, options)
         ended("build", began)
         stage = "initialization"
+        if start is not None and not isinstance(problem, Scenario):
+            raise TypeError(f"{label}: start= needs a builder returning a Scenario, "
+                            f"not {type(problem).__name__}")
         if isinstance(problem, Scenario):
-            initialize(problem, log=log)
+            initialize(problem, start=start, log=log)
             timings.update({k: v for k, v in problem.timings.items() if k != "build"})
         elif hasattr(problem, "initialize"):
             started = time.perf_counter()
