@@ -202,3 +202,95 @@ def _write_rows(study_dir, worker):
         studies.record_row(study_dir, {"point": point, "point_hash": f"h{point}",
                                        "outcome": "optimal"})
         studies.read_study(study_dir)  # readable between writes
+
+
+# ------------------------------------------------------------------ the package's scenarios
+COARSE = RunOptions(nfe=4, mesh=(2, 7))
+COARSE_CLI = ["--nfe", "4", "--mesh", "2", "7"]
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A two-worker LocalCluster (processes, one thread each) shared by the slow tests."""
+    cluster, client = studies.local_cluster(2)
+    yield client
+    client.close()
+    cluster.close()
+
+
+@pytest.mark.slow
+def test_workers_import_this_checkout(client):
+    import uav_pyomo
+
+    files = client.run(lambda: __import__("uav_pyomo").__file__)
+    assert set(files.values()) == {uav_pyomo.__file__}
+
+
+@pytest.mark.slow
+def test_three_point_sweep_on_two_workers_with_warm_starts(client, tmp_path):
+    """Battery mass 1.1, 1.2, 1.3 kg: every point certified; the outer points start from the
+    middle one's optimum; the adjoint d energy / d battery mass agrees with the central
+    difference of the optima (a smooth, nearly linear response: within 5 %)."""
+    base = load_config()
+    axis = studies.SweepAxis.parse("battery.mass_kg=1.1:1.3:3")
+    points = studies.sweep_points(base, "dtp", "min-energy", [axis], COARSE, warm_start=True)
+    table = studies.sweep(tmp_path, points, client=client)
+    assert list(table["outcome"]) == ["optimal"] * 3 and table["kkt_passed"].all()
+    assert list(table["started_from"]) == ["point 1", studies.OWN_START, "point 1"]
+    # heavier battery, more energy to lift it
+    assert np.all(np.diff(table["objective_value"].to_numpy()) > 0)
+    check = studies.finite_difference_check(table, "battery.mass_kg")
+    middle = check[check["point"] == 1].iloc[0]
+    assert middle["adjoint"] == pytest.approx(middle["finite_difference"], rel=0.05)
+
+
+@pytest.mark.slow
+def test_three_point_front_is_monotone_and_certified(client, tmp_path):
+    front = studies.pareto_study(tmp_path, load_config(), "dtp", 3, COARSE, client=client)
+    assert list(front["outcome"]) == ["optimal"] * 3 and front["kkt_passed"].all()
+    assert list(front["objective"]) == ["min_energy", "min_energy", "min_time"]
+    duration = front["duration_s"].to_numpy()
+    energy = front["battery_energy_used_W_h"].to_numpy()
+    assert np.all(np.diff(duration) < 0) and np.all(np.diff(energy) > 0)
+    middle = front.iloc[1]
+    # the epsilon bound is active, half-way between the ends
+    assert middle["duration_s"] == pytest.approx(middle["duration_max_s"], rel=1e-6)
+    assert middle["duration_max_s"] == pytest.approx(duration[[0, 2]].mean(), rel=1e-9)
+    assert middle["started_from"] == "point 0"
+    # trading time for energy: d energy / d allowed time < 0
+    assert middle["d_objective_d.duration_max_s"] < 0
+
+
+@pytest.mark.slow
+def test_a_killed_worker_loses_no_point(client, tmp_path):
+    """SIGKILL one worker while both solve: its point is rescheduled, the study completes."""
+    base = load_config()
+    axis = studies.SweepAxis.parse("battery.mass_kg=1.05,1.15,1.25")
+    points = studies.sweep_points(base, "dtp", "min-energy", [axis], COARSE)
+    futures = [client.submit(studies.run_point, point, str(tmp_path), key=f"kill-{point.key}",
+                             pure=False) for point in points]
+    deadline = time.monotonic() + 60
+    while not client.processing() or not any(client.processing().values()):
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+    time.sleep(8.0)  # inside a point's build or initialization
+    busy = next(address for address, tasks in client.processing().items() if tasks)
+    pids = client.run(os.getpid, workers=[busy])
+    os.kill(pids[busy], signal.SIGKILL)
+    rows = client.gather(futures)
+    assert [row["outcome"] for row in rows] == ["optimal"] * 3
+    table = studies.read_study(tmp_path)
+    assert sorted(table["point"]) == [0, 1, 2] and table["point_hash"].is_unique
+
+
+@pytest.mark.slow
+def test_cli_sweep_resumes_without_rerunning_finished_points(tmp_path, capsys):
+    out = tmp_path / "study"
+    argv = ["sweep", "--problem", "dtp", "--objective", "min-energy", "--vary",
+            "battery.mass_kg=1.2", "--out", str(out), "--workers", "0", "--quiet", *COARSE_CLI]
+    assert main(argv) == 0
+    first = pd.read_csv(out / "study.csv")
+    summary = (out / first["folder"].iloc[0] / "summary.json").stat().st_mtime_ns
+    assert main(argv) == 0
+    assert (out / first["folder"].iloc[0] / "summary.json").stat().st_mtime_ns == summary
+    pd.testing.assert_frame_equal(pd.read_csv(out / "study.csv"), first)

@@ -439,6 +439,12 @@ def _study_client(args):
     """(cluster or None, client or None) for the study's execution."""
     if args.workers == 0:
         return None, None
+    try:
+        import distributed  # noqa: F401  (an optional dependency)
+    except ImportError:
+        raise BadInput("--workers/--scheduler: Dask is not installed; pip install "
+                       "'uav_pyomo[studies]', or run the points in this process with "
+                       "--workers 0") from None
     if args.scheduler is not None:
         from distributed import Client
 

@@ -22,7 +22,12 @@ that points finishing at once never corrupt it).
   middle value, so that two workers can follow them at once. The dependent point builds its
   scenario and is initialised from the neighbour's saved solution (:func:`start_from_solution`)
   instead of the polar trajectory; a neighbour that did not reach its optimum starts nothing
-  (the point starts from the polar trajectory, and its row says so).
+  (the point starts from the polar trajectory, and its row says so), and so does a point whose
+  initialization from its neighbour fails. Measured (DTP minimum energy, wing 2 x 7, 4
+  elements): 80 m started from the 100 m optimum, 14 iterations against 23 on its own; 120 m
+  from 100 m fails its trimmed flight, as the 100 m optimum dips to the altitude floor 2 m below
+  the start after launch, and the longer climb flown on the same path dips below it (stretched
+  to 120 m: 2.4 m), so it starts on its own.
 - Pareto fronts (:func:`pareto_study`): minimum climb energy against minimum time to climb, by
   the epsilon constraint: the two single-objective optima are the ends, and between them the
   energy is minimised with the duration bounded above by eps (:class:`BoundedDurationScenario`),
@@ -76,6 +81,8 @@ REQUIREMENT_VARIABLES = {
 #: The epsilon bound of a Pareto point (the upper bound of the climb's duration).
 DURATION_BOUND_VARIABLE = "climb.duration"
 PARETO_OBJECTIVES = ("min_energy", "min_time")
+#: ``started_from`` of a point initialised on its own (polar or coarse start, as its options say).
+OWN_START = "own initialization"
 
 
 # ---------------------------------------------------------------------------------- points
@@ -465,7 +472,9 @@ def run_point(point: StudyPoint, study_dir: str | Path, start_row: Mapping | Non
     done = finished_rows(study_dir)
     if point.key in done:
         return done[point.key]
-    start, started_from = None, "own initialization"
+    config = point.config()
+    builder = _builder_of(point, registry)
+    start, started_from = None, OWN_START
     if start_row is not None and start_row.get("outcome") == "optimal":
         start = start_from_solution(
             json.loads((study_dir / start_row["folder"] / "configuration.json").read_text()),
@@ -474,8 +483,14 @@ def run_point(point: StudyPoint, study_dir: str | Path, start_row: Mapping | Non
         started_from = f"point {start_row['point']}"
     began = time.perf_counter()
     try:
-        record = run_problem(_builder_of(point, registry), point.config(), point.options,
-                             label=f"point {point.index}", start=start)
+        record = run_problem(builder, config, point.options, label=f"point {point.index}",
+                             start=start)
+        if start is not None and record.outcome == "failed":
+            # the neighbour's optimum did not lead to a trimmed flight: the point's own start
+            reason = record.summary["status"].get("message", "").splitlines()[0]
+            record = run_problem(builder, config, point.options, label=f"point {point.index}")
+            started_from = f"{OWN_START} (the start from point {start_row['point']} failed: " \
+                           f"{reason})"
     except ConfigError:
         raise
     except Exception as err:  # a point's own numerical failure is a result, not the study's
