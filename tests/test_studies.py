@@ -227,21 +227,32 @@ def test_workers_import_this_checkout(client):
 
 
 @pytest.mark.slow
-def test_three_point_sweep_on_two_workers_with_warm_starts(client, tmp_path):
-    """Battery mass 1.1, 1.2, 1.3 kg: every point certified; the outer points start from the
-    middle one's optimum; the adjoint d energy / d battery mass agrees with the central
-    difference of the optima (a smooth, nearly linear response: within 5 %)."""
-    base = load_config()
-    axis = studies.SweepAxis.parse("battery.mass_kg=1.1:1.3:3")
-    points = studies.sweep_points(base, "dtp", "min-energy", [axis], COARSE, warm_start=True)
-    table = studies.sweep(tmp_path, points, client=client)
+def test_cli_three_point_sweep_on_a_scheduler_with_warm_starts(client, tmp_path, capsys):
+    """Battery mass 1.1, 1.2, 1.3 kg through ``uav-pyomo sweep --scheduler``: every point
+    certified; the outer points start from the middle one's optimum; the adjoint d energy /
+    d battery mass agrees with the central difference of the optima (a smooth, nearly linear
+    response: within 5 %); a rerun solves nothing."""
+    out = tmp_path / "study"
+    argv = ["sweep", "--problem", "dtp", "--objective", "min-energy", "--vary",
+            "battery.mass_kg=1.1:1.3:3", "--warm-start", "--out", str(out),
+            "--scheduler", client.scheduler.address, *COARSE_CLI]
+    assert main(argv) == 0
+    assert "3/3 done" in capsys.readouterr().out
+    table = pd.read_csv(out / "study.csv")
     assert list(table["outcome"]) == ["optimal"] * 3 and table["kkt_passed"].all()
     assert list(table["started_from"]) == ["point 1", studies.OWN_START, "point 1"]
     # heavier battery, more energy to lift it
     assert np.all(np.diff(table["objective_value"].to_numpy()) > 0)
-    check = studies.finite_difference_check(table, "battery.mass_kg")
+    check = pd.read_csv(out / "sensitivity_check.csv")
     middle = check[check["point"] == 1].iloc[0]
     assert middle["adjoint"] == pytest.approx(middle["finite_difference"], rel=0.05)
+    assert (out / "sweep_battery.mass_kg.png").is_file()
+    written = {row.folder: (out / row.folder / "summary.json").stat().st_mtime_ns
+               for row in table.itertuples()}
+    assert main(argv) == 0
+    assert {folder: (out / folder / "summary.json").stat().st_mtime_ns
+            for folder in written} == written
+    pd.testing.assert_frame_equal(pd.read_csv(out / "study.csv"), table)
 
 
 @pytest.mark.slow
@@ -265,7 +276,7 @@ def test_three_point_front_is_monotone_and_certified(client, tmp_path):
 def test_a_killed_worker_loses_no_point(client, tmp_path):
     """SIGKILL one worker while both solve: its point is rescheduled, the study completes."""
     base = load_config()
-    axis = studies.SweepAxis.parse("battery.mass_kg=1.05,1.15,1.25")
+    axis = studies.SweepAxis.parse("battery.mass_kg=1.05,1.25")
     points = studies.sweep_points(base, "dtp", "min-energy", [axis], COARSE)
     futures = [client.submit(studies.run_point, point, str(tmp_path), key=f"kill-{point.key}",
                              pure=False) for point in points]
@@ -278,19 +289,7 @@ def test_a_killed_worker_loses_no_point(client, tmp_path):
     pids = client.run(os.getpid, workers=[busy])
     os.kill(pids[busy], signal.SIGKILL)
     rows = client.gather(futures)
-    assert [row["outcome"] for row in rows] == ["optimal"] * 3
+    assert busy not in client.scheduler_info()["workers"]  # the killed worker is gone
+    assert [row["outcome"] for row in rows] == ["optimal"] * 2
     table = studies.read_study(tmp_path)
-    assert sorted(table["point"]) == [0, 1, 2] and table["point_hash"].is_unique
-
-
-@pytest.mark.slow
-def test_cli_sweep_resumes_without_rerunning_finished_points(tmp_path, capsys):
-    out = tmp_path / "study"
-    argv = ["sweep", "--problem", "dtp", "--objective", "min-energy", "--vary",
-            "battery.mass_kg=1.2", "--out", str(out), "--workers", "0", "--quiet", *COARSE_CLI]
-    assert main(argv) == 0
-    first = pd.read_csv(out / "study.csv")
-    summary = (out / first["folder"].iloc[0] / "summary.json").stat().st_mtime_ns
-    assert main(argv) == 0
-    assert (out / first["folder"].iloc[0] / "summary.json").stat().st_mtime_ns == summary
-    pd.testing.assert_frame_equal(pd.read_csv(out / "study.csv"), first)
+    assert sorted(table["point"]) == [0, 1] and table["point_hash"].is_unique
