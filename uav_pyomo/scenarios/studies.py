@@ -791,18 +791,18 @@ def study_figures(table: pd.DataFrame, keys: Iterable[str]) -> dict:
 
     figures = {}
     optimal = table[table["optimal"].astype(bool)]
+    units = optimal["objective_units"].dropna() if "objective_units" in optimal else []
+    objective_label = f"objective ({units.iloc[0]})" if len(units) else "objective"
     for key in keys:
         figure = Figure(figsize=(9, 3.6), layout="constrained")
         left, right = figure.subplots(1, 2)
-        for axes, column, label in ((left, "objective_value", "objective"),
+        for axes, column, label in ((left, "objective_value", objective_label),
                                     (right, "wing_span_m", "wing span (m)")):
             if column in optimal:
                 line = optimal.sort_values(key)
                 axes.plot(line[key], line[column], "o-")
             axes.set_xlabel(key)
-            axes.set_ylabel(label if column != "objective_value"
-                            else f"objective ({table['objective_units'].dropna().iloc[0]})"
-                            if table["objective_units"].notna().any() else "objective")
+            axes.set_ylabel(label)
             axes.grid(True, alpha=0.3)
         figures[f"sweep_{key}"] = figure
     return figures
