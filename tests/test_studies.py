@@ -121,6 +121,18 @@ def test_cli_bad_specification_exits_2_and_runs_nothing(registry, tmp_path, caps
     assert spec.split("=")[0] in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("extra, named", [
+    (["--objectives", "min-energy", "max-range"], "--objectives"),
+    (["--objectives", "min-energy", "min-time", "--points", "2"], "--points"),
+    (["--objectives", "min-time", "min-energy", "--set", "battery.mass_kg=-1"],
+     "battery.mass_kg"),
+])
+def test_cli_bad_front_exits_2_before_any_solve(tmp_path, capsys, extra, named):
+    assert main(["pareto", "--out", str(tmp_path / "front"), "--workers", "0", *extra]) == 2
+    assert not (tmp_path / "front").exists()
+    assert named in capsys.readouterr().err
+
+
 def test_grid_zip_and_point_keys():
     base = load_config()
     axes = [studies.SweepAxis.parse("battery.mass_kg=1.0,1.2"),

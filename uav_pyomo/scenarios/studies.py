@@ -809,7 +809,7 @@ def study_figures(table: pd.DataFrame, keys: Iterable[str]) -> dict:
 
 
 def front_figure(front: pd.DataFrame, annotate: int = 3):
-    """The energy-time front (energy against duration) with the span and battery-energy share
+    """The energy-time front (energy against duration) with the wing span and the total mass
     annotated at ``annotate`` points spread along it."""
     from matplotlib.figure import Figure
 
@@ -818,12 +818,19 @@ def front_figure(front: pd.DataFrame, annotate: int = 3):
     ok = front[front["optimal"].astype(bool)].sort_values("duration_s")
     energy_kJ = ok["battery_energy_used_W_h"].to_numpy(float) * 3.6
     axes.plot(ok["duration_s"], energy_kJ, "o-")
+    axes.margins(0.12)
+    middle_time = 0.5 * (ok["duration_s"].min() + ok["duration_s"].max())
+    middle_energy = 0.5 * (energy_kJ.min() + energy_kJ.max()) if len(ok) else 0.0
     for position in np.unique(np.linspace(0, len(ok) - 1, min(annotate, len(ok))).round()):
         point = ok.iloc[int(position)]
-        text = f"span {point['wing_span_m']:.2f} m" if "wing_span_m" in point else ""
-        axes.annotate(f"point {int(point['point'])}\n{text}",
-                      (point["duration_s"], point["battery_energy_used_W_h"] * 3.6),
-                      textcoords="offset points", xytext=(8, 8), fontsize=8)
+        design = [f"span {point['wing_span_m']:.2f} m" if "wing_span_m" in point else "",
+                  f"mass {point['total_mass_kg']:.2f} kg" if "total_mass_kg" in point else ""]
+        energy = point["battery_energy_used_W_h"] * 3.6
+        offset = (10 if point["duration_s"] < middle_time else -80,
+                  -30 if energy > middle_energy else 12)
+        axes.annotate("\n".join([f"point {int(point['point'])}", *filter(None, design)]),
+                      (point["duration_s"], energy), textcoords="offset points",
+                      xytext=offset, fontsize=8)
     axes.set_xlabel("time to climb (s)")
     axes.set_ylabel("climb energy (kJ)")
     axes.set_title("minimum energy against minimum time (epsilon constraint)")
