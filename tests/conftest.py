@@ -19,7 +19,7 @@ import pytest
 KINDS = {
     "unit": ("test_atmosphere.py", "test_config.py", "test_conventions.py", "test_geometry.py",
              "test_mass_balance.py", "test_propulsion.py", "test_evaluation.py",
-             "test_section_polar.py"),
+             "test_section_polar.py", "test_standard_atmosphere.py", "test_interpolation.py"),
     "component": ("test_vlm.py", "test_vlm_rotation.py", "test_structures.py", "test_transfer.py",
                   "test_aerostruct_linear.py", "test_aerostruct_optimization.py",
                   "test_solver.py", "test_templates.py", "test_row_templates.py",
