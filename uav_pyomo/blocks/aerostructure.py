@@ -61,7 +61,8 @@ from dataclasses import dataclass
 import pyomo.environ as pyo
 
 from uav_pyomo.blocks.block_tools import FLAG, Choice, DomainError, check_domains, ranged
-from uav_pyomo.blocks.geometry import LiftingSurfaceConfig, build_lifting_surface, initialize_lifting_surface
+from uav_pyomo.blocks.geometry import (LiftingSurfaceConfig, MeshSurfaceConfig, build_lifting_surface,
+                                      initialize_lifting_surface, surface_extent)
 from uav_pyomo.blocks.structures import TubeSparConfig, build_tube_spar, initialize_tube_spar
 from uav_pyomo.blocks.transfer import MOMENT_ARM_POINTS, TransferConfig, build_transfer, initialize_transfer
 from uav_pyomo.blocks.vlm import (LAMINAR_FRACTION_DOMAIN, MAX_THICKNESS_POSITION_DOMAIN, S_REF_TYPES,
@@ -77,8 +78,9 @@ class AerostructureConfig:
 
     Attributes
     ----------
-    wing : LiftingSurfaceConfig
-        Wing geometry (mesh size, twist control points).
+    wing : LiftingSurfaceConfig or MeshSurfaceConfig
+        Wing geometry: parametric trapezoid (mesh size, twist control points) or a given mesh
+        (e.g. :func:`~uav_pyomo.blocks.geometry.planform_mesh`) with twist control points.
     spar : TubeSparConfig
         The wing's tube spar; ``spar.num_nodes`` must equal the wing's half-span stations
         ``wing.ny``. Its ``weight_relief`` option adds the spar weight times ``load_factor``.
@@ -108,7 +110,7 @@ class AerostructureConfig:
         ``spar.max_radius``, e.g. to a large value as OpenAeroStruct's problems have no limit).
     """
 
-    wing: LiftingSurfaceConfig
+    wing: LiftingSurfaceConfig | MeshSurfaceConfig
     spar: TubeSparConfig
     tail: LiftingSurfaceConfig | None = None
     coupling: str | None = ranged(None, domain=Choice(COUPLING_MODES))
@@ -122,8 +124,8 @@ class AerostructureConfig:
     spar_within_airfoil: bool = ranged(True, domain=FLAG)
 
     def __post_init__(self):
-        if not isinstance(self.wing, LiftingSurfaceConfig):
-            raise DomainError("wing", self.wing, "must be a LiftingSurfaceConfig")
+        if not isinstance(self.wing, (LiftingSurfaceConfig, MeshSurfaceConfig)):
+            raise DomainError("wing", self.wing, "must be a LiftingSurfaceConfig or a MeshSurfaceConfig")
         if not isinstance(self.spar, TubeSparConfig):
             raise DomainError("spar", self.spar, "must be a TubeSparConfig")
         if self.spar.num_nodes != self.wing.ny:
@@ -274,7 +276,7 @@ def initialize_aerostructure(block, passes: int = 4, lift_target=None):
     if not hasattr(block, "scaling_factor"):
         block.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
     sf = block.scaling_factor
-    extent = 1.0 / max(pyo.value(w.span), pyo.value(w.root_chord))
+    extent = 1.0 / surface_extent(w)
     for con in (block.jig_mesh_link, block.spar_node_link):
         for data in con.values():
             sf[data] = extent

@@ -16,6 +16,11 @@ with ``xi_i = i / (num_x - 1)``, ``ty_j`` the B-spline twist (nose up positive) 
 OpenAeroStruct rotation about x, ``atan(dz/dy)`` of the quarter-chord line, i.e. ``-dihedral``
 outboard of the root and 0 at the root. ``sweep`` acts on the quarter-chord line.
 
+Surfaces from data (section "Surfaces from data" below): :func:`planform_mesh` builds the mesh of
+a planform given by sections (chord, twist, leading-edge position, kinks allowed) with uniform or
+cosine spanwise spacing; :func:`twist_mesh` twists any mesh; :class:`MeshSurfaceConfig` makes a
+block of a given mesh with twist control points, the same outputs as the parametric block.
+
 Functions in this module are generic: they accept floats/numpy arrays or Pyomo expressions
 (numpy object arrays), so the same formulas give numbers (fixed geometry) and symbolic Pyomo
 expressions (design).
@@ -45,6 +50,13 @@ __all__ = [
     "build_lifting_surface",
     "initialize_lifting_surface",
     "mesh_values",
+    "PlanformSection",
+    "SPANWISE_SPACINGS",
+    "spanwise_fractions",
+    "planform_mesh",
+    "twist_mesh",
+    "MeshSurfaceConfig",
+    "surface_extent",
 ]
 
 
@@ -286,8 +298,11 @@ class LiftingSurfaceConfig:
         return (self.num_y + 1) // 2
 
 
-def build_lifting_surface(block, config: LiftingSurfaceConfig):
+def build_lifting_surface(block, config):
     """Populate ``block`` with a parametric symmetric lifting surface (wing or tail).
+
+    ``config``: :class:`LiftingSurfaceConfig` (the parametric trapezoid described here) or
+    :class:`MeshSurfaceConfig` (a given mesh twisted by ``twist_cp``; see :func:`build_mesh_surface`).
 
     Inputs (Vars, fixed for analysis or free for design): ``span`` (m, full span measured on
     the quarter-chord line), ``root_chord`` (m), ``taper`` (tip/root chord), ``sweep``
@@ -307,6 +322,8 @@ def build_lifting_surface(block, config: LiftingSurfaceConfig):
     Assumptions: uniform spanwise and chordwise spacing, symmetric surface, one thickness-to-chord
     ratio for the surface.
     """
+    if isinstance(config, MeshSurfaceConfig):
+        return build_mesh_surface(block, config)
     _declare_planform_inputs(block, config)
     named_mesh = _declare_mesh(block, config)
     _declare_surface_properties(block, config, named_mesh)
@@ -403,6 +420,8 @@ def initialize_lifting_surface(block):
     """
     if not hasattr(block, "scaling_factor"):
         block.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
+    if isinstance(block.config, MeshSurfaceConfig):
+        return  # the twist control points are O(1) radians already
     span, chord = pyo.value(block.span), pyo.value(block.root_chord)
     block.scaling_factor[block.span] = 1.0 / span
     block.scaling_factor[block.root_chord] = 1.0 / chord
@@ -414,3 +433,225 @@ def mesh_values(block) -> np.ndarray:
     """Numeric mesh ``[num_x, ny, 3]`` (m) of a lifting-surface block at the current inputs."""
     nx, ny = block.config.num_x, block.config.ny
     return np.array([[[pyo.value(block.mesh[i, j, k]) for k in range(3)] for j in range(ny)] for i in range(nx)])
+
+
+def surface_extent(block) -> float:
+    """Largest planform dimension (m) of a surface block: span or root chord (parametric) or the
+    largest extent of the given mesh; a length scale for scaling."""
+    if isinstance(block.config, MeshSurfaceConfig):
+        mesh = np.asarray(block.config.mesh)
+        return float(max(2.0 * np.ptp(mesh[..., 1]), np.ptp(mesh[..., 0])))
+    return max(pyo.value(block.span), pyo.value(block.root_chord))
+
+
+# ----------------------------------------------------------------------------------------------
+# Surfaces from data
+# ----------------------------------------------------------------------------------------------
+
+SPANWISE_SPACINGS = ("uniform", "cosine")
+
+
+@dataclass(frozen=True)
+class PlanformSection:
+    """One spanwise section of a planform description (SI units; twist in degrees).
+
+    Attributes
+    ----------
+    y : float
+        Spanwise distance from the root (m), >= 0; the first section is the root (y = 0).
+    chord : float
+        Chord (m), > 0.
+    leading_edge_x : float
+        x of the leading edge (m, aft positive).
+    leading_edge_z : float
+        z of the leading edge (m, up positive): dihedral as a height.
+    twist_deg : float
+        Twist (degrees, nose up positive) about the section's quarter-chord point.
+    """
+
+    y: float = ranged(domain=Domain(0.0, unit="m"))
+    chord: float = ranged(domain=Domain(0.0, low_open=True, unit="m"))
+    leading_edge_x: float = ranged(0.0, domain=Domain(unit="m"))
+    leading_edge_z: float = ranged(0.0, domain=Domain(unit="m"))
+    twist_deg: float = ranged(0.0, domain=Domain(-90.0, 90.0, True, True, unit="deg"))
+
+    def __post_init__(self):
+        check_domains(self)
+
+
+def spanwise_fractions(ny: int, spacing: str = "uniform", kinks=()) -> np.ndarray:
+    """Spanwise node positions as fractions of the half span, tip first: ``[ny]`` from 1 to 0.
+
+    'uniform': equal steps; 'cosine': the full-span cosine distribution ``cos(pi/2 j/(ny-1))`` (nodes
+    closer together towards the tip, OpenAeroStruct's full cosine spacing). Each fraction in ``kinks``
+    (interior sections, in (0, 1)) moves the node nearest to it onto it, so a kinked planform is
+    exact; two kinks sharing a nearest node raise ``ValueError`` (use more nodes).
+    """
+    if spacing not in SPANWISE_SPACINGS:
+        raise DomainError("spacing", spacing, "allowed values " + ", ".join(map(repr, SPANWISE_SPACINGS)))
+    steps = np.arange(ny) / (ny - 1)
+    fractions = 1.0 - steps if spacing == "uniform" else np.cos(0.5 * np.pi * steps)
+    fractions[0], fractions[-1] = 1.0, 0.0
+    moved = set()
+    for kink in kinks:
+        j = int(np.argmin(np.abs(fractions[1:-1] - kink))) + 1
+        if j in moved:
+            raise ValueError(f"sections at {kink:g} of the half span and another share node {j}: give more "
+                             "spanwise nodes (num_y)")
+        moved.add(j)
+        fractions[j] = kink
+    return fractions
+
+
+def twist_mesh(mesh, twist):
+    """Mesh ``[nx, ny, 3]`` with each station twisted by ``twist[j]`` (rad, nose up) about its quarter chord.
+
+    Station j turns by ``R = R_x(tx) R_y(ty) R_x(-tx)`` about its quarter-chord point, ``tx = atan(dz/dy)``
+    of the quarter-chord segment to the next inboard node (0 at the root): on a mesh whose chords lie
+    along x this is OpenAeroStruct's ``R_x(tx) R_y(ty)``, and zero twist leaves any mesh unchanged.
+    ``mesh`` is numeric; ``twist`` numbers or Pyomo expressions (the result then holds expressions).
+    """
+    mesh = np.asarray(mesh, dtype=float)
+    quarter = 0.75 * mesh[0] + 0.25 * mesh[-1]
+    dq = quarter[1:] - quarter[:-1]
+    tx = np.append(np.arctan(dq[:, 2] / dq[:, 1]), 0.0)  # y increases towards the root
+    cx, sx = np.cos(tx), np.sin(tx)
+    arm = mesh - quarter[None]
+    # R_x(-tx) arm
+    ay = cx[None] * arm[..., 1] + sx[None] * arm[..., 2]
+    az = -sx[None] * arm[..., 1] + cx[None] * arm[..., 2]
+    twist = np.asarray(twist, dtype=object if not _is_number(np.ravel(twist)[0]) else float)
+    ct, st = cos(twist), sin(twist)
+    # R_y(ty): x' = c x + s z, z' = -s x + c z
+    bx = ct[None] * arm[..., 0] + st[None] * az
+    bz = -st[None] * arm[..., 0] + ct[None] * az
+    # R_x(tx)
+    out_y = cx[None] * ay - sx[None] * bz
+    out_z = sx[None] * ay + cx[None] * bz
+    return quarter[None] + np.stack([bx * np.ones_like(arm[..., 0]), out_y, out_z], axis=-1)
+
+
+def mesh_spanwise_coordinates(mesh) -> np.ndarray:
+    """Normalised spanwise coordinate ``[ny]`` of the mesh's leading-edge nodes, 0 at the tip, 1 at the
+    root: where the twist B-spline is evaluated (``linspace(0, 1, ny)`` for uniform spacing)."""
+    y = np.asarray(mesh, dtype=float)[0, :, 1]
+    return (y - y[0]) / (y[-1] - y[0])
+
+
+def planform_mesh(sections, num_x: int, num_y: int, spacing: str = "uniform") -> np.ndarray:
+    """Half mesh ``[num_x, (num_y + 1)/2, 3]`` (m) of a planform given by sections, tip first.
+
+    ``sections``: :class:`PlanformSection` root first (y = 0) with increasing y; between sections the
+    chord, leading-edge x and z and the twist vary linearly along the span, so interior sections are
+    kinks (each lands on a mesh node, :func:`spanwise_fractions`). Chordwise nodes are uniform along
+    each chord; the stations are twisted about their quarter chord (:func:`twist_mesh`). ``num_y`` is
+    OpenAeroStruct's full-span node count (odd, >= 3).
+    """
+    CHORDWISE_NODES_DOMAIN.check("num_x", num_x)
+    SPANWISE_NODES_DOMAIN.check("num_y", num_y)
+    require_odd_span_nodes(num_y)
+    sections = tuple(sections)
+    if len(sections) < 2 or not all(isinstance(s, PlanformSection) for s in sections):
+        raise DomainError("sections", sections, "must be at least 2 PlanformSection, root first")
+    ys = np.array([s.y for s in sections])
+    if ys[0] != 0.0 or np.any(np.diff(ys) <= 0.0):
+        raise DomainError("sections", list(ys), "y must start at 0 (the root) and increase")
+    half_span = ys[-1]
+    fractions = spanwise_fractions((num_y + 1) // 2, spacing, ys[1:-1] / half_span)
+    y = fractions * half_span
+
+    def along(values):
+        return np.interp(y, ys, values)
+
+    chord = along([s.chord for s in sections])
+    le_x, le_z = along([s.leading_edge_x for s in sections]), along([s.leading_edge_z for s in sections])
+    twist = np.radians(along([s.twist_deg for s in sections]))
+    xi = np.linspace(0.0, 1.0, num_x)
+    mesh = np.zeros((num_x, len(y), 3))
+    mesh[..., 0] = le_x[None] + xi[:, None] * chord[None]
+    mesh[..., 1] = -y[None]
+    mesh[..., 2] = le_z[None]
+    return twist_mesh(mesh, twist)
+
+
+@dataclass(frozen=True, eq=False)
+class MeshSurfaceConfig:
+    """Options of a lifting surface on a given mesh (twist control points on top of it).
+
+    Attributes
+    ----------
+    mesh : numpy.ndarray
+        Half mesh ``[num_x, ny, 3]`` (m), OpenAeroStruct ordering (leading edge first, tip first, y
+        from -b/2 to 0), e.g. :func:`planform_mesh` or a mesh from a file.
+    num_twist_cp : int
+        Twist B-spline control points (>= 2, tip to root), evaluated at the mesh's normalised
+        leading-edge y (:func:`mesh_spanwise_coordinates`) and added to the mesh's own twist.
+    s_ref_type : str
+        'wetted' (OpenAeroStruct default) or 'projected' reference area.
+    """
+
+    mesh: np.ndarray
+    num_twist_cp: int = ranged(2, domain=Domain(2, integer=True))
+    s_ref_type: str = ranged("wetted", domain=Choice(("wetted", "projected")))
+
+    def __post_init__(self):
+        mesh = np.array(self.mesh, dtype=float)
+        if (mesh.ndim != 3 or mesh.shape[2] != 3 or mesh.shape[0] < 2 or mesh.shape[1] < 2
+                or not np.all(np.isfinite(mesh))):
+            raise DomainError("mesh", mesh.shape, "must be a finite array [num_x >= 2, ny >= 2, 3]")
+        if np.any(np.diff(mesh[0, :, 1]) <= 0.0) or abs(mesh[0, -1, 1]) > 1e-12 * np.ptp(mesh[0, :, 1]):
+            raise DomainError("mesh", "y of the leading edge", "must increase from the tip to y = 0 at the root")
+        mesh.setflags(write=False)
+        object.__setattr__(self, "mesh", mesh)
+        check_domains(self)
+
+    @property
+    def num_x(self) -> int:
+        """Chordwise nodes."""
+        return self.mesh.shape[0]
+
+    @property
+    def ny(self) -> int:
+        """Spanwise nodes of the half surface."""
+        return self.mesh.shape[1]
+
+    @property
+    def num_y(self) -> int:
+        """OpenAeroStruct's full-span node count, ``2 ny - 1``."""
+        return 2 * self.ny - 1
+
+
+def build_mesh_surface(block, config: MeshSurfaceConfig):
+    """Populate ``block`` with a lifting surface on a given mesh, twisted by control points.
+
+    Inputs (Vars): ``twist_cp[k]`` (rad, tip to root, added to the mesh's own twist),
+    ``t_over_c``, ``spar_position`` (as :func:`build_lifting_surface`). Outputs: the same named
+    Expressions as :func:`build_lifting_surface` (``mesh``, ``twist``, areas, chords, strips, MAC,
+    ``spar_node``, ``max_spar_radius``). There are no planform Vars (span, chord, sweep ...).
+    """
+    u = pyo.units
+    nx, ny = config.num_x, config.ny
+    block.chordwise_nodes = pyo.RangeSet(0, nx - 1)
+    block.spanwise_nodes = pyo.RangeSet(0, ny - 1)
+    block.strips = pyo.RangeSet(0, ny - 2)
+    block.axes = pyo.RangeSet(0, 2)
+    block.twist_points = pyo.RangeSet(0, config.num_twist_cp - 1)
+    block.twist_cp = pyo.Var(block.twist_points, units=u.rad, initialize=0.0,
+                             doc="twist control points added to the mesh's twist, tip to root")
+    block.t_over_c = pyo.Var(bounds=(THICKNESS_TO_CHORD_DOMAIN.low, THICKNESS_TO_CHORD_DOMAIN.high),
+                             units=u.dimensionless, doc="thickness-to-chord ratio")
+    block.spar_position = pyo.Var(bounds=(0.0, 1.0), units=u.dimensionless,
+                                  doc="spar chordwise position as a fraction of chord")
+    basis = bspline_basis(config.num_twist_cp, mesh_spanwise_coordinates(config.mesh))
+    cps = [block.twist_cp[k] for k in block.twist_points]
+    block.twist = pyo.Expression(
+        block.spanwise_nodes, rule=lambda b, j: sum(basis[j, k] * cps[k] for k in range(len(cps)) if basis[j, k] != 0.0),
+        doc="nodal twist added to the mesh (rad), B-spline of the control points")
+    twisted = twist_mesh(config.mesh, np.array([block.twist[j] for j in block.spanwise_nodes], dtype=object))
+    block.mesh = pyo.Expression(block.chordwise_nodes, block.spanwise_nodes, block.axes,
+                                rule=lambda b, i, j, k: twisted[i, j, k] * u.m, doc="mesh nodes (m)")
+    named = np.array([[[block.mesh[i, j, k] for k in range(3)] for j in range(ny)] for i in range(nx)],
+                     dtype=object)
+    _declare_surface_properties(block, config, named)
+    block.config = config
+    return block

@@ -590,7 +590,11 @@ def build_vlm(block, conditions, config: VLMConfig):
     parasitic drag), ``pitching_moment[c]`` (N m); Expressions ``CL``, ``CDi``, ``CDv``, ``CD``,
     ``CM`` (all over the total reference area; CM over the wing's mean aerodynamic chord),
     ``dynamic_pressure[c]``, ``reference_area``, ``surface[s].sectional_cl[c, j]``,
-    ``surface[s].lift[c]`` (N). The side force of the symmetric configuration is zero.
+    ``surface[s].lift[c]`` and ``surface[s].drag_induced[c]`` (N, both halves),
+    ``surface[s].reference_area`` (m^2), ``surface[s].CL[c]`` and ``surface[s].CDi[c]`` (over the
+    surface's own reference area, as OpenAeroStruct reports a surface), ``surface[s].strip_lift[c, j]``
+    and ``surface[s].strip_drag[c, j]`` (N, induced, each strip of the half surface). The side force
+    of the symmetric configuration is zero.
 
     Built section by section, in the order of declaration (which is the NLP's order of variables
     and constraints): inputs, surface geometry, influence coefficients (numbers, then the named
@@ -1008,6 +1012,30 @@ def _declare_surface_outputs(layout):
         g = layout.geometry[spec.name]
         sb.lift = pyo.Expression(block.conditions, rule=lambda s, c: _surface_lift(block, c, s),
                                  doc="lift of the surface (N)")
+        sb.drag_induced = pyo.Expression(
+            block.conditions,
+            rule=lambda s, c: 2 * sum(s.panel_force[c, i, j, 0] * pyo.cos(block.alpha[c])
+                                      + s.panel_force[c, i, j, 2] * pyo.sin(block.alpha[c])
+                                      for i in s.chordwise_panels for j in s.strips),
+            doc="induced drag of the surface (N, both halves)")
+        sb.reference_area = pyo.Expression(expr=g["s_ref"] * length**2,
+                                           doc="reference area of the surface (m^2, both halves)")
+        sb.CL = pyo.Expression(block.conditions,
+                               rule=lambda s, c: s.lift[c] / (block.dynamic_pressure[c] * s.reference_area),
+                               doc="lift coefficient of the surface over its own reference area")
+        sb.CDi = pyo.Expression(
+            block.conditions, rule=lambda s, c: s.drag_induced[c] / (block.dynamic_pressure[c] * s.reference_area),
+            doc="induced drag coefficient of the surface over its own reference area")
+        sb.strip_lift = pyo.Expression(
+            block.conditions, sb.strips,
+            rule=lambda s, c, j: sum(-s.panel_force[c, i, j, 0] * pyo.sin(block.alpha[c])
+                                     + s.panel_force[c, i, j, 2] * pyo.cos(block.alpha[c]) for i in s.chordwise_panels),
+            doc="lift of each strip of the half surface (N)")
+        sb.strip_drag = pyo.Expression(
+            block.conditions, sb.strips,
+            rule=lambda s, c, j: sum(s.panel_force[c, i, j, 0] * pyo.cos(block.alpha[c])
+                                     + s.panel_force[c, i, j, 2] * pyo.sin(block.alpha[c]) for i in s.chordwise_panels),
+            doc="induced drag of each strip of the half surface (N)")
 
         def sectional_rule(s, c, j, g=g):
             strip_lift = sum(-s.panel_force[c, i, j, 0] * pyo.sin(block.alpha[c])
