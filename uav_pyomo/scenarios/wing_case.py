@@ -441,9 +441,9 @@ def analyze(surface: WingSurface, points, empty_mass_kg: float | None = None, to
 
     Rigid: one VLM solve per point (freestream wake). Aerostructural: OpenAeroStruct's nonlinear
     coupling (VLM on the deformed mesh, load transfer on the deformed geometry, clamped tube spar)
-    by Gauss-Seidel iteration of the blocks' numpy twins until the displacements change by less
-    than ``tol`` relative. ``empty_mass_kg``: trim alpha to ``L = n W``, ``W = (W0 + m_spar) g``
-    (secant steps inside the same iteration); None analyses at each point's alpha. Gives the NLP's
+    by Gauss-Seidel iteration of the blocks' numpy twins (accelerated by Anderson mixing of
+    displacements, rotations and alpha) until the displacements change by less than ``tol`` relative. ``empty_mass_kg``: trim alpha to ``L = n W``, ``W = (W0 + m_spar) g``
+    (alpha steps by the lift error over the jig's lift slope, mixed with the structure); None analyses at each point's alpha. Gives the NLP's
     numbers (:func:`wing_case`, same description) to the iteration's tolerance.
     """
     points = _points(points)
@@ -458,34 +458,65 @@ def analyze(surface: WingSurface, points, empty_mass_kg: float | None = None, to
         target = None if empty_mass_kg is None else point.load_factor * (empty_mass_kg + mass) * GRAVITY_M_S2
         alpha = math.radians(point.alpha_deg)
         disp, rot = np.zeros((ny, 3)), np.zeros((ny, 3))
-        history = []  # (alpha, lift) for the secant trim
+        slope = None if target is None else _lift_slope(surface, jig, alpha, point)
+        history, scale = [], None  # Anderson mixing of the whole update: (state, residual) pairs
         for iteration in range(1, max_iterations + 1):
             mesh = displacement_transfer(jig, spar_nodes, disp, rot) if surface.structure else jig
             vlm = solve_vlm_numpy([mesh], alpha, point.airspeed_m_s, point.density_kg_m3, "freestream",
                                   point.cg_m, surface.s_ref_type)
-            change = 0.0
+            new_disp, new_rot, change = disp, rot, 0.0
             if surface.structure:
                 forces, moments = load_transfer(mesh, spar_nodes + disp, vlm["forces"][0])
                 new_disp, new_rot, _, _ = solve_clamped_spar(spar_nodes, radius, thickness, surface.material,
                                                              forces, moments)
                 change = float(np.abs(new_disp - disp).max() / max(np.abs(new_disp).max(), 1e-300))
-                disp, rot = new_disp, new_rot
+            new_alpha = alpha
             if target is not None:
-                history.append((alpha, vlm["lift"]))
                 change = max(change, abs(vlm["lift"] - target) / target)
-                if len(history) == 1:
-                    alpha *= target / vlm["lift"]
-                elif history[-1][1] != history[-2][1]:
-                    (a0, l0), (a1, l1) = history[-2:]
-                    alpha = a1 + (target - l1) * (a1 - a0) / (l1 - l0)
+                new_alpha = alpha + (target - vlm["lift"]) / slope
             if change <= tol:
                 break
+            if scale is None:  # displacements and rotations as fractions of their first update
+                scale = (max(np.abs(new_disp).max(), 1e-300), max(np.abs(new_rot).max(), 1e-300))
+            state = np.concatenate([(disp / scale[0]).ravel(), (rot / scale[1]).ravel(), [alpha]])
+            update = np.concatenate([(new_disp / scale[0]).ravel(), (new_rot / scale[1]).ravel(), [new_alpha]])
+            state = _anderson_step(history, state, update - state)
+            disp = state[:3 * ny].reshape(ny, 3) * scale[0]
+            rot = state[3 * ny:6 * ny].reshape(ny, 3) * scale[1]
+            alpha = float(state[-1])
         else:
             raise RuntimeError(f"analyze: no convergence in {max_iterations} iterations at {name} (change {change:.2e})")
         iterations[name] = iteration
         arrays[name] = _analysis_arrays(surface, point, alpha, mesh, jig, vlm, spar_nodes, radius, thickness,
                                         disp, rot, mass)
     return WingAnalysis(arrays, iterations)
+
+
+ANDERSON_DEPTH = 4
+
+
+def _anderson_step(history: list, state: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """Next state of the fixed-point iteration ``x = G(x)`` by Anderson mixing (depth ANDERSON_DEPTH).
+
+    ``history`` holds the previous (state, residual) pairs and is extended; with none it is the
+    plain step ``x + r``. The step combines the last differences of states and residuals that best
+    cancel the residual (least squares).
+    """
+    history.append((state, residual))
+    del history[:-ANDERSON_DEPTH - 1]
+    if len(history) == 1:
+        return state + residual
+    d_state = np.array([b[0] - a[0] for a, b in zip(history[:-1], history[1:])]).T
+    d_residual = np.array([b[1] - a[1] for a, b in zip(history[:-1], history[1:])]).T
+    gamma = np.linalg.lstsq(d_residual, residual, rcond=None)[0]
+    return state + residual - (d_state + d_residual) @ gamma
+
+
+def _lift_slope(surface: WingSurface, jig, alpha: float, point: FlightPoint) -> float:
+    """dL/dalpha (N/rad) of the jig shape by central differences: the trim's Newton-like step."""
+    lifts = [solve_vlm_numpy([jig], alpha + step, point.airspeed_m_s, point.density_kg_m3, "freestream",
+                             point.cg_m, surface.s_ref_type)["lift"] for step in (1e-4, -1e-4)]
+    return (lifts[0] - lifts[1]) / 2e-4
 
 
 def _analysis_arrays(surface, point, alpha, mesh, jig, vlm, spar_nodes, radius, thickness, disp, rot, mass):
