@@ -156,7 +156,7 @@ def test_analysis_path_is_fast_at_3_by_31():
 
 def test_rigid_analysis_of_many_points_equals_the_nlp():
     """Three conditions of a cosine-spaced, twisted, swept rigid wing: numpy path = NLP to 1e-10."""
-    surface = oas_wing_a(num_y=21, structure=False, spacing="cosine", sweep_deg=15.0, taper=0.6,
+    surface = oas_wing_a(num_x=2, num_y=9, structure=False, spacing="cosine", sweep_deg=15.0, taper=0.6,
                          twist_cp_deg=(-3.0, 0.0, 1.0))
     points = [point(a) for a in (-2.0, 3.0, 7.5)]
     case = wing_case(surface, points)
