@@ -442,8 +442,10 @@ def analyze(surface: WingSurface, points, empty_mass_kg: float | None = None, to
     Rigid: one VLM solve per point (freestream wake). Aerostructural: OpenAeroStruct's nonlinear
     coupling (VLM on the deformed mesh, load transfer on the deformed geometry, clamped tube spar)
     by Gauss-Seidel iteration of the blocks' numpy twins (accelerated by Anderson mixing of
-    displacements, rotations and alpha) until the displacements change by less than ``tol`` relative. ``empty_mass_kg``: trim alpha to ``L = n W``, ``W = (W0 + m_spar) g``
-    (alpha steps by the lift error over the jig's lift slope, mixed with the structure); None analyses at each point's alpha. Gives the NLP's
+    displacements, rotations and alpha) until the displacements change by less than ``tol``
+    relative. ``empty_mass_kg``: trim alpha to ``L = n W``, ``W = (W0 + m_spar) g`` (alpha steps by
+    the lift error over the jig's lift slope, mixed with the structure); None analyses at each
+    point's alpha. Gives the NLP's
     numbers (:func:`wing_case`, same description) to the iteration's tolerance.
     """
     points = _points(points)
