@@ -199,3 +199,14 @@ def test_descriptions_are_validated_with_the_field_name():
         FlightPoint(density_kg_m3=-1.0)
     with pytest.raises(DomainError, match="points"):
         wing_case(WingSurface(), [FlightPoint(), FlightPoint()])
+
+
+def test_aerostructural_analysis_of_several_points_is_point_by_point():
+    """Several points in one call give each point's own converged analysis (exact OAS coupling per point)."""
+    surface, points = oas_wing_a(), [point(2.0), point(4.0, 2.0), point(6.0)]
+    together = analyze(surface, points).arrays
+    for k, flight in enumerate(points):
+        alone = analyze(surface, flight).arrays["point0"]
+        for key in ("CL", "CD", "CM", "displacement_m", "von_mises_Pa"):
+            np.testing.assert_allclose(together[f"point{k}"][key], alone[key], rtol=1e-13, err_msg=key)
+    assert together["point2"]["CL"] > together["point1"]["CL"] > together["point0"]["CL"]
