@@ -19,15 +19,15 @@ import pytest
 KINDS = {
     "unit": ("test_atmosphere.py", "test_config.py", "test_conventions.py", "test_geometry.py",
              "test_mass_balance.py", "test_propulsion.py", "test_evaluation.py",
-             "test_section_polar.py"),
+             "test_section_polar.py", "test_standard_atmosphere.py", "test_interpolation.py"),
     "component": ("test_vlm.py", "test_vlm_rotation.py", "test_structures.py", "test_transfer.py",
                   "test_aerostruct_linear.py", "test_aerostruct_optimization.py",
                   "test_solver.py", "test_templates.py", "test_row_templates.py",
                   "test_template_declarations.py", "test_jacobian.py", "test_diagnostics.py",
                   "test_dynamics.py", "test_sensitivity.py", "test_resimulation.py",
-                  "test_trajectory.py", "test_results.py"),
+                  "test_trajectory.py", "test_results.py", "test_wing_case.py"),
     "integration": ("test_scenarios.py", "test_cli.py", "test_interruption.py",
-                    "test_packaging.py", "test_studies.py"),
+                    "test_packaging.py", "test_studies.py", "test_examples.py"),
 }
 KIND_OF_FILE = {name: kind for kind, names in KINDS.items() for name in names}
 #: The scenario tests of the cruise (range) objective: their own worker group.
