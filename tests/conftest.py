@@ -10,11 +10,29 @@ Kinds (markers, one per test file, listed here so that each file's kind is state
 no full scenario. Tests run on one worker per core (pytest-xdist ``loadgroup``): a file's tests
 stay on one worker, so that its session fixtures (solved scenarios) are shared as in a serial
 run, except the scenario tests, whose climbs and cruises are two groups on two workers.
+
+Fixtures (below the hook): the OpenAeroStruct wing aerostructure and its reference data
+(``wing_aerostructure``, ``oas_aerostruct_cases``, ``oas_aerostruct_case``, ``oas_optimization``)
+and the derivative comparisons of the solver tests (``compare_derivatives``, ``dense_matrix``,
+``row_scaled_difference``).
 """
 
 from __future__ import annotations
 
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyomo.environ as pyo
 import pytest
+
+from uav_pyomo.blocks.aerostructure import AerostructureConfig, build_aerostructure
+from uav_pyomo.blocks.geometry import LiftingSurfaceConfig
+from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig
+from uav_pyomo.solver.nlp import CasadiNLP
+from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
 
 KINDS = {
     "unit": ("test_atmosphere.py", "test_config.py", "test_conventions.py", "test_geometry.py",
@@ -45,3 +63,213 @@ def pytest_collection_modifyitems(config, items):
         if name == "test_scenarios.py":
             group += "::cruise" if any(w in item.nodeid for w in CRUISE_WORDS) else "::climb"
         item.add_marker(pytest.mark.xdist_group(group))
+
+
+# ---------------------------------------------------------------------------------------------
+# Fixtures shared by several files
+# ---------------------------------------------------------------------------------------------
+
+DATA = Path(__file__).parent / "data"
+#: OpenAeroStruct's analyses of wing (a) (``aerostruct.json``), one entry per case in "cases".
+OAS_AEROSTRUCT_CASES = json.loads((DATA / "oas_aerostruct_cases.json").read_text())
+
+
+@dataclass(frozen=True)
+class WingAerostructure:
+    """OpenAeroStruct's wing (a) aerostructure as the tests pose it (``wing_aerostructure``).
+
+    The wing has 3 twist control points, the tube spar one radius and 3 wall-thickness control
+    points and no limit on its radius (OpenAeroStruct's problems have none). ``data`` arguments
+    are the reference files' dictionaries (``oas_aerostruct_cases.json``,
+    ``oas_optimization.json``).
+
+    Attributes
+    ----------
+    point : str
+        The one flight condition of the models.
+    """
+
+    point: str = "point"
+
+    @staticmethod
+    def material(data) -> SparMaterial:
+        """The spar material of a reference file (``material_al_oas``)."""
+        m = data["material_al_oas"]
+        return SparMaterial(m["E"], m["G"], m["mrho"], m["yield"], m["safety_factor"])
+
+    def config(self, num_x, num_y, data, failure="ks", coupling="nonlinear"):
+        """The aerostructure's options on a ``num_x`` x ``num_y`` wing mesh (``num_y`` the
+        full-span node count); ``failure`` and ``coupling`` as in the block configs."""
+        airfoil = data["airfoil"]
+        spar = TubeSparConfig(num_nodes=(num_y + 1) // 2, material=self.material(data),
+                              num_radius_cp=1, num_thickness_cp=3, failure=failure,
+                              ks_rho=data["ks_rho"])
+        return AerostructureConfig(
+            wing=LiftingSurfaceConfig(num_x, num_y, num_twist_cp=3), spar=spar, coupling=coupling,
+            k_lam=airfoil["k_lam"], c_max_t=airfoil["c_max_t"], spar_within_airfoil=False)
+
+    def build(self, num_x, num_y, data, failure="ks", coupling="nonlinear", config=None):
+        """One flight condition of the wing aerostructure with the lift requirement.
+
+        Parameters
+        ----------
+        num_x, num_y, data, failure, coupling
+            As in :meth:`config`.
+        config : AerostructureConfig, optional
+            Used instead of :meth:`config`'s.
+
+        Returns
+        -------
+        pyomo ConcreteModel
+            :func:`~uav_pyomo.blocks.aerostructure.build_aerostructure` in ``m.aero``;
+            ``lift_balance`` (``L = n W``, ``W = (W0 + m_spar) g``, no weight relief) and a
+            deactivated ``spar_mass_objective`` (kg). Every input Var but the spar's radius and
+            wall-thickness control points is fixed at the reference values (twist 0, alpha
+            5 deg, load factor 1); studies free what they design.
+        """
+        m = pyo.ConcreteModel()
+        m.aero = pyo.Block()
+        config = config or self.config(num_x, num_y, data, failure, coupling)
+        a = build_aerostructure(m.aero, [self.point], config)
+        w, s, v = a.wing, a.spar, a.vlm
+        m.empty_mass = pyo.Var(units=pyo.units.kg, doc="Aircraft mass without the spar, W0")
+        m.gravity = pyo.Param(initialize=data["g_m_s2"], units=pyo.units.m / pyo.units.s**2,
+                              doc="Gravitational acceleration")
+        m.weight = pyo.Expression(expr=(m.empty_mass + s.spar_mass) * m.gravity,
+                                  doc="W = (W0 + m_spar) g (N)")
+        m.lift_balance = pyo.Constraint(
+            a.conditions, rule=lambda m, c: m.aero.vlm.lift[c] == m.aero.load_factor[c] * m.weight,
+            doc="Lift equals the load factor times the weight")
+        m.spar_mass_objective = pyo.Objective(expr=s.spar_mass / pyo.units.kg, doc="Spar mass (kg)")
+        m.spar_mass_objective.deactivate()
+
+        wing, airfoil = data["wing_a"], data["airfoil"]
+        for var, value in ((w.span, wing["span"]), (w.root_chord, wing["root_chord"]),
+                           (w.taper, wing["taper"]), (w.sweep, math.radians(wing["sweep"])),
+                           (w.dihedral, math.radians(wing["dihedral"])),
+                           (w.t_over_c, airfoil["t_over_c"]), (w.spar_position, data["fem_origin"]),
+                           (w.x_offset, 0.0), (w.z_offset, 0.0), (v.cd0, airfoil["CD0"]),
+                           (m.empty_mass, data["W0_kg"])):
+            var.fix(value)
+        w.twist_cp.fix(0.0)
+        flight = data["flight_condition"]
+        for var, value in ((v.alpha, math.radians(5.0)), (v.airspeed, flight["V_m_s"]),
+                           (v.density, flight["rho_kg_m3"]),
+                           (v.reynolds_per_length, flight["Re_per_m"]), (v.mach, flight["Mach"]),
+                           (a.load_factor, 1.0)):
+            var[self.point].fix(value)
+        v.moment_reference.fix(0.0)
+        s.max_radius.fix(1.0)
+        return m
+
+
+@pytest.fixture(scope="session")
+def wing_aerostructure() -> WingAerostructure:
+    """Builders of OpenAeroStruct's wing aerostructure (:class:`WingAerostructure`)."""
+    return WingAerostructure()
+
+
+@pytest.fixture(scope="session")
+def oas_aerostruct_cases() -> dict:
+    """The reference file ``oas_aerostruct_cases.json``: wing, spar, flight condition and cases."""
+    return OAS_AEROSTRUCT_CASES
+
+
+@pytest.fixture(params=sorted(OAS_AEROSTRUCT_CASES["cases"]))
+def oas_aerostruct_case(request) -> tuple[str, dict]:
+    """Each case of ``oas_aerostruct_cases.json`` in turn: its name and its reference numbers."""
+    return request.param, OAS_AEROSTRUCT_CASES["cases"][request.param]
+
+
+@pytest.fixture(scope="session")
+def oas_optimization() -> dict:
+    """The reference file ``oas_optimization.json``: OpenAeroStruct's spar-mass problem, optimum."""
+    return json.loads((DATA / "oas_optimization.json").read_text())
+
+
+def dense(rows, cols, values, shape) -> np.ndarray:
+    """The dense matrix of coordinate entries (repeated entries add)."""
+    matrix = np.zeros(shape)
+    np.add.at(matrix, (rows, cols), values)
+    return matrix
+
+
+def scaled_difference(actual, expected, lower_triangle=False) -> float:
+    """Largest ``|actual - expected|`` of an entry over the largest ``|expected|`` of its row.
+
+    One matrix-wide scale would be blind to errors in small rows next to large ones (tube-spar
+    stiffness ~1e10 beside aerodynamic coefficients ~1). ``lower_triangle``: the matrices hold
+    the lower triangle of a symmetric one, and an entry's scale is the larger of its row's and
+    its column's largest entry of the whole matrix. Rows of zeros compare absolutely.
+    """
+    magnitude = np.abs(expected)
+    if lower_triangle:
+        magnitude = np.maximum(magnitude, magnitude.T)
+    row = magnitude.max(axis=1)
+    scale = np.maximum(row[:, None], row[None, :]) if lower_triangle else row[:, None]
+    return (np.abs(actual - expected) / np.where(scale > 0, scale, 1.0)).max()
+
+
+def compare_at_random_points(model, n_points=3, min_template_size=DEFAULT_MIN_TEMPLATE_SIZE):
+    """Templated and flat f, g, grad f, Jacobian and Hessian of ``model`` agree at ``n_points``
+    random points near the initial point, and the derivative patterns are the same.
+
+    The tolerance 1e-12 (about 5e3 machine epsilons of the row's scale) allows for the two
+    paths summing the chain rule's terms in different orders.
+
+    Returns
+    -------
+    flat, templated : CasadiNLP
+        The two conversions of ``model``.
+    """
+    flat = CasadiNLP(model, templates=False)
+    templated = CasadiNLP(model, templates=True, min_template_size=min_template_size)
+    assert templated.template_blocks, "no template was detected"
+    assert [v.name for v in flat.variables] == [v.name for v in templated.variables]
+    rng = np.random.default_rng(7)
+    for _ in range(n_points):
+        x = flat.initial_point() * (1 + 0.05 * rng.standard_normal(flat.n))
+        lam = rng.standard_normal(flat.m)
+        sigma = float(rng.uniform(0.5, 2.0))
+        f_flat, g_flat = flat.objective_and_constraints(x)
+        g_flat = g_flat.copy()
+        f_tpl, g_tpl = templated.objective_and_constraints(x)
+        assert f_tpl == pytest.approx(f_flat, rel=1e-12)
+        assert g_tpl == pytest.approx(g_flat, rel=1e-12, abs=1e-14 * np.abs(g_flat).max())
+        grad_flat = flat.objective_gradient(x).copy()
+        grad_tpl = templated.objective_gradient(x)
+        assert np.abs(grad_tpl - grad_flat).max() <= 1e-12 * np.abs(grad_flat).max()
+        shape_j, shape_h = (flat.m, flat.n), (flat.n, flat.n)
+        jac_flat = dense(flat.jacobian_rows, flat.jacobian_cols, flat.jacobian_values(x), shape_j)
+        jac_tpl = dense(templated.jacobian_rows, templated.jacobian_cols,
+                        templated.jacobian_values(x), shape_j)
+        assert scaled_difference(jac_tpl, jac_flat) <= 1e-12
+        hess_flat = dense(flat.hessian_rows, flat.hessian_cols,
+                          flat.hessian_values(x, sigma, lam), shape_h)
+        hess_tpl = dense(templated.hessian_rows, templated.hessian_cols,
+                         templated.hessian_values(x, sigma, lam), shape_h)
+        assert scaled_difference(hess_tpl, hess_flat, lower_triangle=True) <= 1e-12
+    # Same sparsity: the templated patterns hold exactly the flat structural nonzeros.
+    assert set(zip(flat.jacobian_rows, flat.jacobian_cols)) == set(
+        zip(templated.jacobian_rows, templated.jacobian_cols))
+    assert set(zip(flat.hessian_rows, flat.hessian_cols)) == set(
+        zip(templated.hessian_rows, templated.hessian_cols))
+    return flat, templated
+
+
+@pytest.fixture(scope="session")
+def dense_matrix():
+    """:func:`dense`: coordinate entries to a dense matrix."""
+    return dense
+
+
+@pytest.fixture(scope="session")
+def row_scaled_difference():
+    """:func:`scaled_difference`: the largest entry difference relative to its row's scale."""
+    return scaled_difference
+
+
+@pytest.fixture(scope="session")
+def compare_derivatives():
+    """:func:`compare_at_random_points`: templated against flat derivatives of a model."""
+    return compare_at_random_points

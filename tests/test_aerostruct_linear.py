@@ -22,43 +22,55 @@ from pyomo.util.check_units import assert_units_consistent
 import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.blocks.aerostructure import AerostructureConfig, build_aerostructure, initialize_aerostructure
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig
-from uav_pyomo.blocks.structures import TubeSparConfig
+from uav_pyomo.blocks.structures import TubeSparConfig, spar_results
 from uav_pyomo.solver import assert_kkt, degrees_of_freedom, solve
-
-from test_aerostruct_optimization import (
-    CASES, POINT, build_wing_aerostructure, material_of, spar_results, wing_aerostructure_config)
 
 u = pyo.units
 
 
-def linear_model(case, same_lift, wake_angle=0.0):
-    """OAS case in linear mode: alpha free with lift = OAS's lift (``same_lift``) or fixed at OAS's."""
-    config = dataclasses.replace(
-        wing_aerostructure_config(CASES["num_x"], CASES["num_y"], CASES, coupling="linear"), wake_angle=wake_angle)
-    m = build_wing_aerostructure(CASES["num_x"], CASES["num_y"], CASES, config=config)
-    a = m.aero
-    a.spar.radius_cp.fix(CASES["spar_radius_m"])
-    a.spar.thickness_cp.fix(CASES["spar_wall_m"])
-    for k, value in enumerate(case["cg_used_for_CM"]):
-        a.vlm.moment_reference[k].fix(value)
-    a.load_factor[POINT].fix(case["load_factor"])
-    m.lift_balance.deactivate()
-    a.vlm.alpha[POINT].set_value(math.radians(case["alpha_deg"]))
-    if same_lift:
-        m.same_lift = pyo.Constraint(expr=a.vlm.lift[POINT] == case["L_N"] * u.N, doc="lift of the OAS case")
-        a.vlm.alpha[POINT].unfix()
-    else:
-        a.vlm.alpha[POINT].fix(math.radians(case["alpha_deg"]))
-    initialize_aerostructure(a, lift_target={POINT: case["L_N"]} if same_lift else None)
-    return m
+@pytest.fixture
+def linear_model(wing_aerostructure, oas_aerostruct_cases):
+    """Builder of an OpenAeroStruct case in linear mode.
+
+    ``build(case, same_lift, wake_angle=0.0, num_x, num_y)``: alpha free with lift = OAS's lift
+    (``same_lift``) or fixed at OAS's; the body-fixed wake turned by ``wake_angle`` (rad); the
+    reference's mesh unless ``num_x``, ``num_y`` are given.
+    """
+    data = oas_aerostruct_cases
+
+    def build(case, same_lift, wake_angle=0.0, num_x=data["num_x"], num_y=data["num_y"]):
+        point = wing_aerostructure.point
+        config = dataclasses.replace(wing_aerostructure.config(num_x, num_y, data, coupling="linear"),
+                                     wake_angle=wake_angle)
+        m = wing_aerostructure.build(num_x, num_y, data, config=config)
+        a = m.aero
+        a.spar.radius_cp.fix(data["spar_radius_m"])
+        a.spar.thickness_cp.fix(data["spar_wall_m"])
+        for k, value in enumerate(case["cg_used_for_CM"]):
+            a.vlm.moment_reference[k].fix(value)
+        a.load_factor[point].fix(case["load_factor"])
+        m.lift_balance.deactivate()
+        a.vlm.alpha[point].set_value(math.radians(case["alpha_deg"]))
+        if same_lift:
+            m.same_lift = pyo.Constraint(expr=a.vlm.lift[point] == case["L_N"] * u.N,
+                                         doc="lift of the OAS case")
+            a.vlm.alpha[point].unfix()
+        else:
+            a.vlm.alpha[point].fix(math.radians(case["alpha_deg"]))
+        initialize_aerostructure(a, lift_target={point: case["L_N"]} if same_lift else None)
+        return m
+
+    return build
 
 
 def differences(m, case):
     """Relative differences from OAS: CL, CD, CM, tip deflection (z), max von Mises."""
-    r = spar_results(m)
-    out = {key: r[key] / case[ref] - 1 for key, ref in (("CL", "CL"), ("CD", "CD"), ("CM", "CM_pitch"),
-                                                        ("max_von_mises", "max_vonmises_Pa"))}
-    out["tip_z"] = r["tip_disp"][2] / case["tip_disp_xyz_m"][2] - 1
+    point, v = m.aero.conditions.first(), m.aero.vlm
+    r = spar_results(m.aero.spar, point)
+    out = {key: pyo.value(value) / case[reference] - 1 for key, value, reference in (
+        ("CL", v.CL[point], "CL"), ("CD", v.CD[point], "CD"), ("CM", v.CM[point], "CM_pitch"),
+        ("max_von_mises", r.von_mises_stress_Pa.max(), "max_vonmises_Pa"))}
+    out["tip_z"] = r.displacement_m[0, 2] / case["tip_disp_xyz_m"][2] - 1
     return out
 
 
@@ -68,19 +80,24 @@ def solve_checked(m):
     assert_kkt(m, results)
 
 
-def test_linear_mode_structure_units_and_zero_dof():
+@pytest.mark.parametrize("mesh", [(2, 7), pytest.param((3, 11), marks=pytest.mark.slow)],
+                         ids=["2x7", "reference 3x11"])
+def test_linear_mode_structure_units_and_zero_dof(mesh, linear_model, wing_aerostructure,
+                                                  oas_aerostruct_cases):
     """Linear mode: jig mesh in the VLM, rotated wing panels (collocation velocities), jig
     load-transfer arms; square analysis; units consistent; the default coupling follows the
     number of conditions."""
-    case = CASES["cases"]["wing_a_nx3_ny11_al_oas_trim_n3"]
-    m = linear_model(case, same_lift=False)
-    a = m.aero
+    num_x, num_y = mesh
+    case = oas_aerostruct_cases["cases"]["wing_a_nx3_ny11_al_oas_trim_n3"]
+    m = linear_model(case, same_lift=False, num_x=num_x, num_y=num_y)
+    a, point = m.aero, wing_aerostructure.point
     assert a.coupling == "linear" and a.vlm.wake == "body_fixed"
     assert a.transfer.config.moment_arms == "jig"
-    panels = (CASES["num_x"] - 1) * (CASES["num_y"] - 1) // 2
+    panels = (num_x - 1) * (num_y - 1) // 2
     assert len(a.wing_panel_rotation) == 3 * panels
     assert len(a.vlm.surface["wing"].collocation_velocity) == 3 * panels
-    assert a.vlm.surface["wing"].panel_rotation[POINT, 1, 2, 0] is a.wing_panel_rotation[POINT, 1, 2, 0]
+    index = (point, num_x - 2, 2, 0)
+    assert a.vlm.surface["wing"].panel_rotation[index] is a.wing_panel_rotation[index]
     assert degrees_of_freedom(m) == 0
     # every non-VLM component in full; the VLM's symbolic-geometry constraints by one of each kind
     # (Pyomo re-walks the named influence Expressions per constraint: the full check takes ~4 min;
@@ -94,33 +111,34 @@ def test_linear_mode_structure_units_and_zero_dof():
         assert_units_consistent(next(iter(con.values())))
     for con in (a.vlm.lift_definition, a.vlm.drag_definition, a.vlm.pitching_moment_definition):
         assert_units_consistent(con)
-    config = wing_aerostructure_config(3, 11, CASES, coupling=None)
+    config = wing_aerostructure.config(num_x, num_y, oas_aerostruct_cases, coupling=None)
     assert config.coupling_mode(1) == "nonlinear" and config.coupling_mode(4) == "linear"
     assert config.wake_mode(1) == "freestream" and config.wake_mode(4) == "body_fixed"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(CASES["cases"]))
-def test_linear_mode_retrimmed_to_oas_lift_is_within_half_a_percent(name):
+def test_linear_mode_retrimmed_to_oas_lift_is_within_half_a_percent(linear_model, oas_aerostruct_case):
     """Re-trimmed to OpenAeroStruct's lift: CL, CD, tip deflection and max von Mises within 0.5 %
     (the issue), and alpha within 0.1 deg."""
-    case = CASES["cases"][name]
+    _, case = oas_aerostruct_case
     m = linear_model(case, same_lift=True)
     solve_checked(m)
     d = differences(m, case)
     for key in ("CL", "CD", "tip_z", "max_von_mises"):
         assert abs(d[key]) < 5e-3, (key, d[key])
-    assert math.degrees(pyo.value(m.aero.vlm.alpha[POINT])) == pytest.approx(case["alpha_deg"], abs=0.1)
+    alpha = m.aero.vlm.alpha[m.aero.conditions.first()]
+    assert math.degrees(pyo.value(alpha)) == pytest.approx(case["alpha_deg"], abs=0.1)
 
 
 @pytest.mark.slow
-def test_linear_mode_at_oas_alpha_differs_by_the_wake_direction():
+def test_linear_mode_at_oas_alpha_differs_by_the_wake_direction(linear_model, oas_aerostruct_cases):
     """At OpenAeroStruct's alpha the body-fixed wake lowers the lift by a relative amount that grows
     like alpha^2 (ratio of the 10.3 deg to the 4 deg case within 25 % of (10.3/4)^2) and stays
     below 0.7 % in CL, 1.2 % in CD; a body-fixed wake turned to that alpha (wake_angle) leaves
     the linearisation alone: every difference below 0.15 %, the CD difference at 10.3 deg cut by
     more than 5x."""
-    low, high = CASES["cases"]["wing_a_nx3_ny11_al_oas_alpha4_n1"], CASES["cases"]["wing_a_nx3_ny11_al_oas_trim_n3"]
+    cases = oas_aerostruct_cases["cases"]
+    low, high = cases["wing_a_nx3_ny11_al_oas_alpha4_n1"], cases["wing_a_nx3_ny11_al_oas_trim_n3"]
     body = {}
     for key, case in (("low", low), ("high", high)):
         m = linear_model(case, same_lift=False)
@@ -137,25 +155,26 @@ def test_linear_mode_at_oas_alpha_differs_by_the_wake_direction():
 
 
 @pytest.mark.slow
-def test_coupled_linear_state_conserves_virtual_work():
+def test_coupled_linear_state_conserves_virtual_work(linear_model, oas_aerostruct_cases):
     """At the solved linear-mode state the spar's nodal loads and the VLM panel forces do the same
     virtual work (1e-10) on any virtual spar motion carried to the force points by rigid links
     (half by each spar node of the strip): the transfer is conservative. (On the bilinearly
     interpolated mesh displacement OAS's mid-strip arms leave an O(dy^2) gap, exactly zero with
     ``moment_arm_points = 'station'``: see tests/test_transfer.py.)"""
-    m = linear_model(CASES["cases"]["wing_a_nx3_ny11_al_oas_trim_n3"], same_lift=True)
+    data = oas_aerostruct_cases
+    m = linear_model(data["cases"]["wing_a_nx3_ny11_al_oas_trim_n3"], same_lift=True)
     solve_checked(m)
     a = m.aero
-    t, s = a.transfer, a.spar
-    nx, ny = CASES["num_x"], (CASES["num_y"] + 1) // 2
+    t, s, point = a.transfer, a.spar, a.conditions.first()
+    nx, ny = data["num_x"], (data["num_y"] + 1) // 2
 
     def values(component, shape, prefix=()):
         return np.array([pyo.value(component[prefix + index]) for index in np.ndindex(*shape)]).reshape(shape)
 
-    forces = values(a.vlm.surface["wing"].panel_force, (nx - 1, ny - 1, 3), (POINT,))
-    points = values(t.force_point, (nx - 1, ny - 1, 3), (POINT,))
-    spar = values(s.node_position, (ny, 3))
-    nodal_f, nodal_m = values(s.nodal_force, (ny, 3), (POINT,)), values(s.nodal_moment, (ny, 3), (POINT,))
+    forces = values(a.vlm.surface["wing"].panel_force, (nx - 1, ny - 1, 3), (point,))
+    points = values(t.force_point, (nx - 1, ny - 1, 3), (point,))
+    r = spar_results(s, point)
+    spar, nodal_f, nodal_m = r.node_position_m, r.nodal_force_N, r.nodal_moment_N_m
     rng = np.random.default_rng(4)
     du, dtheta = rng.normal(size=(ny, 3)), rng.normal(size=(ny, 3))
     work_spar = np.sum(nodal_f * du) + np.sum(nodal_m * dtheta)
@@ -167,14 +186,14 @@ def test_coupled_linear_state_conserves_virtual_work():
     assert work_aero == pytest.approx(work_spar, rel=1e-10)
 
 
-def test_builder_with_a_tail_and_several_conditions():
+def test_builder_with_a_tail_and_several_conditions(wing_aerostructure, oas_aerostruct_cases):
     """Wing + rigid tail at two conditions (linear mode by default): tail incidence per condition,
     square analysis, and a positive tail incidence raises the lift and lowers the pitching
     moment (tail aft of the reference point)."""
     config = AerostructureConfig(
         wing=LiftingSurfaceConfig(2, 7, num_twist_cp=2), tail=LiftingSurfaceConfig(2, 5, num_twist_cp=2),
-        spar=TubeSparConfig(num_nodes=4, material=material_of(CASES), num_radius_cp=1, num_thickness_cp=1,
-                            weight_relief=True))
+        spar=TubeSparConfig(num_nodes=4, material=wing_aerostructure.material(oas_aerostruct_cases),
+                            num_radius_cp=1, num_thickness_cp=1, weight_relief=True))
     m = pyo.ConcreteModel()
     m.aero = pyo.Block()
     a = build_aerostructure(m.aero, ["climb", "cruise"], config)
@@ -208,20 +227,21 @@ def test_builder_with_a_tail_and_several_conditions():
     (dict(moment_arm_points="nodes"), "moment_arm_points"), (dict(spar_within_airfoil=1), "spar_within_airfoil"),
     (dict(k_lam=1.5), "k_lam"),
 ])
-def test_config_rejects_bad_values(changes, field):
-    base = wing_aerostructure_config(3, 11, CASES)
+def test_config_rejects_bad_values(changes, field, wing_aerostructure, oas_aerostruct_cases):
+    base = wing_aerostructure.config(3, 11, oas_aerostruct_cases)
     with pytest.raises(ValueError, match=field):
         dataclasses.replace(base, **changes)
 
 
-def test_config_rejects_a_spar_that_does_not_match_the_wing():
-    base = wing_aerostructure_config(3, 11, CASES)
+def test_config_rejects_a_spar_that_does_not_match_the_wing(wing_aerostructure, oas_aerostruct_cases):
+    base = wing_aerostructure.config(3, 11, oas_aerostruct_cases)
     with pytest.raises(ValueError, match="spar.num_nodes"):
         dataclasses.replace(base, wing=LiftingSurfaceConfig(3, 9, num_twist_cp=3))
 
 
-def test_nonlinear_coupling_needs_one_condition():
+def test_nonlinear_coupling_needs_one_condition(wing_aerostructure, oas_aerostruct_cases):
     m = pyo.ConcreteModel()
     m.aero = pyo.Block()
+    config = wing_aerostructure.config(3, 11, oas_aerostruct_cases, coupling="nonlinear")
     with pytest.raises(ValueError, match="nonlinear"):
-        build_aerostructure(m.aero, ["a", "b"], wing_aerostructure_config(3, 11, CASES, coupling="nonlinear"))
+        build_aerostructure(m.aero, ["a", "b"], config)

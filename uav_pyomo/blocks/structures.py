@@ -55,7 +55,7 @@ Outputs
     Vars displacement[c, j, k] (m), rotation[c, j, k] (rad), root_reaction_force[c, k] (N),
     root_reaction_moment[c, k] (N m); Expressions radius, thickness, area, bending_inertia,
     polar_inertia, element_length, spar_mass (kg), spar_cg[k] (m), von_mises_stress[c, e, end] (Pa),
-    failure_ks[c].
+    failure_ks[c]; as numpy arrays at one condition, :func:`spar_results`.
 Assumptions: linear elastic, small displacements (stiffness on the jig geometry), circular tube
 (exact annulus section properties), isotropic material, Euler-Bernoulli (no shear deformation).
 Axis index k: 0 = x (aft), 1 = y (spanwise), 2 = z (up).
@@ -657,6 +657,102 @@ def spar_arrays(block: pyo.Block):
     radius = np.array([pyo.value(block.radius[e]) for e in range(ne)])
     thickness = np.array([pyo.value(block.thickness[e]) for e in range(ne)])
     return nodes, radius, thickness
+
+
+@dataclass(frozen=True)
+class SparResults:
+    """Numbers of a tube-spar block at one flight condition (see :func:`spar_results`).
+
+    Node arrays run tip (row 0) -> root (row n - 1), columns x, y, z (global axes); element
+    arrays run tip -> root (element e joins nodes e and e + 1).
+
+    Attributes
+    ----------
+    node_position_m : ndarray, shape (n, 3)
+        Jig position of the spar nodes (m).
+    displacement_m : ndarray, shape (n, 3)
+        Nodal displacement (m); row 0 is the tip's.
+    rotation_rad : ndarray, shape (n, 3)
+        Nodal rotation about the global axes (rad).
+    nodal_force_N : ndarray, shape (n, 3)
+        External nodal force, the block's ``nodal_force`` input (N); weight relief not included.
+    nodal_moment_N_m : ndarray, shape (n, 3)
+        External nodal moment, the block's ``nodal_moment`` input (N m).
+    root_reaction_force_N : ndarray, shape (3,)
+        Force the clamp exerts on the root node (N).
+    root_reaction_moment_N_m : ndarray, shape (3,)
+        Moment the clamp exerts on the root node (N m).
+    radius_m, thickness_m : ndarray, shape (n - 1,)
+        Element outer radius and wall thickness (m).
+    von_mises_stress_Pa : ndarray, shape (n - 1, 2)
+        von Mises stress at the tip-side (column 0) and root-side (column 1) end of each element (Pa).
+    allowable_stress_Pa : float
+        Yield stress over the safety factor (Pa).
+    failure_ks : float
+        KS aggregate of ``sigma_vm / sigma_allow - 1`` over the element ends (<= 0 is safe),
+        whichever failure constraint the block carries.
+    spar_mass_kg : float
+        Spar mass (kg), both halves when the spar is mirror-symmetric.
+    """
+
+    node_position_m: np.ndarray
+    displacement_m: np.ndarray
+    rotation_rad: np.ndarray
+    nodal_force_N: np.ndarray
+    nodal_moment_N_m: np.ndarray
+    root_reaction_force_N: np.ndarray
+    root_reaction_moment_N_m: np.ndarray
+    radius_m: np.ndarray
+    thickness_m: np.ndarray
+    von_mises_stress_Pa: np.ndarray
+    allowable_stress_Pa: float
+    failure_ks: float
+    spar_mass_kg: float
+
+
+def spar_results(block: pyo.Block, condition) -> SparResults:
+    """Displacements, loads, sizes and stresses of a built tube-spar block at its current values.
+
+    Parameters
+    ----------
+    block : pyomo Block
+        A block populated by :func:`build_tube_spar` (solved, or initialised by
+        :func:`initialize_tube_spar`).
+    condition : hashable
+        One of the block's flight conditions.
+
+    Returns
+    -------
+    SparResults
+        numpy arrays in SI units (in the field names), tip -> root.
+
+    Examples
+    --------
+    On the cantilever of :func:`build_tube_spar`'s example, the tip deflection (P L^3 / (3 E I))
+    and the largest stress::
+
+        results = spar_results(m.spar, "cruise")
+        results.displacement_m[0, 2], results.von_mises_stress_Pa.max()
+    """
+    nodes, radius, thickness = spar_arrays(block)
+    n, ne = block.config.num_nodes, block.config.num_elements
+
+    def by_node(component):
+        return np.array([[pyo.value(component[condition, j, k]) for k in AXES] for j in range(n)])
+
+    return SparResults(
+        node_position_m=nodes, displacement_m=by_node(block.displacement),
+        rotation_rad=by_node(block.rotation), nodal_force_N=by_node(block.nodal_force),
+        nodal_moment_N_m=by_node(block.nodal_moment),
+        root_reaction_force_N=np.array([pyo.value(block.root_reaction_force[condition, k]) for k in AXES]),
+        root_reaction_moment_N_m=np.array([pyo.value(block.root_reaction_moment[condition, k])
+                                           for k in AXES]),
+        radius_m=radius, thickness_m=thickness,
+        von_mises_stress_Pa=np.array([[pyo.value(block.von_mises_stress[condition, e, end])
+                                       for end in (0, 1)] for e in range(ne)]),
+        allowable_stress_Pa=float(pyo.value(block.allowable_stress)),
+        failure_ks=float(pyo.value(block.failure_ks[condition])),
+        spar_mass_kg=float(pyo.value(block.spar_mass)))
 
 
 def initialize_tube_spar(block: pyo.Block) -> None:
