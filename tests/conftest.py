@@ -14,7 +14,7 @@ run, except the scenario tests, whose climbs and cruises are two groups on two w
 Fixtures (below the hook): the OpenAeroStruct wing aerostructure and its reference data
 (``wing_aerostructure``, ``oas_aerostruct_cases``, ``oas_aerostruct_case``, ``oas_optimization``)
 and the derivative comparisons of the solver tests (``compare_derivatives``, ``dense_matrix``,
-``row_scaled_difference``).
+``row_scaled_difference``) and the wing meshes of the template tests (``kernel_mesh``).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pyomo.environ as pyo
@@ -273,3 +274,21 @@ def row_scaled_difference():
 def compare_derivatives():
     """:func:`compare_at_random_points`: templated against flat derivatives of a model."""
     return compare_at_random_points
+
+
+class KernelMesh(NamedTuple):
+    """A wing mesh of the template tests and the smallest group that becomes a kernel on it."""
+
+    num_x: int
+    num_y: int
+    min_template_size: int
+
+
+@pytest.fixture(params=[
+    pytest.param(KernelMesh(2, 9, 8), id="coarse 2x9"),
+    pytest.param(KernelMesh(3, 11, DEFAULT_MIN_TEMPLATE_SIZE), id="3x11", marks=pytest.mark.slow)])
+def kernel_mesh(request) -> KernelMesh:
+    """Each wing mesh of the template tests: 2 x 9 nodes, whose influence groups (8 to 12
+    same-shaped entries) become kernels from 8 entries, quick; 3 x 11, the coarsest mesh with
+    kernels of the default size, slow."""
+    return request.param

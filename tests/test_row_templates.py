@@ -6,7 +6,6 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 from pyomo.opt import check_optimal_termination
-from test_templates import _compare_at_random_points, _dense, _scaled_difference
 
 from uav_pyomo.solver import solve
 from uav_pyomo.solver.nlp import CasadiNLP
@@ -55,19 +54,27 @@ def _names_of_rows(nlp, rows):
     return {nlp.constraints[r].parent_component().name for r in rows}
 
 
-def _assert_same_derivatives(reference, other, x, sigma, lam):
-    """Jacobian and Hessian values of two NLPs of one model equal to rounding at ``x``."""
-    jacobians = [_dense(nlp.jacobian_rows, nlp.jacobian_cols, nlp.jacobian_values(x),
-                        (nlp.m, nlp.n)) for nlp in (reference, other)]
-    assert _scaled_difference(jacobians[1], jacobians[0]) <= 1e-12
-    hessians = [_dense(nlp.hessian_rows, nlp.hessian_cols, nlp.hessian_values(x, sigma, lam),
-                       (nlp.n, nlp.n)) for nlp in (reference, other)]
-    assert _scaled_difference(hessians[1], hessians[0], lower_triangle=True) <= 1e-12
+@pytest.fixture
+def assert_same_derivatives(dense_matrix, row_scaled_difference):
+    """``check(reference, other, x, sigma, lam)``: Jacobian and Hessian values of two NLPs of
+    one model equal to rounding at ``x``."""
+
+    def check(reference, other, x, sigma, lam):
+        jacobians = [dense_matrix(nlp.jacobian_rows, nlp.jacobian_cols, nlp.jacobian_values(x),
+                                  (nlp.m, nlp.n)) for nlp in (reference, other)]
+        assert row_scaled_difference(jacobians[1], jacobians[0]) <= 1e-12
+        hessians = [dense_matrix(nlp.hessian_rows, nlp.hessian_cols,
+                                 nlp.hessian_values(x, sigma, lam), (nlp.n, nlp.n))
+                    for nlp in (reference, other)]
+        assert row_scaled_difference(hessians[1], hessians[0], lower_triangle=True) <= 1e-12
+
+    return check
 
 
-def test_row_templates_equal_flat_and_symbolic_templated_paths():
+def test_row_templates_equal_flat_and_symbolic_templated_paths(compare_derivatives,
+                                                                 assert_same_derivatives):
     model = repeated_conditions_model()
-    _, templated = _compare_at_random_points(model, n_points=2)
+    _, templated = compare_derivatives(model, n_points=2)
     found = templated.templated_rows
     # every row is in a template: 16 node blocks, 16 lift rows, 2 x 8 limit rows
     assert found.rows.size == templated.m
@@ -81,7 +88,7 @@ def test_row_templates_equal_flat_and_symbolic_templated_paths():
     rng = np.random.default_rng(11)
     x = symbolic.initial_point() * (1 + 0.05 * rng.standard_normal(symbolic.n))
     lam = rng.standard_normal(symbolic.m)
-    _assert_same_derivatives(symbolic, templated, x, 0.8, lam)
+    assert_same_derivatives(symbolic, templated, x, 0.8, lam)
 
 
 def test_rows_differing_in_a_constant_are_not_merged():
@@ -149,7 +156,7 @@ def test_row_templates_same_iterations_as_flat(min_template_size):
     assert results[1][1] == pytest.approx(results[0][1], rel=1e-10)
 
 
-def test_row_templates_without_kernels_equal_flat():
+def test_row_templates_without_kernels_equal_flat(assert_same_derivatives):
     """No kernel in the model (the flat derivative path), the rows still repeat per condition."""
     model = repeated_conditions_model()
     flat = CasadiNLP(model, templates=False)
@@ -165,4 +172,4 @@ def test_row_templates_without_kernels_equal_flat():
     for _ in range(2):
         x = flat.initial_point() * (1 + 0.05 * rng.standard_normal(flat.n))
         lam = rng.standard_normal(flat.m)
-        _assert_same_derivatives(flat, rows_only, x, 1.3, lam)
+        assert_same_derivatives(flat, rows_only, x, 1.3, lam)

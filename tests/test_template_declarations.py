@@ -21,11 +21,9 @@ from uav_pyomo.solver.templates import (
     sample_positions,
 )
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from bench_aero import WEIGHT_N, build_model as wing_and_tail  # noqa: E402
 from bench_aerostruct import build_model as spar_mass_problem  # noqa: E402
-from test_templates import _compare_at_random_points  # noqa: E402
 
 N_ENTRIES = 80  # two groups of 40, above the default kernel size
 
@@ -100,8 +98,8 @@ def assert_same_functions(declared, automatic, n_points=2):
         assert declared.objective_and_constraints(x)[0] == automatic.objective_and_constraints(x)[0]
 
 
-def test_declared_groups_equal_flat_with_a_sample_walked():
-    _, declared = _compare_at_random_points(two_shape_model())
+def test_declared_groups_equal_flat_with_a_sample_walked(compare_derivatives):
+    _, declared = compare_derivatives(two_shape_model())
     assert declared.declaration_fallbacks == []
     assert [(b.name, b.n_entries) for b in declared.template_blocks] == [("kernel", N_ENTRIES // 2)] * 2
     assert declared.signature_walks["kernel"] == 2 * (DECLARATION_SAMPLES + 2)
@@ -121,12 +119,16 @@ def test_declared_groups_give_the_automatic_functions_and_iterations():
     assert optima[0] == pytest.approx(optima[2], rel=1e-10) and optima[1] == pytest.approx(optima[2], rel=1e-10)
 
 
-def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked():
+def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked(kernel_mesh,
+                                                                        compare_derivatives):
     """The free-planform wing and tail: the declared aic and force influence give the automatic
     walk's kernels, flat-equal values and patterns, and only samples are walked."""
-    _, declared = _compare_at_random_points(wing_and_tail(3, 11, 2, "free"), n_points=2)
+    mesh, size = kernel_mesh[:2], kernel_mesh.min_template_size
+    _, declared = compare_derivatives(wing_and_tail(*mesh, 2, "free"), n_points=2,
+                                      min_template_size=size)
     assert declared.declaration_fallbacks == []
-    automatic = CasadiNLP(without_declarations(wing_and_tail(3, 11, 2, "free")))
+    automatic = CasadiNLP(without_declarations(wing_and_tail(*mesh, 2, "free")),
+                          min_template_size=size)
     assert_same_functions(declared, automatic)
     for name in ("aero.surface[wing].aic", "aero.surface[wing].force_influence"):
         n_kernels = sum(b.name == name for b in declared.template_blocks)
@@ -134,10 +136,11 @@ def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked():
         assert 0 < walked <= n_kernels * (DECLARATION_SAMPLES + 2) < walked_without
 
 
-def test_vlm_declared_solve_takes_the_automatic_iterations():
-    iterations = []
-    for model in (wing_and_tail(3, 11, 2, "free"), without_declarations(wing_and_tail(3, 11, 2, "free"))):
-        results = solve(model, options={"tol": 1e-8})
+def test_vlm_declared_solve_takes_the_automatic_iterations(kernel_mesh):
+    iterations, mesh, size = [], kernel_mesh[:2], kernel_mesh.min_template_size
+    for model in (wing_and_tail(*mesh, 2, "free"),
+                  without_declarations(wing_and_tail(*mesh, 2, "free"))):
+        results = solve(model, options={"tol": 1e-8}, min_template_size=size)
         assert check_optimal_termination(results)
         assert_kkt(model, results)
         for c in model.aero.conditions:  # the optimum flies: lift equals the weight
@@ -153,13 +156,16 @@ def test_vlm_declared_solve_takes_the_automatic_iterations():
                    "force_wake_influence_from_wing")),
     # panel rotations on the jig: vector collocation influence
     ("linear", ("collocation_influence", "force_influence"))])
-def test_aerostructure_influence_is_declared(coupling, declared):
-    nlp = CasadiNLP(spar_mass_problem(3, 11, coupling))
+def test_aerostructure_influence_is_declared(coupling, declared, kernel_mesh):
+    mesh, size = kernel_mesh[:2], kernel_mesh.min_template_size
+    nlp = CasadiNLP(spar_mass_problem(*mesh, coupling), min_template_size=size)
     assert nlp.declaration_fallbacks == []
     for name in (f"aero.vlm.surface[wing].{local}" for local in declared):
         n_kernels = sum(b.name == name for b in nlp.template_blocks)
         assert 0 < nlp.signature_walks[name] <= n_kernels * (DECLARATION_SAMPLES + 2)
-    assert_same_functions(nlp, CasadiNLP(without_declarations(spar_mass_problem(3, 11, coupling))))
+    automatic = CasadiNLP(without_declarations(spar_mass_problem(*mesh, coupling)),
+                          min_template_size=size)
+    assert_same_functions(nlp, automatic)
 
 
 def _one_group(model):
@@ -195,34 +201,35 @@ def _root_differs_where_not_walked(model):
 
 @pytest.mark.parametrize("corrupt", [_one_group, _swap_roles_of_last, _drop_argument, _foreign_argument,
                                      _numbers_differ, _root_differs_where_not_walked])
-def test_wrong_declaration_falls_back_to_the_walk(corrupt):
+def test_wrong_declaration_falls_back_to_the_walk(corrupt, compare_derivatives):
     model = two_shape_model()
     corrupt(model)
     with pytest.warns(TemplateDeclarationWarning, match="kernel: template declaration not used"):
-        _, templated = _compare_at_random_points(model, n_points=2)
+        _, templated = compare_derivatives(model, n_points=2)
     assert [name for name, _ in templated.declaration_fallbacks] == ["kernel"]
     automatic = CasadiNLP(without_declarations(model))
     assert kernels(templated) == kernels(automatic)
 
 
-def test_fixed_declared_variable_falls_back_quietly():
+def test_fixed_declared_variable_falls_back_quietly(compare_derivatives):
     """A fixed Var is a number of the shape (an analysis at a fixed angle of attack): the walk
     decides, and the model is not at fault, so nothing is reported but the fallback."""
     model = two_shape_model()
     model.q.fix()
     with warnings.catch_warnings():
         warnings.simplefilter("error", TemplateDeclarationWarning)
-        _, templated = _compare_at_random_points(model, n_points=2)
+        _, templated = compare_derivatives(model, n_points=2)
     assert templated.declaration_fallbacks == [("kernel", "declared argument q is fixed")]
 
 
-def test_wrong_vlm_declaration_falls_back():
+def test_wrong_vlm_declaration_falls_back(kernel_mesh, compare_derivatives):
     """All force-influence entries declared alike: the sample walk sees the shapes differ."""
-    model = wing_and_tail(3, 11, 2, "free")
+    model = wing_and_tail(kernel_mesh.num_x, kernel_mesh.num_y, 2, "free")
     force = model.aero.surface["wing"].force_influence
     declaration(force)["groups"] = [0] * len(force)
     with pytest.warns(TemplateDeclarationWarning):
-        _, templated = _compare_at_random_points(model, n_points=1)
+        _, templated = compare_derivatives(model, n_points=1,
+                                           min_template_size=kernel_mesh.min_template_size)
     assert [name for name, _ in templated.declaration_fallbacks] == ["aero.surface[wing].force_influence"]
 
 

@@ -93,75 +93,12 @@ def dense_system_model(n=12):
     return m
 
 
-def _dense(rows, cols, values, shape):
-    matrix = np.zeros(shape)
-    np.add.at(matrix, (rows, cols), values)
-    return matrix
-
-
-def _scaled_difference(actual, expected, lower_triangle=False):
-    """Largest ``|actual - expected|`` of an entry over the largest ``|expected|`` of its row.
-
-    One matrix-wide scale would be blind to errors in small rows next to large ones (tube-spar
-    stiffness ~1e10 beside aerodynamic coefficients ~1). ``lower_triangle``: the matrices hold
-    the lower triangle of a symmetric one, and an entry's scale is the larger of its row's and
-    its column's largest entry of the whole matrix. Rows of zeros compare absolutely.
-    """
-    magnitude = np.abs(expected)
-    if lower_triangle:
-        magnitude = np.maximum(magnitude, magnitude.T)
-    row = magnitude.max(axis=1)
-    scale = np.maximum(row[:, None], row[None, :]) if lower_triangle else row[:, None]
-    return (np.abs(actual - expected) / np.where(scale > 0, scale, 1.0)).max()
-
-
-def _compare_at_random_points(model, n_points=3, min_template_size=DEFAULT_MIN_TEMPLATE_SIZE):
-    """Templated and flat f, g, grad f, Jacobian and Hessian of ``model`` agree at ``n_points``
-    random points near the initial point, and the derivative patterns are the same.
-
-    The tolerance 1e-12 (about 5e3 machine epsilons of the row's scale) allows for the two
-    paths summing the chain rule's terms in different orders. Returns the two CasadiNLPs.
-    """
-    flat = CasadiNLP(model, templates=False)
-    templated = CasadiNLP(model, templates=True, min_template_size=min_template_size)
-    assert templated.template_blocks, "no template was detected"
-    assert [v.name for v in flat.variables] == [v.name for v in templated.variables]
-    rng = np.random.default_rng(7)
-    for _ in range(n_points):
-        x = flat.initial_point() * (1 + 0.05 * rng.standard_normal(flat.n))
-        lam = rng.standard_normal(flat.m)
-        sigma = float(rng.uniform(0.5, 2.0))
-        f_flat, g_flat = flat.objective_and_constraints(x)
-        g_flat = g_flat.copy()
-        f_tpl, g_tpl = templated.objective_and_constraints(x)
-        assert f_tpl == pytest.approx(f_flat, rel=1e-12)
-        assert g_tpl == pytest.approx(g_flat, rel=1e-12, abs=1e-14 * np.abs(g_flat).max())
-        grad_flat = flat.objective_gradient(x).copy()
-        grad_tpl = templated.objective_gradient(x)
-        assert np.abs(grad_tpl - grad_flat).max() <= 1e-12 * np.abs(grad_flat).max()
-        shape_j, shape_h = (flat.m, flat.n), (flat.n, flat.n)
-        jac_flat = _dense(flat.jacobian_rows, flat.jacobian_cols, flat.jacobian_values(x), shape_j)
-        jac_tpl = _dense(templated.jacobian_rows, templated.jacobian_cols,
-                         templated.jacobian_values(x), shape_j)
-        assert _scaled_difference(jac_tpl, jac_flat) <= 1e-12
-        hess_flat = _dense(flat.hessian_rows, flat.hessian_cols,
-                           flat.hessian_values(x, sigma, lam), shape_h)
-        hess_tpl = _dense(templated.hessian_rows, templated.hessian_cols,
-                          templated.hessian_values(x, sigma, lam), shape_h)
-        assert _scaled_difference(hess_tpl, hess_flat, lower_triangle=True) <= 1e-12
-    # Same sparsity: the templated patterns hold exactly the flat structural nonzeros.
-    assert set(zip(flat.jacobian_rows, flat.jacobian_cols)) == set(
-        zip(templated.jacobian_rows, templated.jacobian_cols))
-    assert set(zip(flat.hessian_rows, flat.hessian_cols)) == set(
-        zip(templated.hessian_rows, templated.hessian_cols))
-    return flat, templated
-
-
 def _objective_value(model):
     return pyo.value(next(model.component_data_objects(pyo.Objective, active=True)))
 
 
-def _solve_both_ways(flat_model, templated_model, options):
+def _solve_both_ways(flat_model, templated_model, options,
+                     min_template_size=DEFAULT_MIN_TEMPLATE_SIZE):
     """Solve two copies of one initialised model, flat and templated: both end optimal, pass
     :func:`assert_kkt` and take as many iterations.
 
@@ -171,6 +108,8 @@ def _solve_both_ways(flat_model, templated_model, options):
         Two separately built, identical models.
     options : dict
         IPOPT options of both solves.
+    min_template_size : int
+        Smallest group of same-shaped entries that becomes a kernel in the templated solve.
 
     Returns
     -------
@@ -179,7 +118,8 @@ def _solve_both_ways(flat_model, templated_model, options):
     """
     objectives, iterations = [], []
     for model, templates in ((flat_model, False), (templated_model, True)):
-        results = solve(model, options=options, templates=templates)
+        results = solve(model, options=options, templates=templates,
+                        min_template_size=min_template_size)
         assert check_optimal_termination(results), templates
         assert_kkt(model, results)
         objectives.append(_objective_value(model))
@@ -188,19 +128,19 @@ def _solve_both_ways(flat_model, templated_model, options):
     return tuple(objectives)
 
 
-def test_vortex_lattice_like_derivatives_equal_flat():
-    _, templated = _compare_at_random_points(vortex_lattice_like(12, 3))
+def test_vortex_lattice_like_derivatives_equal_flat(compare_derivatives):
+    _, templated = compare_derivatives(vortex_lattice_like(12, 3))
     block = templated.template_blocks[0]
     assert block.n_entries == 144 and block.name == "aic"
     assert block.n_arguments == 2  # span and chord, each occurrence deduplicated
 
 
-def test_nonlinear_arguments_and_placeholders_equal_flat():
-    _, templated = _compare_at_random_points(curved_model())
+def test_nonlinear_arguments_and_placeholders_equal_flat(compare_derivatives):
+    _, templated = compare_derivatives(curved_model())
     assert [b.name for b in templated.template_blocks] == ["kernel"]
 
 
-def test_entries_reading_one_argument_in_two_roles_equal_flat():
+def test_entries_reading_one_argument_in_two_roles_equal_flat(compare_derivatives):
     """Two named Expressions that are the same variable give an entry two slots of one distinct
     argument: the kernel's mixed second derivative of the two slots lands on the diagonal of the
     argument-space Hessian, which is assembled from the kernels' lower triangles."""
@@ -223,35 +163,44 @@ def test_entries_reading_one_argument_in_two_roles_equal_flat():
     m.balance = pyo.Constraint(
         m.i, rule=lambda m, i: m.kernel[i] * m.y[i] + m.y[i] ** 3 == 0.01 * (i - n / 2))
     m.obj = pyo.Objective(expr=sum(m.kernel[i] ** 2 for i in m.i) / n + (m.p - 1.1) ** 2)
-    _, templated = _compare_at_random_points(m)
+    _, templated = compare_derivatives(m)
     bridge = templated.templated_derivatives
     assert [b.name for b in templated.template_blocks] == ["kernel"]
     # three slots per entry: its node, and q as the left and as the right argument
     assert bridge.nu == 3 * (bridge.nv - 1)
 
 
-def test_free_planform_wing_and_tail_vlm_equals_flat():
+def test_free_planform_wing_and_tail_vlm_equals_flat(kernel_mesh, compare_derivatives):
     """The vortex-lattice block with the wing planform free (span, chord, taper, sweep, twist)
     and a tail, two conditions sharing the body-fixed wake: AIC . n and force influence of
     both surfaces (mutual interference) become kernels; everything else stays flat."""
-    flat, templated = _compare_at_random_points(wing_and_tail(3, 11, 2, "free"), n_points=2)
+    model = wing_and_tail(kernel_mesh.num_x, kernel_mesh.num_y, 2, "free")
+    _, templated = compare_derivatives(model, n_points=2,
+                                       min_template_size=kernel_mesh.min_template_size)
     names = {b.name for b in templated.template_blocks}
     assert names == {"aero.surface[wing].aic", "aero.surface[wing].force_influence"}
+
+
+@pytest.mark.slow
+def test_free_planform_vlm_kernels_hold_most_influence_entries():
+    """On the 3 x 11 wing and its tail, kernels of the default size hold most influence
+    entries (the conversion only; its derivatives in the test above)."""
+    templated = CasadiNLP(wing_and_tail(3, 11, 2, "free"))
     # 10 wing collocation / force points, 12 rings (tail rings included), 3 force components;
     # the tail's 2 x 12 entries per component are too few for a kernel; shapes met fewer than
     # 32 times (rings next to the plane of symmetry, own bound segments) stay flat
     assert sum(b.n_entries for b in templated.template_blocks) >= 0.6 * 10 * 12 * 4
 
 
-def test_free_planform_vlm_same_iterations_as_flat():
-    models = (wing_and_tail(3, 11, 2, "free") for _ in range(2))
-    flat, templated = _solve_both_ways(*models, {"tol": 1e-8})
+def test_free_planform_vlm_same_iterations_as_flat(kernel_mesh):
+    models = (wing_and_tail(kernel_mesh.num_x, kernel_mesh.num_y, 2, "free") for _ in range(2))
+    flat, templated = _solve_both_ways(*models, {"tol": 1e-8}, kernel_mesh.min_template_size)
     assert templated == pytest.approx(flat, rel=1e-10)
 
 
-def test_bilinear_sums_equal_flat():
+def test_bilinear_sums_equal_flat(compare_derivatives):
     n = 12
-    _, templated = _compare_at_random_points(dense_system_model(n))
+    _, templated = compare_derivatives(dense_system_model(n))
     sums = templated.bilinear_sums
     # one sum per constraint row and one per objective term, each over the n - 1 free y
     assert sums.n_sums == 2 * n and sums.n_terms == 2 * n * (n - 1)
@@ -311,7 +260,7 @@ def test_same_iterations_and_optimum_as_flat(build):
 
 #: The coarsest mesh of the spar-mass problem with kernels of the default size: at 3 x 9 nodes
 #: the influence-coefficient groups have at most 24 entries, at 2 x 11 (one chordwise panel)
-#: none reaches 32.
+#: none reaches 32 (the slow solves below; ``kernel_mesh`` for the derivatives).
 AEROSTRUCTURE_MESH = (3, 11)
 #: Kernels of each coupling: influence coefficients on the deformed mesh ('nonlinear', with the
 #: freestream wake of OpenAeroStruct, whose legs follow alpha) or of the jig mesh's collocation
@@ -322,14 +271,15 @@ AEROSTRUCTURE_KERNELS = {"nonlinear": {"aic", "force_influence", "collocation_wa
 
 
 @pytest.mark.parametrize("coupling", sorted(AEROSTRUCTURE_KERNELS))
-def test_aerostructure_derivatives_equal_flat(coupling):
+def test_aerostructure_derivatives_equal_flat(coupling, kernel_mesh, compare_derivatives):
     """The spar-mass problem of the coupled wing (VLM, tube-spar FEM, load and displacement
     transfer, lift balance): only the wing's influence coefficients become kernels."""
-    _, templated = _compare_at_random_points(spar_mass_problem(*AEROSTRUCTURE_MESH, coupling),
-                                             n_points=2)
+    model = spar_mass_problem(kernel_mesh.num_x, kernel_mesh.num_y, coupling)
+    _, templated = compare_derivatives(model, n_points=2,
+                                       min_template_size=kernel_mesh.min_template_size)
     assert {b.name for b in templated.template_blocks} == {
         f"aero.vlm.surface[wing].{name}" for name in AEROSTRUCTURE_KERNELS[coupling]}
-    assert all(b.n_entries >= DEFAULT_MIN_TEMPLATE_SIZE for b in templated.template_blocks)
+    assert all(b.n_entries >= kernel_mesh.min_template_size for b in templated.template_blocks)
 
 
 @pytest.mark.slow
@@ -354,12 +304,12 @@ def small_dtp(nfe):
 
 
 @pytest.mark.slow
-def test_small_dtp_derivatives_equal_flat():
+def test_small_dtp_derivatives_equal_flat(compare_derivatives):
     """The whole DTP NLP (dynamics, electric chain, mass, aerostructure at 3 nfe + 1 = 13 flight
     conditions) around its initialized point. At this size no group reaches the default kernel
     size, so kernels start at 8 entries: the viscous drag coefficient of each surface (one entry
     per condition) and the wing's collocation influence become kernels."""
-    _, templated = _compare_at_random_points(small_dtp(4), n_points=2, min_template_size=8)
+    _, templated = compare_derivatives(small_dtp(4), n_points=2, min_template_size=8)
     assert {b.name for b in templated.template_blocks} == {
         f"{DTP_SURFACES}[wing].CDv", f"{DTP_SURFACES}[tail].CDv",
         f"{DTP_SURFACES}[wing].collocation_influence"}
@@ -380,20 +330,20 @@ def test_small_dtp_same_iterations_and_optimum_as_flat():
     assert templated == pytest.approx(flat, rel=1e-7)
 
 
-def test_scaled_difference_sees_errors_in_small_rows():
+def test_scaled_difference_sees_errors_in_small_rows(row_scaled_difference):
     expected = np.array([[1e10, 0.0], [3.0, 1.0]])
     actual = expected + np.array([[0.0, 0.0], [0.0, 1e-6]])
-    assert _scaled_difference(actual, expected) == pytest.approx(1e-6 / 3.0)
+    assert row_scaled_difference(actual, expected) == pytest.approx(1e-6 / 3.0)
     # as the lower triangle of [[1e10, 3], [3, 1]]: the (1, 1) entry's scale is its row's 3, the
     # (1, 0) entry's the larger of rows 1 and 0, 1e10
-    assert _scaled_difference(actual, expected, lower_triangle=True) == pytest.approx(1e-6 / 3.0)
-    assert _scaled_difference(expected + np.array([[0.0, 0.0], [1.0, 0.0]]), expected,
+    assert row_scaled_difference(actual, expected, lower_triangle=True) == pytest.approx(1e-6 / 3.0)
+    assert row_scaled_difference(expected + np.array([[0.0, 0.0], [1.0, 0.0]]), expected,
                               lower_triangle=True) == pytest.approx(1e-10)
 
 
 @pytest.mark.parametrize("density, kind", [(0.5, DenseColumnsPlan), (0.05, ProductPlan)],
                          ids=["dense columns", "pairs"])
-def test_product_plans_match_dense_product(density, kind):
+def test_product_plans_match_dense_product(density, kind, dense_matrix):
     """Both kinds of plan: the product's values and exactly its structural pattern, a repeated
     entry of the left factor adding."""
     rng = np.random.default_rng(3)
@@ -406,7 +356,8 @@ def test_product_plans_match_dense_product(density, kind):
     a[ar[0], ac[0]] += 0.5
     plan = plan_product(pattern(ar, ac, a.shape), pattern(br, bc, b.shape))
     assert isinstance(plan, kind)
-    product = _dense(plan.result.rows, plan.result.cols, plan(left_values, b[br, bc]), (30, 40))
+    product = dense_matrix(plan.result.rows, plan.result.cols, plan(left_values, b[br, bc]),
+                           (30, 40))
     assert product == pytest.approx(a @ b, abs=1e-14)
     structural = np.nonzero((a != 0).astype(int) @ (b != 0).astype(int))
     assert sorted(zip(plan.result.rows, plan.result.cols)) == sorted(zip(*structural))
@@ -422,7 +373,7 @@ def test_key_numbering_equals_numpy_unique(key_range):
     assert np.array_equal(distinct, expected) and np.array_equal(positions, inverse.ravel())
 
 
-def test_pattern_union_builds_lower_triangles():
+def test_pattern_union_builds_lower_triangles(dense_matrix):
     full = pattern([0, 1, 2, 0], [1, 0, 2, 2], (3, 3))
     union = PatternUnion((3, 3), lower=True)
     union.add_term(full, "plus_transpose")
@@ -431,7 +382,7 @@ def test_pattern_union_builds_lower_triangles():
     values = np.zeros(target.nnz)
     scatter_c.add_into(values, np.array([1.0, 2.0, 3.0, 4.0]))
     scatter_l.add_into(values, np.array([5.0, 6.0]))
-    dense = _dense(target.rows, target.cols, values, (3, 3))
+    dense = dense_matrix(target.rows, target.cols, values, (3, 3))
     expected = np.array([[6.0, 0, 0], [3.0, 0, 0], [9.0, 0, 6.0]])
     assert dense == pytest.approx(expected)
     assert math.isclose(dense.sum(), expected.sum())
