@@ -125,7 +125,7 @@ def test_max_range_resimulation(max_range):
     assert cruise.loc["altitude", "max_abs_difference"] < 5e-3 * altitude_range
 
 
-@pytest.mark.parametrize("fixture", ["min_time", "min_energy",
+@pytest.mark.parametrize("fixture", ["min_time", pytest.param("min_energy", marks=pytest.mark.slow),
                                      pytest.param("max_range", marks=pytest.mark.slow)])
 def test_objective_converged_under_grid_refinement(fixture, request):
     problem, _ = request.getfixturevalue(fixture)
@@ -194,6 +194,8 @@ def electric_min_time():
     return _electric_climb("min_time")
 
 
+# The minimum-energy climb's tests are slow (a second solve of the chain); the minimum-time climb
+# keeps each behaviour in the quick selection.
 @pytest.fixture(scope="module")
 def electric_min_energy():
     return _electric_climb("min_energy")
@@ -220,6 +222,7 @@ def test_min_time_climb_with_the_electric_chain(electric_min_time):
     assert report.objective_value > 0.0
 
 
+@pytest.mark.slow
 def test_min_energy_electric_climb_uses_no_more_energy_than_min_time(electric_min_time,
                                                                     electric_min_energy):
     time_problem, time_report = electric_min_time
@@ -231,7 +234,8 @@ def test_min_energy_electric_climb_uses_no_more_energy_than_min_time(electric_mi
     assert energy_problem.trajectory.phases["climb"].node_values("throttle").min() < 0.95
 
 
-@pytest.mark.parametrize("fixture", ["electric_min_time", "electric_min_energy"])
+@pytest.mark.parametrize("fixture", [
+    "electric_min_time", pytest.param("electric_min_energy", marks=pytest.mark.slow)])
 def test_electric_climb_resimulation_within_half_percent(fixture, request):
     problem, _ = request.getfixturevalue(fixture)
     result = resimulate(problem.trajectory.phases["climb"])
@@ -240,7 +244,8 @@ def test_electric_climb_resimulation_within_half_percent(fixture, request):
     assert (relative < 5e-3).all(), result.summary
 
 
-@pytest.mark.parametrize("fixture", ["electric_min_time", "electric_min_energy"])
+@pytest.mark.parametrize("fixture", [
+    "electric_min_time", pytest.param("electric_min_energy", marks=pytest.mark.slow)])
 def test_electric_numpy_twin_equals_the_pyomo_chain_at_the_nodes(fixture, request):
     problem, _ = request.getfixturevalue(fixture)
     b = problem.trajectory.phases["climb"].block

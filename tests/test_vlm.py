@@ -122,8 +122,10 @@ def test_config_defaults_and_wake_choice():
 
 # ----------------------------------------------------------------------- OpenAeroStruct agreement
 
-@pytest.mark.parametrize("name", sorted(OAS["cases"]))
+@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow) if name.endswith("nx7_ny31")
+                                  else name for name in sorted(OAS["cases"])])
 def test_openaerostruct_agreement_fixed_geometry(name):
+    """Every OpenAeroStruct case of wing (a) and (b); the 7 x 31 mesh is slow."""
     case = OAS["cases"][name]
     m = analysis_model([VLMSurface("wing", case["num_x"], case["num_y"], oas_mesh(case))], [FLIGHT["alpha_deg"]],
                        wake="freestream")
