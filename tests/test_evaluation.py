@@ -51,11 +51,7 @@ def test_inexactly_rounded_operations_are_left_to_casadi(operation):
     assert column_evaluator(ca.Function("f", [x], [operation(x * x + 1.0)]), 10) is None
 
 
-def test_biot_savart_like_kernel_is_bitwise_equal_in_chunks(monkeypatch):
-    from uav_pyomo.solver import evaluation
-
-    # a small work budget forces several sweeps, the last one partial
-    monkeypatch.setattr(evaluation, "_WORK_VALUES", 64 * 40)
+def test_biot_savart_like_kernel_is_bitwise_equal_in_chunks():
     p = ca.SX.sym("p", 3)
     a = ca.SX.sym("a", 3)
     b = ca.SX.sym("b", 3)
@@ -70,7 +66,8 @@ def test_biot_savart_like_kernel_is_bitwise_equal_in_chunks(monkeypatch):
     rng = np.random.default_rng(7)
     n = 333
     args = rng.normal(size=9 * n)
-    sweep = column_evaluator(function, n)
+    # a small work budget forces several sweeps, the last one partial
+    sweep = column_evaluator(function, n, work_values=64 * 40)
     for ours, reference in zip(sweep(args), _mapped_by_casadi(function, n, args)):
         # only +, -, *, / and sqrt: IEEE-exact operations in CasADi's order
         np.testing.assert_array_equal(ours, reference)

@@ -23,6 +23,7 @@ from uav_pyomo.blocks.structures import (
     initialize_tube_spar,
     ks_aggregate,
     solve_clamped_spar,
+    spar_results,
     tube_section_properties,
     von_mises_stress,
 )
@@ -208,6 +209,41 @@ def test_cantilever_closed_forms_along_y():
     for end in (0, 1):
         assert pyo.value(s.von_mises_stress["bend_z", 3, end]) == pytest.approx(
             TIP_LOAD * (LENGTH - h / 2) * RADIUS / _INERTIA, rel=1e-8)
+
+
+def test_spar_results_are_the_block_values_as_arrays():
+    """spar_results at one condition: the block's values, tip -> root, in SI units; the clamp
+    balances the applied loads, forces and moments about the root (at the origin)."""
+    nodes = straight_beam(LENGTH, [0, 1, 0])
+    m = spar_model(nodes, conditions=("bend_z", "torsion"))
+    s = m.spar
+    s.nodal_force["bend_z", 0, 2].fix(TIP_LOAD)
+    s.nodal_moment["torsion", 0, 1].fix(TIP_TORQUE)
+    solve_square(m)
+    bend, torsion = spar_results(s, "bend_z"), spar_results(s, "torsion")
+    np.testing.assert_array_equal(bend.node_position_m, nodes)
+    for values, name in ((bend.displacement_m, "displacement"), (bend.rotation_rad, "rotation"),
+                         (bend.nodal_force_N, "nodal_force"), (bend.nodal_moment_N_m, "nodal_moment")):
+        np.testing.assert_array_equal(values, nodal(m, name, "bend_z"))
+    assert bend.displacement_m[0, 2] == pytest.approx(TIP_LOAD * LENGTH**3 / (3 * _E * _INERTIA),
+                                                      rel=1e-8)
+    assert torsion.rotation_rad[0, 1] == pytest.approx(TIP_TORQUE * LENGTH / (_G * _POLAR),
+                                                       rel=1e-8)
+    for r in (bend, torsion):
+        np.testing.assert_allclose(r.nodal_force_N.sum(axis=0) + r.root_reaction_force_N, 0.0,
+                                   atol=1e-9 * TIP_LOAD)
+        moment = (np.cross(r.node_position_m, r.nodal_force_N).sum(axis=0)
+                  + r.nodal_moment_N_m.sum(axis=0) + r.root_reaction_moment_N_m)
+        np.testing.assert_allclose(moment, 0.0, atol=1e-9 * TIP_LOAD * LENGTH)
+    np.testing.assert_array_equal(bend.radius_m, np.full(4, RADIUS))
+    np.testing.assert_array_equal(bend.thickness_m, np.full(4, WALL))
+    assert bend.von_mises_stress_Pa.shape == (4, 2)
+    assert bend.von_mises_stress_Pa[3, 0] == pyo.value(s.von_mises_stress["bend_z", 3, 0])
+    assert bend.allowable_stress_Pa == ALUMINIUM.allowable_stress_Pa
+    assert bend.failure_ks == pytest.approx(
+        ks_aggregate(bend.von_mises_stress_Pa / bend.allowable_stress_Pa - 1.0, 100.0), rel=1e-12)
+    assert bend.spar_mass_kg == pytest.approx(2 * ALUMINIUM.density_kg_per_m3 * _AREA * LENGTH,
+                                              rel=1e-12)
 
 
 @pytest.mark.parametrize("sweep_deg, dihedral_deg", [(25.0, 0.0), (0.0, 8.0), (25.0, 8.0)])

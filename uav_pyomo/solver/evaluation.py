@@ -99,8 +99,9 @@ def _assign(a, out):
 _UNARY[ca.OP_TWICE] = _twice
 _UNARY[ca.OP_ASSIGN] = _assign
 
-# Columns per sweep: the work array (registers x columns) stays a few tens of megabytes.
-_WORK_VALUES = 1 << 22
+#: Values of the work array (registers x columns per sweep) of :func:`column_evaluator`: a few
+#: tens of megabytes.
+WORK_VALUES = 1 << 22
 
 
 #: Fewest columns for which the column sweep (one numpy call per instruction) beats CasADi's
@@ -177,7 +178,7 @@ def _program(function: ca.Function) -> list[tuple] | None:
 
 
 def column_evaluator(function: ca.Function, n_columns: int,
-                     workspace: SweepWorkspace | None = None):
+                     workspace: SweepWorkspace | None = None, work_values: int = WORK_VALUES):
     """Evaluator of ``function`` on ``n_columns`` argument columns at once, or ``None``.
 
     Same call convention as :func:`evaluator` applied to ``function.map(n_columns)``: every
@@ -186,6 +187,8 @@ def column_evaluator(function: ca.Function, n_columns: int,
     result is not exactly rounded (transcendental functions, powers) or that this evaluator does
     not implement (calls of other functions); then use CasADi's map. ``workspace``: scratch
     memory shared with other evaluators that never run at the same time (default: its own).
+    ``work_values``: the work array's size (registers x columns); ``n_columns`` are swept in
+    chunks of ``work_values // registers`` columns (at least 64).
     """
     if not isinstance(function, ca.Function) or not function.is_a("SXFunction"):
         return None
@@ -195,7 +198,7 @@ def column_evaluator(function: ca.Function, n_columns: int,
     n_registers = function.sz_w()
     in_rows = [function.nnz_in(i) for i in range(function.n_in())]
     out_rows = [function.nnz_out(i) for i in range(function.n_out())]
-    chunk = max(64, min(n_columns, _WORK_VALUES // max(n_registers, 1)))
+    chunk = max(64, min(n_columns, work_values // max(n_registers, 1)))
     # registers, and a chunk's arguments and results transposed: every operand a contiguous row
     scratch_rows = [n_registers, *in_rows, *out_rows]
     if workspace is None:
