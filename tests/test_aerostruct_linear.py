@@ -69,7 +69,7 @@ def differences(m, case):
     r = spar_results(m.aero.spar, point)
     out = {key: pyo.value(value) / case[reference] - 1 for key, value, reference in (
         ("CL", v.CL[point], "CL"), ("CD", v.CD[point], "CD"), ("CM", v.CM[point], "CM_pitch"),
-        ("max_von_mises", r.von_mises_stress_Pa.max(), "max_vonmises_Pa"))}
+        ("max_von_mises", r.von_mises_Pa.max(), "max_vonmises_Pa"))}
     out["tip_z"] = r.displacement_m[0, 2] / case["tip_disp_xyz_m"][2] - 1
     return out
 

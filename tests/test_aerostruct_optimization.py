@@ -95,7 +95,7 @@ def test_nonlinear_coupled_analysis_reproduces_oas(analysis_model, oas_aerostruc
     r = spar_results(m.aero.spar, point)
     assert math.degrees(pyo.value(v.alpha[point])) == pytest.approx(case["alpha_deg"], rel=1e-5)
     for reference, value in (("CL", v.CL[point]), ("CD", v.CD[point]), ("CM_pitch", v.CM[point]),
-                             ("max_vonmises_Pa", r.von_mises_stress_Pa.max()),
+                             ("max_vonmises_Pa", r.von_mises_Pa.max()),
                              ("failure_KS", r.failure_ks), ("structural_mass_kg", r.spar_mass_kg)):
         assert pyo.value(value) == pytest.approx(case[reference], rel=1e-5), reference
     for value, reference in ((r.displacement_m[0], "tip_disp_xyz_m"),
@@ -250,4 +250,4 @@ def test_per_element_failure_optimum_is_lighter_than_ks(spar_mass_problem, oas_o
     assert r.spar_mass_kg <= ks_optimum * (1.0 + 1e-3)
     assert r.spar_mass_kg == pytest.approx(ks_optimum, rel=0.1)
     assert pyo.value(m.aero.vlm.lift[point]) == pytest.approx(weight_of(m), rel=1e-8)
-    assert r.von_mises_stress_Pa.max() == pytest.approx(r.allowable_stress_Pa, rel=1e-6)
+    assert r.von_mises_Pa.max() == pytest.approx(r.allowable_stress_Pa, rel=1e-6)

@@ -237,11 +237,11 @@ def test_spar_results_are_the_block_values_as_arrays():
         np.testing.assert_allclose(moment, 0.0, atol=1e-9 * TIP_LOAD * LENGTH)
     np.testing.assert_array_equal(bend.radius_m, np.full(4, RADIUS))
     np.testing.assert_array_equal(bend.thickness_m, np.full(4, WALL))
-    assert bend.von_mises_stress_Pa.shape == (4, 2)
-    assert bend.von_mises_stress_Pa[3, 0] == pyo.value(s.von_mises_stress["bend_z", 3, 0])
+    assert bend.von_mises_Pa.shape == (4, 2)
+    assert bend.von_mises_Pa[3, 0] == pyo.value(s.von_mises_stress["bend_z", 3, 0])
     assert bend.allowable_stress_Pa == ALUMINIUM.allowable_stress_Pa
     assert bend.failure_ks == pytest.approx(
-        ks_aggregate(bend.von_mises_stress_Pa / bend.allowable_stress_Pa - 1.0, 100.0), rel=1e-12)
+        ks_aggregate(bend.von_mises_Pa / bend.allowable_stress_Pa - 1.0, 100.0), rel=1e-12)
     assert bend.spar_mass_kg == pytest.approx(2 * ALUMINIUM.density_kg_per_m3 * _AREA * LENGTH,
                                               rel=1e-12)
 

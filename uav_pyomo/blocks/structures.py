@@ -684,8 +684,9 @@ class SparResults:
         Moment the clamp exerts on the root node (N m).
     radius_m, thickness_m : ndarray, shape (n - 1,)
         Element outer radius and wall thickness (m).
-    von_mises_stress_Pa : ndarray, shape (n - 1, 2)
-        von Mises stress at the tip-side (column 0) and root-side (column 1) end of each element (Pa).
+    von_mises_Pa : ndarray, shape (n - 1, 2)
+        von Mises stress at the tip-side (column 0) and root-side (column 1) end of each
+        element (Pa).
     allowable_stress_Pa : float
         Yield stress over the safety factor (Pa).
     failure_ks : float
@@ -704,7 +705,7 @@ class SparResults:
     root_reaction_moment_N_m: np.ndarray
     radius_m: np.ndarray
     thickness_m: np.ndarray
-    von_mises_stress_Pa: np.ndarray
+    von_mises_Pa: np.ndarray
     allowable_stress_Pa: float
     failure_ks: float
     spar_mass_kg: float
@@ -732,7 +733,7 @@ def spar_results(block: pyo.Block, condition) -> SparResults:
     and the largest stress::
 
         results = spar_results(m.spar, "cruise")
-        results.displacement_m[0, 2], results.von_mises_stress_Pa.max()
+        results.displacement_m[0, 2], results.von_mises_Pa.max()
     """
     nodes, radius, thickness = spar_arrays(block)
     n, ne = block.config.num_nodes, block.config.num_elements
@@ -744,12 +745,13 @@ def spar_results(block: pyo.Block, condition) -> SparResults:
         node_position_m=nodes, displacement_m=by_node(block.displacement),
         rotation_rad=by_node(block.rotation), nodal_force_N=by_node(block.nodal_force),
         nodal_moment_N_m=by_node(block.nodal_moment),
-        root_reaction_force_N=np.array([pyo.value(block.root_reaction_force[condition, k]) for k in AXES]),
+        root_reaction_force_N=np.array([pyo.value(block.root_reaction_force[condition, k])
+                                        for k in AXES]),
         root_reaction_moment_N_m=np.array([pyo.value(block.root_reaction_moment[condition, k])
                                            for k in AXES]),
         radius_m=radius, thickness_m=thickness,
-        von_mises_stress_Pa=np.array([[pyo.value(block.von_mises_stress[condition, e, end])
-                                       for end in (0, 1)] for e in range(ne)]),
+        von_mises_Pa=np.array([[pyo.value(block.von_mises_stress[condition, e, end])
+                                for end in (0, 1)] for e in range(ne)]),
         allowable_stress_Pa=float(pyo.value(block.allowable_stress)),
         failure_ks=float(pyo.value(block.failure_ks[condition])),
         spar_mass_kg=float(pyo.value(block.spar_mass)))
