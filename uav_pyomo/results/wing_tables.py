@@ -1,8 +1,9 @@
 """Wing results as numbers and pandas tables: surface coefficients, strip loads, spar results.
 
 :func:`vlm_arrays` and :func:`aerostructure_arrays` read a solved VLM block or coupled
-aerostructure block (one dict of numpy values per flight condition; ``spar_results`` is the
-aerostructure's spar part, the getter the OpenAeroStruct tests had); the analysis path
+aerostructure block (one dict of numpy values per flight condition;
+:func:`spar_arrays_by_condition` is the spar part, from
+:func:`uav_pyomo.blocks.structures.spar_results`); the analysis path
 (:func:`uav_pyomo.scenarios.wing_case.analyze`) produces the same dicts, and :func:`wing_tables`
 turns either into DataFrames with the units in the column names (angles in degrees).
 
@@ -23,15 +24,11 @@ import numpy as np
 import pandas as pd
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import current_values
+from uav_pyomo.blocks.structures import spar_results
 
-__all__ = ["vlm_arrays", "aerostructure_arrays", "spar_results", "wing_tables"]
+__all__ = ["vlm_arrays", "aerostructure_arrays", "spar_arrays_by_condition", "wing_tables"]
 
 AXIS_NAMES = ("x", "y", "z")
-
-
-def _vector(values: dict, c, n: int) -> np.ndarray:
-    return np.array([[values[c, j, k] for k in range(3)] for j in range(n)])
 
 
 def vlm_arrays(vlm: pyo.Block, surface: str, geometry: pyo.Block | None = None) -> dict:
@@ -62,26 +59,25 @@ def vlm_arrays(vlm: pyo.Block, surface: str, geometry: pyo.Block | None = None) 
     return out
 
 
-def spar_results(spar: pyo.Block) -> dict:
-    """Spar numbers per condition of a solved tube-spar block (keys as in the module docstring)."""
-    n, ne = spar.config.num_nodes, spar.config.num_elements
-    disp, rot = current_values(spar.displacement), current_values(spar.rotation)
-    force, moment = current_values(spar.nodal_force), current_values(spar.nodal_moment)
-    stress = current_values(spar.von_mises_stress)
-    common = {"node_y_m": np.array([pyo.value(spar.node_position[j, 1]) for j in range(n)]),
-              "radius_m": np.array([pyo.value(spar.radius[e]) for e in range(ne)]),
-              "thickness_m": np.array([pyo.value(spar.thickness[e]) for e in range(ne)]),
-              "allowable_stress_Pa": pyo.value(spar.allowable_stress), "spar_mass_kg": pyo.value(spar.spar_mass)}
+def spar_arrays_by_condition(spar: pyo.Block) -> dict:
+    """:func:`uav_pyomo.blocks.structures.spar_results` of a solved tube-spar block at each of
+    its conditions, as the dicts of this module (keys as in the module docstring)."""
     conditions = list(dict.fromkeys(index[0] for index in spar.displacement))
-    return {c: {"displacement_m": _vector(disp, c, n), "rotation_rad": _vector(rot, c, n),
-                "nodal_force_N": _vector(force, c, n), "nodal_moment_N_m": _vector(moment, c, n),
-                "von_mises_Pa": np.array([[stress[c, e, end] for end in (0, 1)] for e in range(ne)]), **common}
-            for c in conditions}
+    out = {}
+    for c in conditions:
+        r = spar_results(spar, c)
+        out[c] = {"node_y_m": r.node_position_m[:, 1], "displacement_m": r.displacement_m,
+                  "rotation_rad": r.rotation_rad, "nodal_force_N": r.nodal_force_N,
+                  "nodal_moment_N_m": r.nodal_moment_N_m, "radius_m": r.radius_m,
+                  "thickness_m": r.thickness_m, "von_mises_Pa": r.von_mises_Pa,
+                  "allowable_stress_Pa": r.allowable_stress_Pa, "spar_mass_kg": r.spar_mass_kg}
+    return out
 
 
 def aerostructure_arrays(aero: pyo.Block, surface: str = "wing") -> dict:
-    """:func:`vlm_arrays` and :func:`spar_results` of a coupled aerostructure block, per condition."""
-    aerodynamics, spar = vlm_arrays(aero.vlm, surface, aero.wing), spar_results(aero.spar)
+    """:func:`vlm_arrays` and :func:`spar_arrays_by_condition` of a coupled aerostructure block,
+    per condition."""
+    aerodynamics, spar = vlm_arrays(aero.vlm, surface, aero.wing), spar_arrays_by_condition(aero.spar)
     return {c: {**aerodynamics[c], **spar[c]} for c in aerodynamics}
 
 
