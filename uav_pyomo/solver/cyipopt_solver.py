@@ -302,14 +302,8 @@ def solve(
     exact_hessian = ipopt_options.get("hessian_approximation", "exact") == "exact"
 
     check_min_template_size(min_template_size)
-    if nlp is None:
-        nlp = CasadiNLP(model, exact_hessian=exact_hessian, templates=templates,
-                        min_template_size=min_template_size)
-        conversion, derivatives = nlp.times.conversion, nlp.times.derivatives
-    else:
-        _check_reusable(nlp, model, exact_hessian)
-        nlp.refresh_bounds()
-        conversion = derivatives = 0.0
+    nlp, conversion, derivatives = _converted(model, nlp, exact_hessian, templates,
+                                              min_template_size)
     results = CyipoptCasadiResults()
     results._timing.update(conversion=conversion, derivatives=derivatives)
     results.problem.number_of_variables = nlp.n
@@ -327,6 +321,42 @@ def solve(
 
     history: list = []
     callbacks = (_CallbacksWithHessian if exact_hessian else _Callbacks)(nlp, history, progress)
+    multipliers0 = _warm_start_multipliers(model, nlp) if warm_start else None
+    problem = _ipopt_problem(model, nlp, callbacks, ipopt_options, multipliers0 is not None)
+
+    start = time.perf_counter()
+    with running_ipopt():
+        if multipliers0 is None:
+            x, info = problem.solve(nlp.initial_point())
+        else:
+            lam0, zl0, zu0 = multipliers0
+            x, info = problem.solve(nlp.initial_point(), lagrange=lam0, zl=zl0, zu=zu0)
+    results._timing["ipopt"] = time.perf_counter() - start
+
+    loadable = _record_outcome(results, nlp, x, info, history)
+    if load_solutions and loadable:
+        _load(model, nlp, x, results._multipliers)
+        results._solution_loaded = True
+    results._timing["total"] = time.perf_counter() - start_total
+    results.solver.wallclock_time = results._timing["total"]
+    return results
+
+
+def _converted(model, nlp, exact_hessian: bool, templates: bool, min_template_size: int):
+    """``(nlp, conversion seconds, derivative seconds)``: ``model`` converted now, or the given
+    NLP checked for reuse with its bounds re-read (nothing converted: zero seconds)."""
+    if nlp is None:
+        nlp = CasadiNLP(model, exact_hessian=exact_hessian, templates=templates,
+                        min_template_size=min_template_size)
+        return nlp, nlp.times.conversion, nlp.times.derivatives
+    _check_reusable(nlp, model, exact_hessian)
+    nlp.refresh_bounds()
+    return nlp, 0.0, 0.0
+
+
+def _ipopt_problem(model, nlp, callbacks, ipopt_options: dict, warm: bool) -> cyipopt.Problem:
+    """The cyipopt problem with the model's user scaling (if any) and the IPOPT options; a warm
+    start adds IPOPT's warm-start options unless given."""
     problem = cyipopt.Problem(
         n=nlp.n, m=nlp.m, problem_obj=callbacks,
         lb=nlp.x_lower, ub=nlp.x_upper, cl=nlp.g_lower, cu=nlp.g_upper,
@@ -338,23 +368,19 @@ def solve(
         problem.set_problem_scaling(
             obj_scaling=objective_scale, x_scaling=variable_scale, g_scaling=constraint_scale
         )
-    multipliers0 = _warm_start_multipliers(model, nlp) if warm_start else None
-    if multipliers0 is not None:
+    if warm:
         ipopt_options.setdefault("warm_start_init_point", "yes")
         ipopt_options.setdefault("warm_start_bound_push", 1e-9)
         ipopt_options.setdefault("warm_start_mult_bound_push", 1e-9)
     for key, val in ipopt_options.items():
         problem.add_option(key, val)
+    return problem
 
-    start = time.perf_counter()
-    with running_ipopt():
-        if multipliers0 is None:
-            x, info = problem.solve(nlp.initial_point())
-        else:
-            lam0, zl0, zu0 = multipliers0
-            x, info = problem.solve(nlp.initial_point(), lagrange=lam0, zl=zl0, zu=zu0)
-    results._timing["ipopt"] = time.perf_counter() - start
 
+def _record_outcome(results, nlp, x, info, history: list) -> bool:
+    """Status, message, iterations, history, final point, multipliers (Pyomo's signs), bounds
+    and constraint violation of IPOPT's run into ``results``; returns whether the point may be
+    loaded (an optimal or acceptable end)."""
     status = int(info["status"])
     termination, solver_status, loadable = _STATUS_MAP.get(
         status, (TerminationCondition.internalSolverError, SolverStatus.error, False)
@@ -380,13 +406,7 @@ def solve(
     g_final = np.asarray(info["g"], dtype=float)
     results._constraint_violation = float(np.max(
         np.maximum(nlp.g_lower - g_final, g_final - nlp.g_upper), initial=0.0))
-
-    if load_solutions and loadable:
-        _load(model, nlp, x, multipliers)
-        results._solution_loaded = True
-    results._timing["total"] = time.perf_counter() - start_total
-    results.solver.wallclock_time = results._timing["total"]
-    return results
+    return loadable
 
 
 def _infeasible_as_stated(results, nlp, violated, tolerance: float, start_total: float):
