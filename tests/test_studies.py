@@ -273,7 +273,7 @@ def test_three_point_front_is_monotone_and_certified(client, tmp_path):
     assert list(front["outcome"]) == ["optimal"] * 3 and front["kkt_passed"].all()
     assert list(front["objective"]) == ["min_energy", "min_energy", "min_time"]
     duration = front["duration_s"].to_numpy()
-    energy = front["battery_energy_used_W_h"].to_numpy()
+    energy = front["battery_energy_used_Wh"].to_numpy()
     assert np.all(np.diff(duration) < 0) and np.all(np.diff(energy) > 0)
     middle = front.iloc[1]
     # the epsilon bound is active, half-way between the ends

@@ -475,7 +475,7 @@ def _study(args, stream) -> int:
                                          client=client, progress=progress)
             studies.write_front_outputs(args.out, table)
             shown = ["point", "objective", "duration_max_s", "duration_s",
-                     "battery_energy_used_W_h", "outcome", "kkt_passed", "iterations"]
+                     "battery_energy_used_Wh", "outcome", "kkt_passed", "iterations"]
     finally:
         if client is not None:
             client.close()

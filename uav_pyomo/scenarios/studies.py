@@ -70,14 +70,6 @@ SOLUTION_FILE = "solution.json"
 #: Outcomes after which a point is not run again (an interrupted point is).
 FINISHED_OUTCOMES = ("optimal", "not optimal", "failed")
 COMBINATIONS = ("grid", "zip")
-#: The requirement variables of the package's scenarios whose sensitivities ``sensitivities.csv``
-#: reports, by the configuration key that sets them (the sensitivity table's units are the
-#: key's: kg, m, m/s).
-REQUIREMENT_VARIABLES = {
-    "battery.mass_kg": "airframe.mass.battery_mass",
-    "mission.climb.target_altitude_m": "climb.altitude[1.0]",
-    "mission.initial_state.airspeed_m_per_s": "climb.airspeed[0.0]",
-}
 #: The epsilon bound of a Pareto point (the upper bound of the climb's duration).
 DURATION_BOUND_VARIABLE = "climb.duration"
 PARETO_OBJECTIVES = ("min_energy", "min_time")
@@ -536,20 +528,23 @@ def _row(point: StudyPoint, started_from: str, outcome: str, summary: Mapping,
         for entry in design.itertuples(index=False):
             row[f"design.{entry.name}{_units_suffix(entry.units)}"] = entry.value
     if sensitivities is not None:
-        by_name = dict(zip(sensitivities["name"], sensitivities["d_objective_d_parameter"]))
+        by_key = dict(zip(sensitivities["configuration_key"],
+                          sensitivities["d_objective_d_parameter"]))
         for key in point.values:
-            variable = REQUIREMENT_VARIABLES.get(key)
-            if variable in by_name:
-                row[f"d_objective_d.{key}"] = by_name[variable]
+            if key in by_key:  # a requirement the problem reports by its configuration key
+                row[f"d_objective_d.{key}"] = by_key[key]
         if point.duration_max_s is not None:
             bound = sensitivities[(sensitivities["name"] == DURATION_BOUND_VARIABLE)
                                   & (sensitivities["kind"] == "upper bound")]
             row["d_objective_d.duration_max_s"] = (float(bound["d_objective_d_parameter"].iloc[0])
                                                    if len(bound) else 0.0)
-    for stage in ("build", "initialization", "solve", "solver_ipopt", "certificate", "total"):
-        seconds = (summary.get("timings_s") or {}).get(stage)
-        if seconds is not None:
-            row[f"{stage}_s"] = seconds
+    timings = summary.get("timings_s") or {}
+    initialization = [s for k, s in timings.items() if k.startswith("initialization_")]
+    if initialization:  # the stages' sum (summary.json has each stage once)
+        row["initialization_s"] = sum(initialization)
+    for stage in ("build", "solver_ipopt", "certificate", "reporting", "total"):
+        if timings.get(stage) is not None:
+            row[f"{stage}_s"] = timings[stage]
     return row
 
 
@@ -760,7 +755,7 @@ def front_check(front: pd.DataFrame) -> pd.DataFrame:
     """
     ok = front[front["optimal"].astype(bool)].sort_values("duration_s", ascending=False)
     duration = ok["duration_s"].to_numpy(float)
-    energy = ok["battery_energy_used_W_h"].to_numpy(float) * 3600.0
+    energy = ok["battery_energy_used_Wh"].to_numpy(float) * 3600.0
     slopes = np.gradient(energy, duration) if len(ok) > 1 else np.full(len(ok), math.nan)
     rows = []
     for (_, point), slope in zip(ok.iterrows(), slopes):
@@ -773,7 +768,7 @@ def front_check(front: pd.DataFrame) -> pd.DataFrame:
         rows.append({"point": int(point["point"]), "objective": point["objective"],
                      "duration_max_s": point.get("duration_max_s"),
                      "duration_s": float(point["duration_s"]),
-                     "energy_J": float(point["battery_energy_used_W_h"]) * 3600.0,
+                     "energy_J": float(point["battery_energy_used_Wh"]) * 3600.0,
                      "kkt_passed": point["kkt_passed"], "adjoint": adjoint,
                      "finite_difference": float(slope)})
     return pd.DataFrame(rows)
@@ -816,7 +811,7 @@ def front_figure(front: pd.DataFrame, annotate: int = 3):
     figure = Figure(figsize=(6.4, 4.4), layout="constrained")
     axes = figure.subplots()
     ok = front[front["optimal"].astype(bool)].sort_values("duration_s")
-    energy_kJ = ok["battery_energy_used_W_h"].to_numpy(float) * 3.6
+    energy_kJ = ok["battery_energy_used_Wh"].to_numpy(float) * 3.6
     axes.plot(ok["duration_s"], energy_kJ, "o-")
     axes.margins(0.12)
     middle_time = 0.5 * (ok["duration_s"].min() + ok["duration_s"].max())
@@ -825,7 +820,7 @@ def front_figure(front: pd.DataFrame, annotate: int = 3):
         point = ok.iloc[int(position)]
         design = [f"span {point['wing_span_m']:.2f} m" if "wing_span_m" in point else "",
                   f"mass {point['total_mass_kg']:.2f} kg" if "total_mass_kg" in point else ""]
-        energy = point["battery_energy_used_W_h"] * 3.6
+        energy = point["battery_energy_used_Wh"] * 3.6
         offset = (10 if point["duration_s"] < middle_time else -80,
                   -30 if energy > middle_energy else 12)
         axes.annotate("\n".join([f"point {int(point['point'])}", *filter(None, design)]),
