@@ -76,6 +76,17 @@ def isa_troposphere(altitude_m) -> AtmosphereState:
     return AtmosphereState(temperature, pressure, density, speed_of_sound, viscosity)
 
 
+def _declare_density_and_speed_of_sound(block, conditions) -> None:
+    """Density (ideal gas) and speed of sound from the block's ``pressure`` and ``temperature``
+    Expressions, the same for every atmosphere model."""
+    block.density = pyo.Expression(
+        conditions, rule=lambda b, c: b.pressure[c] / (b.gas_constant * b.temperature[c]),
+        doc="Air density (kg/m^3)")
+    block.speed_of_sound = pyo.Expression(
+        conditions, rule=lambda b, c: (b.heat_capacity_ratio * b.gas_constant * b.temperature[c]) ** 0.5,
+        doc="Speed of sound (m/s)")
+
+
 def build_atmosphere(block: pyo.Block, conditions: pyo.Set, altitude=None, config=None) -> None:
     """Populate ``block`` with the ISA troposphere (or ``config``'s model) at each flight condition.
 
@@ -126,12 +137,7 @@ def build_atmosphere(block: pyo.Block, conditions: pyo.Set, altitude=None, confi
         rule=lambda b, c: b.sea_level_pressure
         * (b.temperature[c] / b.sea_level_temperature) ** pressure_exponent,
         doc="Static pressure (Pa)")
-    block.density = pyo.Expression(
-        conditions, rule=lambda b, c: b.pressure[c] / (b.gas_constant * b.temperature[c]),
-        doc="Air density (kg/m^3)")
-    block.speed_of_sound = pyo.Expression(
-        conditions, rule=lambda b, c: (b.heat_capacity_ratio * b.gas_constant * b.temperature[c]) ** 0.5,
-        doc="Speed of sound (m/s)")
+    _declare_density_and_speed_of_sound(block, conditions)
     block.dynamic_viscosity = pyo.Expression(
         conditions,
         rule=lambda b, c: b.reference_viscosity
@@ -283,12 +289,7 @@ def build_us_standard_atmosphere(block: pyo.Block, conditions: pyo.Set, altitude
         conditions,
         rule=lambda b, c: u.Pa * blended(b, c, lambda h, layer, p0: _layer_pressure(h, *layer, p0, pyo.exp)),
         doc="Static pressure (Pa)")
-    block.density = pyo.Expression(
-        conditions, rule=lambda b, c: b.pressure[c] / (b.gas_constant * b.temperature[c]),
-        doc="Air density (kg/m^3)")
-    block.speed_of_sound = pyo.Expression(
-        conditions, rule=lambda b, c: (b.heat_capacity_ratio * b.gas_constant * b.temperature[c]) ** 0.5,
-        doc="Speed of sound (m/s)")
+    _declare_density_and_speed_of_sound(block, conditions)
     block.dynamic_viscosity = pyo.Expression(
         conditions,
         rule=lambda b, c: b.viscosity_beta * b.temperature[c] ** 1.5 / (b.temperature[c] + b.sutherland_constant),

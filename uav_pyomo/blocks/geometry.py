@@ -331,15 +331,19 @@ def build_lifting_surface(block, config):
     return block
 
 
+def _declare_index_sets(block, config) -> None:
+    """Node, strip, axis and twist-point index sets of a lifting-surface block."""
+    block.chordwise_nodes = pyo.RangeSet(0, config.num_x - 1)
+    block.spanwise_nodes = pyo.RangeSet(0, config.ny - 1)
+    block.strips = pyo.RangeSet(0, config.ny - 2)
+    block.axes = pyo.RangeSet(0, 2)
+    block.twist_points = pyo.RangeSet(0, config.num_twist_cp - 1)
+
+
 def _declare_planform_inputs(block, config):
     """Inputs section of :func:`build_lifting_surface`: index sets and the planform Vars."""
     u = pyo.units
-    nx, ny = config.num_x, config.ny
-    block.chordwise_nodes = pyo.RangeSet(0, nx - 1)
-    block.spanwise_nodes = pyo.RangeSet(0, ny - 1)
-    block.strips = pyo.RangeSet(0, ny - 2)
-    block.axes = pyo.RangeSet(0, 2)
-    block.twist_points = pyo.RangeSet(0, config.num_twist_cp - 1)
+    _declare_index_sets(block, config)
 
     block.span = pyo.Var(bounds=(SPAN_DOMAIN.low, None), units=u.m, doc="full span on the quarter-chord line")
     block.root_chord = pyo.Var(bounds=(ROOT_CHORD_DOMAIN.low, None), units=u.m, doc="root chord")
@@ -631,11 +635,7 @@ def build_mesh_surface(block, config: MeshSurfaceConfig):
     """
     u = pyo.units
     nx, ny = config.num_x, config.ny
-    block.chordwise_nodes = pyo.RangeSet(0, nx - 1)
-    block.spanwise_nodes = pyo.RangeSet(0, ny - 1)
-    block.strips = pyo.RangeSet(0, ny - 2)
-    block.axes = pyo.RangeSet(0, 2)
-    block.twist_points = pyo.RangeSet(0, config.num_twist_cp - 1)
+    _declare_index_sets(block, config)
     block.twist_cp = pyo.Var(block.twist_points, units=u.rad, initialize=0.0,
                              doc="twist control points added to the mesh's twist, tip to root")
     block.t_over_c = pyo.Var(bounds=(THICKNESS_TO_CHORD_DOMAIN.low, THICKNESS_TO_CHORD_DOMAIN.high),
