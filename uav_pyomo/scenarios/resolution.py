@@ -58,7 +58,7 @@ class ResourceEstimate:
     per-condition aeroelastic rows grow with (panels)^2 per flight condition. Fitted to two
     measured runs on the 2-core reference machine (DTP minimum energy; wing 3 x 11, 25
     conditions: 0.45 GB, 17.5 s; wing 7 x 31, 61 conditions: 5.2 GB, 7.9 min); a rough
-    guide, not a bound (within about a factor of two between and near those sizes).
+    guide, not a bound (not checked against other sizes).
     """
 
     panels: int

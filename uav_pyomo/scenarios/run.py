@@ -202,8 +202,9 @@ class RunRecord:
 
 
 def _run_options(problem, options: RunOptions) -> dict:
-    """The options as used: a scenario's resolved ones, else the given (non-None) ones."""
-    if isinstance(problem, Scenario):
+    """The options as used: an initialised scenario's resolved ones, else the given (non-None)
+    ones (a scenario that failed to initialise may not know where it started)."""
+    if isinstance(problem, Scenario) and problem.initialized:
         from uav_pyomo.scenarios.reporting import scenario_run_options
 
         return scenario_run_options(problem)
@@ -221,9 +222,7 @@ def _base_summary(config, options: RunOptions, outcome: str, timings: Mapping[st
         "timings_s": dict(timings),
         "package_versions": package_versions(),
         "configuration_hash": config_hash(config.to_dict()),
-        "run_options": (_run_options(problem, options) if problem is not None and
-                        (not isinstance(problem, Scenario) or problem.initialized)
-                        else _run_options(None, options)),
+        "run_options": _run_options(problem, options),
     }
 
 
