@@ -144,6 +144,7 @@ class SurfaceConfig(_Validated):
     thickness_to_chord: float = number("-", "airfoil t/c",
                                        domain=dataclasses.replace(THICKNESS_TO_CHORD_DOMAIN, high=0.4, high_open=True))
     max_thickness_chord_fraction: float = number("-", "x/c of maximum thickness", domain=MAX_THICKNESS_POSITION_DOMAIN)
+    airfoil: str = field(metadata={"doc": "section polar: file stem in data/airfoils (e.g. sd7037)"})
 
     @property
     def tip_chord_m(self) -> float:
@@ -256,6 +257,31 @@ class LimitsConfig(_Validated):
 
 
 @dataclass(frozen=True)
+class FlightWorthinessConfig(_Validated):
+    """Limits that make an optimum a flyable aircraft on a flyable path (issue 18)."""
+
+    load_factor_min: float = number("-", "lowest load factor L / W at every node", ge=0.0, le=1.0)
+    load_factor_max: float = number("-", "highest load factor L / W at every node", ge=1.0, le=20.0)
+    altitude_margin_below_start_m: float = number(
+        "m", "how far the path may go below its starting altitude", ge=0.0, le=100.0)
+    launch_stall_speed_factor: float = number(
+        "-", "k of V_launch >= k V_stall (steady level flight at launch)", ge=1.0, le=2.0)
+    section_stall_cl_margin: float = number(
+        "-", "sectional lift-coefficient margin kept from cl_max (and cl_min)", ge=0.0, le=0.5)
+    tail_incidence_margin_deg: float = number(
+        "deg", "trim margin: tail incidence kept this far inside its limits", ge=0.0, le=10.0)
+    static_margin_min_mac: float = number(
+        "-", "lowest static margin (x_np - x_cg) / MAC", ge=-0.5, le=0.5)
+    static_margin_alpha_step_deg: float = number(
+        "deg", "alpha step of the neutral-point twin conditions", gt=0.0, le=3.0)
+
+    def _check(self):
+        if not self.load_factor_min < self.load_factor_max:
+            raise ConfigError("load_factor_min", self.load_factor_min,
+                              f"must be < load_factor_max = {self.load_factor_max}")
+
+
+@dataclass(frozen=True)
 class BaselineTrajectoryConfig(_Validated):
     """The given flight path the design problem (DP) flies.
 
@@ -281,6 +307,8 @@ class MissionConfig(_Validated):
     limits: LimitsConfig = field(metadata={"doc": "envelope limits"})
     baseline_trajectory: BaselineTrajectoryConfig = field(
         metadata={"doc": "flight path of the design problem"})
+    flight_worthiness: FlightWorthinessConfig = field(
+        metadata={"doc": "stall, stability, trim and load-factor limits"})
 
     def _check(self):
         if self.problem not in PROBLEMS:

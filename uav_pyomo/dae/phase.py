@@ -6,6 +6,13 @@ sets harmless and allows a free final time. The phase is discretised in its cons
 anything is fixed or initialised (pyomo.dae leaves points it adds free and without values), and the
 aircraft model, the atmosphere and the ODE are then built on the collocation nodes only (with Radau
 there is no ODE at tau = 0).
+
+Steady ends (issue 18): with ``PhaseConfig.steady_initial`` the aircraft is also evaluated at
+tau = 0 (its own alpha and throttle there: the control Vars at tau = 0, which Radau's ODE does not
+use) and the point-mass rates of airspeed and flight-path angle vanish there
+(``initial_steady_flight``): the phase starts in steady, trimmed flight. :meth:`Phase.require_steady_final`
+sets the tau-derivatives of airspeed and flight-path angle at tau = 1 (the last collocation
+node, where the ODE holds) to zero (``final_steady_flight``).
 """
 
 from __future__ import annotations
@@ -31,6 +38,8 @@ u = pyo.units
 STATE_UNITS = {"distance": u.m, "altitude": u.m, "airspeed": u.m / u.s,
                "flight_path_angle": u.rad, "battery_energy_used": u.J}
 CONTROL_UNITS = {"angle_of_attack": u.rad, "throttle": u.dimensionless}
+#: States whose rates vanish at a steady phase end.
+STEADY_STATES = ("airspeed", "flight_path_angle")
 _ODE_NAMES = {"distance": "distance_kinematics", "altitude": "altitude_kinematics",
               "airspeed": "tangential_equation_of_motion",
               "flight_path_angle": "normal_equation_of_motion",
@@ -120,6 +129,9 @@ class PhaseConfig:
         Bounds of the phase duration (s), 0 < min < max.
     throttle_fixed : float or None
         Fix the throttle at every point (0.0 for a glide); None leaves it free.
+    steady_initial : bool
+        Evaluate the aircraft at tau = 0 too and require dV/dt = 0 and dgamma/dt = 0 there
+        (steady, trimmed flight at the phase start); default False.
     """
 
     transcription: TranscriptionConfig = field(default_factory=TranscriptionConfig)
@@ -127,6 +139,7 @@ class PhaseConfig:
     duration_min_s: float = 0.1
     duration_max_s: float = 7200.0
     throttle_fixed: float | None = None
+    steady_initial: bool = False
 
     def __post_init__(self):
         require_in_range("duration_min_s", self.duration_min_s, 0.0, low_open=True)
@@ -180,7 +193,12 @@ class Phase:
                              doc="Control: throttle")
         self.grid: ElementGrid = discretize(b, self.config.transcription)
         b.nodes = pyo.Set(initialize=self.grid.collocation_keys(), ordered=True,
-                          doc="Collocation nodes (where the ODE and path constraints hold)")
+                          doc="Collocation nodes (where the ODE holds)")
+        first = [b.tau.first()] if self.config.steady_initial else []
+        b.aircraft_points = pyo.Set(
+            initialize=first + list(self.grid.collocation_keys()), ordered=True,
+            doc="Where the aircraft is evaluated and the path constraints hold: the collocation "
+                "nodes (and tau = 0 with a steady start)")
         for control in CONTROL_NAMES:
             add_control_structure(b, b.component(control), self.grid, self.config.transcription)
         if self.config.throttle_fixed is not None:
@@ -191,34 +209,75 @@ class Phase:
                     b.component(name).deactivate()
         b.gravity = pyo.Param(initialize=STANDARD_GRAVITY_M_PER_S2, units=u.m / u.s**2)
         b.atmosphere = pyo.Block()
-        build_atmosphere(b.atmosphere, b.nodes, altitude=b.altitude)
+        build_atmosphere(b.atmosphere, b.aircraft_points, altitude=b.altitude)
         b.aircraft = pyo.Block()
         atmosphere = b.atmosphere
         aircraft.build(b.aircraft, FlightConditions(
-            nodes=b.nodes, altitude=b.altitude, airspeed=b.airspeed,
+            nodes=b.aircraft_points, altitude=b.altitude, airspeed=b.airspeed,
             angle_of_attack=b.angle_of_attack, throttle=b.throttle,
             battery_energy_used=b.battery_energy_used, density=atmosphere.density,
             temperature=atmosphere.temperature, speed_of_sound=atmosphere.speed_of_sound,
             dynamic_viscosity=atmosphere.dynamic_viscosity))
-        check_performance_block(b.aircraft, b.nodes)
+        check_performance_block(b.aircraft, b.aircraft_points)
         self._build_equations_of_motion()
         self._build_path_constraints()
 
     # ------------------------------------------------------------------ model
-    def _build_equations_of_motion(self) -> None:
+    def rates(self, n):
+        """Point-mass time derivatives (Pyomo expressions, order of ``STATE_NAMES``) at aircraft
+        point ``n``."""
         b = self.block
         craft = b.aircraft
+        return point_mass_rates(b.airspeed[n], b.flight_path_angle[n], b.angle_of_attack[n],
+                                craft.lift[n], craft.drag[n], craft.thrust[n],
+                                craft.battery_power[n], craft.mass, b.gravity, pyo.cos, pyo.sin)
 
-        def rates(n):
-            return point_mass_rates(b.airspeed[n], b.flight_path_angle[n], b.angle_of_attack[n],
-                                    craft.lift[n], craft.drag[n], craft.thrust[n],
-                                    craft.battery_power[n], craft.mass, b.gravity, pyo.cos, pyo.sin)
-
+    def _build_equations_of_motion(self) -> None:
+        b = self.block
+        rates = self.rates
         for index, name in enumerate(STATE_NAMES):
             derivative = b.component(f"d_{name}")
             b.add_component(_ODE_NAMES[name], pyo.Constraint(
                 b.nodes, rule=lambda _, n, i=index, d=derivative: d[n] == b.duration * rates(n)[i],
                 doc=f"{_ODE_DOCS[name]}, in normalised time (d/dtau = duration d/dt)"))
+        if self.config.steady_initial:
+            first = b.tau.first()
+            index = {name: STATE_NAMES.index(name) for name in STEADY_STATES}
+            b.initial_steady_flight = pyo.Constraint(
+                STEADY_STATES, rule=lambda _, name: rates(first)[index[name]] == 0.0,
+                doc="steady start: dV/dt = 0 and dgamma/dt = 0 at tau = 0 (the aircraft flown "
+                    "there by its own alpha and throttle)")
+
+    def require_steady_final(self, states=STEADY_STATES) -> None:
+        """Require d(state)/dtau = 0 at tau = 1 (the last collocation node) for each of
+        ``states`` (a subset of :data:`STEADY_STATES`): the phase ends in steady flight. A state
+        fixed at every point (a prescribed path) needs none: leave it out."""
+        states = tuple(states)
+        unknown = set(states) - set(STEADY_STATES)
+        if unknown:
+            raise ValueError(f"steady final states: {sorted(unknown)} not in {STEADY_STATES}")
+        b = self.block
+        last = b.tau.last()
+        if b.component("final_steady_flight") is not None:
+            b.del_component(b.final_steady_flight)
+        if states:
+            b.final_steady_flight = pyo.Constraint(
+                states, rule=lambda _, name: b.component(f"d_{name}")[last] == 0.0,
+                doc="steady end: dV/dtau = 0 and dgamma/dtau = 0 at tau = 1")
+
+    def endpoint_rates(self) -> dict:
+        """Time derivatives (dV/dt in m/s^2, dgamma/dt in 1/s) at both phase ends: at tau = 1 the
+        collocated derivatives, at tau = 0 the point-mass rates where the aircraft is evaluated
+        there (steady start; else NaN)."""
+        b = self.block
+        duration = pyo.value(b.duration)
+        out = {}
+        first, last = b.tau.first(), b.tau.last()
+        for name in STEADY_STATES:
+            out[("final", name)] = pyo.value(b.component(f"d_{name}")[last]) / duration
+            out[("initial", name)] = (pyo.value(self.rates(first)[STATE_NAMES.index(name)])
+                                      if first in b.aircraft_points else math.nan)
+        return out
 
     def _build_path_constraints(self) -> None:
         b = self.block
@@ -229,29 +288,30 @@ class Phase:
         if limits.enforce_max_lift_coefficient and has("lift_coefficient") is not None \
                 and has("lift_coefficient_max") is not None:
             b.lift_coefficient_limit = pyo.Constraint(
-                b.nodes, rule=lambda _, n: craft.lift_coefficient[n] <= craft.lift_coefficient_max,
+                b.aircraft_points, rule=lambda _, n: craft.lift_coefficient[n] <= craft.lift_coefficient_max,
                 doc="CL <= CL_max")
         if limits.stall_speed_margin is not None and has("reference_area") is not None \
                 and has("lift_coefficient_max") is not None:
             margin_squared = limits.stall_speed_margin**2
             b.stall_speed_margin = pyo.Constraint(
-                b.nodes, rule=lambda _, n: 0.5 * b.atmosphere.density[n] * b.airspeed[n] ** 2
+                b.aircraft_points, rule=lambda _, n: 0.5 * b.atmosphere.density[n] * b.airspeed[n] ** 2
                 * craft.reference_area * craft.lift_coefficient_max >= margin_squared * weight,
                 doc="V >= margin V_stall(1 g): q S CL_max >= margin^2 m g")
+        points = b.aircraft_points
         b.load_factor_max_limit = pyo.Constraint(
-            b.nodes, rule=lambda _, n: craft.lift[n] <= limits.load_factor_max * weight,
+            points, rule=lambda _, n: craft.lift[n] <= limits.load_factor_max * weight,
             doc="L <= n_max m g")
         b.load_factor_min_limit = pyo.Constraint(
-            b.nodes, rule=lambda _, n: craft.lift[n] >= limits.load_factor_min * weight,
+            points, rule=lambda _, n: craft.lift[n] >= limits.load_factor_min * weight,
             doc="L >= n_min m g")
         if limits.max_battery_current_A is not None and has("battery_current") is not None:
             b.battery_current_limit = pyo.Constraint(
-                b.nodes, rule=lambda _, n: craft.battery_current[n] <= limits.max_battery_current_A * u.A,
+                points, rule=lambda _, n: craft.battery_current[n] <= limits.max_battery_current_A * u.A,
                 doc="I_batt <= I_max")
         if has("battery_energy_capacity") is not None:
             usable = 1.0 - limits.min_state_of_charge
             b.state_of_charge_limit = pyo.Constraint(
-                b.nodes, rule=lambda _, n: b.battery_energy_used[n] <= usable * craft.battery_energy_capacity,
+                points, rule=lambda _, n: b.battery_energy_used[n] <= usable * craft.battery_energy_capacity,
                 doc="state of charge 1 - E_used / capacity >= minimum")
 
     # ------------------------------------------------------------------ access
@@ -324,7 +384,8 @@ class Phase:
         """States and controls at every point in time order (angles also in degrees, ``_deg``).
 
         Controls are their collocation polynomials evaluated at each point (at the nodes these are
-        the values; at tau = 0 with Radau, where no ODE uses the control Var, the extrapolation).
+        the values; at tau = 0 with Radau, where no ODE uses the control Var, the extrapolation,
+        but with a steady start, where the aircraft flies the control Vars' values at tau = 0).
         """
         tau = self.grid.exact_points()
         table = {"time_s": tau * self.duration_value()}
@@ -332,6 +393,9 @@ class Phase:
             table[name] = self.values(name)
         for name in CONTROL_NAMES:
             table[name] = self.grid.evaluate(self.node_values(name), tau)
+            if self.config.steady_initial:  # the aircraft flies the control Var's value there
+                value = self.state(name)[self.block.tau.first()].value
+                table[name][0] = np.nan if value is None else value
         for name in ("flight_path_angle", "angle_of_attack"):
             table[f"{name}_deg"] = np.degrees(table[name])
         return pd.DataFrame(table)

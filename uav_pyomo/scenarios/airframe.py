@@ -26,6 +26,40 @@ Equations added by :meth:`Airframe.finalize` (per condition ``c``; node ``n`` of
   (``sizing_lift_balance``, ``sizing_airspeed_covers_mission``);
   stress within the allowable at every element end of every condition (the spar block);
 - masses: spar mass and CG from the FEM, battery mass shared by every phase's battery.
+
+Flyable optima (issue 18; limits from ``mission.flight_worthiness`` and the airfoils named in
+``baseline.toml``):
+
+- the phase's start (tau = 0, :attr:`PhaseConfig.steady_initial`) is one more flight condition,
+  ``<phase>_start``, flown in steady, trimmed flight by its own alpha, throttle and tail incidence;
+- sectional aerodynamics of wing and tail at every flown condition (nodes, start, sizing): strip
+  Reynolds number ``Re_cj = (Re/l)_c c_j`` within the airfoil fit's range
+  (``<surface>_strip_reynolds_range``), the section-polar block
+  (:mod:`uav_pyomo.blocks.section_polar`) on the VLM's ``sectional_cl[c, j]``: stall
+  ``cl <= cl_max(Re) - margin`` and ``cl >= cl_min(Re) + margin``; at the start the stall speed
+  margin ``k^2 cl_j <= cl_max_j`` (``launch_stall_margin``: the start flown at V = k V_stall
+  would need k^2 times its lift coefficients at the same lift, the spanwise shape and the
+  Reynolds numbers of cl_max held, which is slightly optimistic: at V_stall the Reynolds numbers
+  are k times lower and cl_max a little lower);
+- profile drag ``D_p,c = 2 q_c sum_s sum_j c_j w_j cd_j(cl_cj, Re_cj)`` replaces the VLM's
+  lift-independent viscous drag (the VLM is built ``with_viscous=False``): ``D = D_i + q S CD0 +
+  D_p`` in ``drag_link``;
+- trim margin: the tail incidence stays ``tail_incidence_margin_deg`` inside its limits at every
+  flown condition;
+- static margin: a perturbed twin ``<c>_np`` of the start and of the sizing condition (alpha +
+  ``static_margin_alpha_step_deg``, the same airspeed, density, Reynolds and Mach numbers, tail
+  incidence and load factor; the spar deflects under the twin's own loads, so the neutral point is
+  the elastic aircraft's); ``x_np = x_cg - MAC (CM_2 - CM_1) / (CL_2 - CL_1)`` and
+  ``static_margin``: ``-(M_2 - M_1) >= SM_min MAC (L_2 - L_1)``. By default
+  (``AirframeOptions.static_margin_at = 'start_and_sizing'``) only the start and the sizing
+  condition have twins: the lowest and the highest dynamic pressure the aircraft sees (the
+  elastic shift of the neutral point grows with q), at one condition each, about 4 % of the NLP;
+  ``'all'`` twins every flown condition (twice the conditions and about twice the solve). The
+  margin is not the same at every node: the near-field Kutta-Joukowski forces (local velocity,
+  tail in the wing's downwash) make dCM/dCL depend on alpha, and on the coarse DTP energy optimum
+  it is 15.4 % at the start, 16.3 % at the sizing pull-up and 13.1 % at the fastest, lowest-lift
+  node of the climb. :func:`~uav_pyomo.scenarios.flight_worthiness.node_table` reports it at
+  every node (numpy twin, the same equations), and the tests check that minimum against SM_min.
 """
 
 from __future__ import annotations
@@ -41,9 +75,9 @@ from uav_pyomo.blocks.atmosphere import isa_troposphere
 from uav_pyomo.blocks.block_tools import OutOfDomainError
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig, initialize_lifting_surface, mesh_values, panel_geometry
 from uav_pyomo.blocks.mass_balance import build_mass_balance, initialize_mass_balance
+from uav_pyomo.blocks.section_polar import (build_section_polar, load_section_polar, section_cd_numpy)
 from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig, solve_clamped_spar, spar_arrays
 from uav_pyomo.blocks.transfer import load_transfer
-from uav_pyomo.blocks.viscous import viscous_drag_coefficient
 from uav_pyomo.blocks.vlm import influence_matrices, rotate_panel_vectors, solve_vlm_numpy, wake_leg_direction
 from uav_pyomo.config import ConfigError, UavConfig
 from uav_pyomo.dae.performance import ElectricPropulsion, FlightConditions, Forces
@@ -52,6 +86,41 @@ from uav_pyomo.scenarios.resolution import check_wing_mesh
 u = pyo.units
 
 SIZING = "sizing"
+#: Suffix of a static-margin twin condition's name.
+TWIN_SUFFIX = "_np"
+SURFACES = ("wing", "tail")
+
+
+def airfoil_path(name: str):
+    """The section-polar file of airfoil ``name`` shipped with the package (data/airfoils)."""
+    from uav_pyomo.config import default_data_dir
+
+    path = default_data_dir() / "airfoils" / f"{name}.toml"
+    if not path.is_file():
+        raise ConfigError("airfoil", name, f"no section polar {path}")
+    return path
+
+
+def strip_sectional_cl(result, geometries, alpha: float, dynamic_pressure: float) -> list:
+    """Sectional lift coefficient per strip of each surface from a numpy VLM solution (the VLM
+    block's ``sectional_cl``)."""
+    out = []
+    for f, g in zip(result["forces"], geometries):
+        strip_lift = np.sum(-f[..., 0] * math.sin(alpha) + f[..., 2] * math.cos(alpha), axis=0)
+        out.append(strip_lift / (dynamic_pressure * g["strip_chords"] * g["widths"]))
+    return out
+
+
+def profile_drag_numpy(polars, geometries, sectional_cls, reynolds_per_length: float,
+                       dynamic_pressure: float) -> float:
+    """Profile drag (N, both halves) ``2 q sum_s sum_j c_j w_j cd_j(cl_j, Re_j)`` of the
+    surfaces (numpy twin of the airframe's ``profile_drag``)."""
+    total_drag = 0.0
+    for polar, g, cl in zip(polars, geometries, sectional_cls):
+        chords = np.asarray(g["strip_chords"], dtype=float)
+        cd = section_cd_numpy(polar, cl, reynolds_per_length * chords)
+        total_drag += 2.0 * dynamic_pressure * float(np.sum(chords * np.asarray(g["widths"], dtype=float) * cd))
+    return total_drag
 #: Mesh of the default resolution: wing (num_x, num_y) as OpenAeroStruct counts nodes.
 DEFAULT_WING_MESH = (3, 11)
 
@@ -82,6 +151,9 @@ class AirframeOptions:
         Wing sweep is a design variable (else fixed at its baseline value).
     design_battery : bool
         Battery mass is a design variable (else fixed at its configured value).
+    static_margin_at : str
+        Where the static-margin constraint holds: 'start_and_sizing' (default; two twin
+        conditions) or 'all' (a twin of every flown condition: twice the conditions).
     """
 
     wing_mesh: tuple[int, int] = DEFAULT_WING_MESH
@@ -89,8 +161,12 @@ class AirframeOptions:
     coupling: str = "linear"
     design_sweep: bool = False
     design_battery: bool = False
+    static_margin_at: str = "start_and_sizing"
 
     def __post_init__(self):
+        if self.static_margin_at not in ("start_and_sizing", "all"):
+            raise ConfigError("static_margin_at", self.static_margin_at,
+                              "allowed: 'start_and_sizing', 'all'")
         object.__setattr__(self, "wing_mesh", check_wing_mesh(tuple(self.wing_mesh)))
         if self.coupling not in ("linear", "nonlinear"):
             raise ConfigError("coupling", self.coupling, "allowed: 'linear', 'nonlinear'")
@@ -152,12 +228,24 @@ class Airframe:
         cfg, opts = self.config, self.options
         b = self.block
         names = []
+        self.start_conditions = []
         for phase, (pblock, flight) in self.phases.items():
-            for k, n in enumerate(flight.nodes):
-                name = f"{phase}_{k:03d}"
+            collocation = set(pblock.parent_block().nodes)
+            k = 0
+            for n in flight.nodes:
+                if n in collocation:
+                    name = f"{phase}_{k:03d}"
+                    k += 1
+                else:  # tau = 0 of a steady start
+                    name = f"{phase}_start"
+                    self.start_conditions.append(name)
                 names.append(name)
                 self.conditions[name] = (phase, n)
         names.append(SIZING)
+        #: base condition -> its static-margin twin
+        based = names if opts.static_margin_at == "all" else self.start_conditions + [SIZING]
+        self.twins = {c: c + TWIN_SUFFIX for c in based}
+        names.extend(self.twins.values())
         b.conditions = pyo.Set(initialize=names, ordered=True, doc="flight conditions: nodes + sizing")
         wing_x, wing_y = opts.wing_mesh
         tail_x, tail_y = opts.resolved_tail_mesh
@@ -171,11 +259,119 @@ class Airframe:
                                 num_radius_cp=len(spar_cfg.radius_cp_m),
                                 num_thickness_cp=len(spar_cfg.thickness_cp_m)),
             coupling=opts.coupling, c_max_t=cfg.wing.max_thickness_chord_fraction,
-            spar_within_airfoil=True))
+            spar_within_airfoil=True, with_viscous=False))
         self._set_baseline_design()
         self._link_masses()
+        self._add_sections()
         self._link_conditions()
         self._add_sizing_condition(sizing_altitude_m)
+        self._add_static_margin()
+
+    @property
+    def flown_conditions(self) -> list:
+        """Every condition but the static-margin twins: the nodes, the start(s), the sizing point."""
+        twins = set(self.twins.values())
+        return [c for c in self.block.conditions if c not in twins]
+
+    def _add_sections(self) -> None:
+        """Strip Reynolds numbers, section polars (stall, profile drag) of wing and tail."""
+        cfg = self.config
+        fw = cfg.mission.flight_worthiness
+        b = self.block
+        aero, vlm = b.aero, b.aero.vlm
+        b.flown = pyo.Set(initialize=self.flown_conditions, ordered=True,
+                          doc="flight conditions flown (nodes, start, sizing): not the twins")
+        self.section_polars = {}
+        for name in SURFACES:
+            surface = aero.component(name)
+            data = cfg.wing if name == "wing" else cfg.tail
+            polar = load_section_polar(airfoil_path(data.airfoil), stall_margin=fw.section_stall_cl_margin)
+            self.section_polars[name] = polar
+            strips = vlm.surface[name].strips
+            reynolds = pyo.Expression(
+                b.flown, strips,
+                rule=lambda _, c, j, s=surface: vlm.reynolds_per_length[c] * s.strip_chord[j],
+                doc=f"chord Reynolds number of each {name} strip")
+            b.add_component(f"{name}_strip_reynolds", reynolds)
+            low, high = polar.reynolds_range
+            b.add_component(f"{name}_strip_reynolds_range", pyo.Constraint(
+                b.flown, strips, ["min", "max"],
+                rule=lambda _, c, j, end, r=reynolds, low=low, high=high:
+                    r[c, j] / low >= 1.0 if end == "min" else r[c, j] / high <= 1.0,
+                doc=f"strip Reynolds numbers within the {polar.airfoil} fit's range [{low:g}, {high:g}]"))
+            section = pyo.Block()
+            b.add_component(f"{name}_section", section)
+            cl = vlm.surface[name].sectional_cl
+            build_section_polar(section, b.flown * strips, polar, sectional_cl=cl, reynolds_number=reynolds)
+        k2 = fw.launch_stall_speed_factor ** 2
+
+        def launch_rule(_, c, name, j, side):
+            section = b.component(f"{name}_section")
+            polar = self.section_polars[name]
+            cl = vlm.surface[name].sectional_cl[c, j]
+            if side == "max":
+                return k2 * cl <= section.cl_max[c, j] - polar.stall_margin
+            return k2 * cl >= section.cl_min[c, j] + polar.stall_margin
+
+        # k = 1 is the sectional stall limit itself, which every condition has already
+        index = [(c, name, j, side) for c in self.start_conditions for name in SURFACES
+                 for j in vlm.surface[name].strips for side in ("max", "min")] if k2 > 1.0 else []
+        b.launch_stall_margin = pyo.Constraint(
+            index, rule=launch_rule,
+            doc=f"start: V >= {fw.launch_stall_speed_factor:g} V_stall, as k^2 cl_j within the "
+                "section's stall limits at the start's lift")
+
+        def profile_drag_rule(_, c):
+            return 2.0 * vlm.dynamic_pressure[c] * sum(
+                aero.component(name).strip_chord[j] * aero.component(name).strip_width[j]
+                * b.component(f"{name}_section").profile_drag_coefficient[c, j]
+                for name in SURFACES for j in vlm.surface[name].strips)
+
+        b.profile_drag = pyo.Expression(b.flown, rule=profile_drag_rule,
+                                        doc="profile drag of wing and tail, both halves (N)")
+
+    def _add_static_margin(self) -> None:
+        """Twin conditions at alpha + step and the static-margin constraints (module docstring)."""
+        cfg = self.config
+        fw = cfg.mission.flight_worthiness
+        b = self.block
+        aero, vlm = b.aero, b.aero.vlm
+        step = math.radians(fw.static_margin_alpha_step_deg)
+        pairs = list(self.twins.items())
+
+        def twin_rule(_, base, quantity):
+            twin = self.twins[base]
+            if quantity == "alpha":
+                return vlm.alpha[twin] == vlm.alpha[base] + step
+            if quantity == "tail_incidence":
+                return aero.tail_incidence[twin] == aero.tail_incidence[base]
+            var = vlm.component(quantity)
+            return var[twin] == var[base]
+
+        b.twin_condition_link = pyo.Constraint(
+            [base for base, _ in pairs], ["alpha", "airspeed", "density", "reynolds_per_length", "mach",
+                                          "tail_incidence"],
+            rule=twin_rule, doc=f"static-margin twin: alpha + {fw.static_margin_alpha_step_deg:g} deg, "
+                                "everything else as its base condition")
+        for base, twin in pairs:
+            aero.load_factor[twin].fix(pyo.value(aero.load_factor[base]))
+            aero.tail_incidence[twin].setlb(None)
+            aero.tail_incidence[twin].setub(None)
+        sm = fw.static_margin_min_mac
+        b.static_margin = pyo.Constraint(
+            [base for base, _ in pairs],
+            rule=lambda _, base: -(vlm.pitching_moment[self.twins[base]] - vlm.pitching_moment[base])
+            >= sm * aero.wing.mean_aerodynamic_chord * (vlm.lift[self.twins[base]] - vlm.lift[base]),
+            doc=f"static margin (x_np - x_cg) / MAC >= {sm:g}: -dM >= SM_min MAC dL between the "
+                "condition and its alpha twin")
+
+    def static_margins(self) -> dict:
+        """(x_np - x_cg) / MAC at each base condition of a twin, from the model's current values."""
+        vlm = self.block.aero.vlm
+        mac = pyo.value(self.block.aero.wing.mean_aerodynamic_chord)
+        return {base: -(pyo.value(vlm.pitching_moment[twin]) - pyo.value(vlm.pitching_moment[base]))
+                / (mac * (pyo.value(vlm.lift[twin]) - pyo.value(vlm.lift[base])))
+                for base, twin in self.twins.items()}
 
     def _set_baseline_design(self) -> None:
         cfg = self.config
@@ -201,10 +397,15 @@ class Airframe:
         vlm = aero.vlm
         vlm.cd0.fix(cfg.drag.fuselage_cd0)
         bounds = cfg.design_bounds.tail_incidence_deg
+        margin = cfg.mission.flight_worthiness.tail_incidence_margin_deg
+        if not bounds.lower + margin < bounds.upper - margin:
+            raise ConfigError("mission.flight_worthiness.tail_incidence_margin_deg", margin,
+                              f"leaves no tail incidence inside [{bounds.lower}, {bounds.upper}] deg")
         for c in self.block.conditions:
             aero.load_factor[c].fix(cfg.mission.limits.load_factor if c == SIZING else 1.0)
-            aero.tail_incidence[c].setlb(math.radians(bounds.lower))
-            aero.tail_incidence[c].setub(math.radians(bounds.upper))
+            # the trim margin: the incidence stays `margin` inside its limits
+            aero.tail_incidence[c].setlb(math.radians(bounds.lower + margin))
+            aero.tail_incidence[c].setub(math.radians(bounds.upper - margin))
             aero.tail_incidence[c].set_value(0.0)
 
     def design_variables(self) -> list[tuple[str, object, object]]:
@@ -259,13 +460,13 @@ class Airframe:
                                                  doc="pitching moments about the CG")
         vlm.moment_reference[1].fix(0.0)
         vlm.moment_reference[2].fix(0.0)
-        b.trim = pyo.Constraint(b.conditions, rule=lambda _, c: vlm.pitching_moment[c] == 0.0,
-                                doc="trimmed: pitching moment about the CG is zero")
+        b.trim = pyo.Constraint(self.flown_conditions, rule=lambda _, c: vlm.pitching_moment[c] == 0.0,
+                                doc="trimmed: pitching moment about the CG is zero (not the twins)")
 
     def _link_conditions(self) -> None:
         b = self.block
         vlm = b.aero.vlm
-        nodes = [c for c in b.conditions if c != SIZING]
+        nodes = list(self.conditions)
 
         def flight(c):
             phase, n = self.conditions[c]
@@ -292,7 +493,8 @@ class Airframe:
         b.lift_link = pyo.Constraint(nodes, rule=lambda _, c: self._performance(c).lift[self.conditions[c][1]]
                                      == vlm.lift[c], doc="the dynamics' lift is the VLM's")
         b.drag_link = pyo.Constraint(nodes, rule=lambda _, c: self._performance(c).drag[self.conditions[c][1]]
-                                     == vlm.drag[c], doc="the dynamics' drag is the VLM's")
+                                     == vlm.drag[c] + b.profile_drag[c],
+                                     doc="the dynamics' drag: induced and parasitic (VLM) plus profile drag")
 
     def _performance(self, c):
         return self.phases[self.conditions[c][0]][0]
@@ -301,6 +503,7 @@ class Airframe:
         cfg = self.config
         b = self.block
         vlm = b.aero.vlm
+        self.sizing_altitude_m = altitude_m
         state = self.sizing_state = isa_troposphere(altitude_m)
         rho = float(state.density_kg_m3)
         b.sizing_load_factor = pyo.Param(initialize=cfg.mission.limits.load_factor, mutable=True,
@@ -317,7 +520,7 @@ class Airframe:
             expr=vlm.lift[SIZING] == b.sizing_load_factor * b.mass.weight,
             doc="sizing manoeuvre: lift = n W")
         b.sizing_airspeed_covers_mission = pyo.Constraint(
-            [c for c in b.conditions if c != SIZING],
+            list(self.conditions),
             rule=lambda _, c: vlm.airspeed[SIZING] >= vlm.airspeed[c],
             doc="the sizing manoeuvre is flown at the highest airspeed of the mission")
         vlm.airspeed[SIZING].setub(cfg.mission.limits.airspeed_max_m_per_s)
@@ -359,6 +562,20 @@ class Airframe:
                   math.sqrt(2.0 * weight / (float(state.density_kg_m3) * area * 0.6)))
         self.set_sizing_airspeed(min(top, self.config.mission.limits.airspeed_max_m_per_s))
         vlm.alpha[SIZING].set_value(math.radians(6.0))
+        self.copy_twin_conditions()
+
+    def copy_twin_conditions(self) -> None:
+        """Set each static-margin twin's inputs from its base condition (alpha + step)."""
+        aero = self.block.aero
+        vlm = aero.vlm
+        step = math.radians(self.config.mission.flight_worthiness.static_margin_alpha_step_deg)
+        for base, twin in self.twins.items():
+            for name in ("airspeed", "density", "reynolds_per_length", "mach"):
+                var = vlm.component(name)
+                var[twin].set_value(pyo.value(var[base]))
+            alpha = vlm.alpha[base].value
+            vlm.alpha[twin].set_value((0.0 if alpha is None else alpha) + step)
+            aero.tail_incidence[twin].set_value(pyo.value(aero.tail_incidence[base]))
 
     def set_sizing_airspeed(self, airspeed_m_s: float) -> None:
         """Airspeed of the sizing condition (m/s) with its Reynolds number per length and Mach.
@@ -374,6 +591,8 @@ class Airframe:
         vlm.reynolds_per_length[SIZING].set_value(
             float(state.density_kg_m3) * airspeed_m_s / float(state.dynamic_viscosity_Pa_s))
         vlm.mach[SIZING].set_value(airspeed_m_s / float(state.speed_of_sound_m_s))
+        if SIZING in getattr(self, "twins", {}):
+            self.copy_twin_conditions()
 
     def required_lift(self) -> dict[str, float]:
         """Lift each condition needs (N): the normal equation of motion at the phases' current
@@ -384,7 +603,9 @@ class Airframe:
         for c, (phase, n) in self.conditions.items():
             pblock = self.phases[phase][0].parent_block()
             duration = pyo.value(pblock.duration)
-            gamma_rate = pyo.value(pblock.d_flight_path_angle[n]) / duration
+            # a steady start: no flight-path-angle rate there
+            gamma_rate = 0.0 if c in self.start_conditions else \
+                pyo.value(pblock.d_flight_path_angle[n]) / duration
             speed = pyo.value(pblock.airspeed[n])
             thrust = pyo.value(self.phases[phase][0].thrust[n])
             alpha = pyo.value(pblock.angle_of_attack[n])
@@ -393,16 +614,43 @@ class Airframe:
         out[SIZING] = pyo.value(self.block.sizing_load_factor) * mass * g
         return out
 
+    def profile_drag_values(self) -> dict:
+        """Profile drag (N) of every flown condition at the current values: the section polars'
+        numpy twins on the VLM's sectional cl and the strips' Reynolds numbers."""
+        aero = self.block.aero
+        vlm = aero.vlm
+        geometries = []
+        for name in SURFACES:
+            surface = aero.component(name)
+            strips = list(vlm.surface[name].strips)
+            geometries.append({"strip_chords": np.array([pyo.value(surface.strip_chord[j]) for j in strips]),
+                               "widths": np.array([pyo.value(surface.strip_width[j]) for j in strips])})
+        polars = [self.section_polars[name] for name in SURFACES]
+        out = {}
+        for c in self.flown_conditions:
+            cls = [np.array([pyo.value(vlm.surface[name].sectional_cl[c, j]) for j in vlm.surface[name].strips])
+                   for name in SURFACES]
+            out[c] = profile_drag_numpy(polars, geometries, cls, pyo.value(vlm.reynolds_per_length[c]),
+                                        pyo.value(vlm.dynamic_pressure[c]))
+        return out
+
     def initialize_aerostructure(self, trim: bool = True) -> None:
         """Numpy aerostructure at every condition (alpha scaled to the lift the dynamics needs
         when ``trim``; the pitching-moment trim is left to the trimmed-flight stage), then the
         link Vars of the phases."""
-        initialize_aerostructure(self.block.aero, lift_target=self.required_lift() if trim else None)
+        target = self.required_lift() if trim else None
+        if target is not None:
+            target.update({twin: target[base] for base, twin in self.twins.items()})
+        initialize_aerostructure(self.block.aero, lift_target=target)
+        # the twins at alpha + step of their (now lift-matched) base conditions
+        self.copy_twin_conditions()
+        initialize_aerostructure(self.block.aero, passes=2)
         vlm = self.block.aero.vlm
+        profile = self.profile_drag_values()
         for c, (phase, n) in self.conditions.items():
             perf = self.phases[phase][0]
             perf.lift[n].set_value(pyo.value(vlm.lift[c]))
-            perf.drag[n].set_value(pyo.value(vlm.drag[c]))
+            perf.drag[n].set_value(pyo.value(vlm.drag[c]) + profile[c])
             pblock = perf.parent_block()
             # a guess: the trimmed-flight stage relaxes alpha's bounds, the NLP restores them
             pblock.angle_of_attack[n].set_value(pyo.value(vlm.alpha[c]), skip_validation=True)
@@ -426,6 +674,12 @@ class Airframe:
         for c in b.trim:
             sf[b.trim[c]] = 1.0 / (weight * chord)
         sf[b.sizing_lift_balance] = 1.0 / weight
+        for con in b.static_margin.values():
+            sf[con] = 1.0 / (weight * chord)
+        for (base, quantity), con in b.twin_condition_link.items():
+            speed = pyo.value(b.aero.vlm.airspeed[base])
+            sf[con] = {"airspeed": 1.0 / speed, "reynolds_per_length": 1.0 / pyo.value(b.aero.vlm.reynolds_per_length[base]),
+                       "mach": 1.0 / pyo.value(b.aero.vlm.mach[base])}.get(quantity, 1.0)
         vlm = b.aero.vlm
         for (c, quantity), con in b.flight_condition_link.items():
             speed = pyo.value(vlm.airspeed[c])
@@ -440,8 +694,9 @@ class AirframeTwin:
     VLM on the jig meshes with a body-fixed wake, the wing's panel normals and bound vectors turned
     by the strip-mean spar rotations and the tail's by the incidence, the load transfer with moment
     arms on the jig, the clamped-spar FEM, iterated to a fixed point (an analysis, for the
-    re-simulation; the NLP holds the coupling as equations), plus the viscous strip drag and the
-    fuselage CD0 -- the same equations as the Pyomo blocks.
+    re-simulation; the NLP holds the coupling as equations), plus the profile drag of the
+    section polars on the strips' sectional cl and the fuselage CD0 -- the same equations as the
+    Pyomo blocks.
     """
 
     def __init__(self, airframe: "Airframe", tol: float = 1e-12, max_passes: int = 50):
@@ -455,13 +710,21 @@ class AirframeTwin:
         self.material = aero.spar.config.material
         self.moment_reference = tuple(pyo.value(aero.vlm.moment_reference[k]) for k in range(3))
         self.cd0 = pyo.value(aero.vlm.cd0)
-        self.t_over_c = [pyo.value(aero.wing.t_over_c), pyo.value(aero.tail.t_over_c)]
-        self.k_lam, self.c_max_t = aero.config.k_lam, aero.config.c_max_t
+        self.polars = [airframe.section_polars[name] for name in SURFACES]
+        self.mac = float(self.geometries[0]["mac"])
         self.moment_arm_points = aero.config.moment_arm_points
         self.tol, self.max_passes = tol, max_passes
 
     def forces(self, altitude_m: float, airspeed_m_s: float, alpha_rad: float, incidence_rad: float):
-        """(lift N, drag N) of the trimmed-or-not aircraft at one condition (scalars).
+        """(lift N, drag N) of the trimmed-or-not aircraft at one condition (scalars); see
+        :meth:`solve`."""
+        result = self.solve(altitude_m, airspeed_m_s, alpha_rad, incidence_rad)
+        return result["lift"], result["drag"]
+
+    def solve(self, altitude_m: float, airspeed_m_s: float, alpha_rad: float, incidence_rad: float) -> dict:
+        """The aircraft at one condition: ``lift``, ``drag`` (N), ``pitching_moment`` about the CG
+        (N m), ``sectional_cl`` and ``reynolds`` (one array per surface, wing then tail),
+        ``profile_drag`` (N), ``dynamic_pressure`` (Pa), ``s_ref`` (m^2), ``mac`` (m).
 
         Raises :class:`~uav_pyomo.blocks.block_tools.OutOfDomainError` for an altitude outside the
         troposphere or an airspeed outside (0, speed of sound): the body-fixed wake and the
@@ -495,12 +758,14 @@ class AirframeTwin:
             if change <= self.tol:
                 break
         reynolds = rho * airspeed_m_s / float(state.dynamic_viscosity_Pa_s)
-        mach = airspeed_m_s / speed_of_sound
         area = result["s_ref"]
-        cdv = sum(viscous_drag_coefficient(g, reynolds, mach, tc, self.k_lam, self.c_max_t) * g["s_ref"]
-                  for g, tc in zip(self.geometries, self.t_over_c)) / area
-        drag = result["drag"] + 0.5 * rho * airspeed_m_s**2 * area * (cdv + self.cd0)
-        return result["lift"], drag
+        q = 0.5 * rho * airspeed_m_s**2
+        cls = strip_sectional_cl(result, self.geometries, alpha_rad, q)
+        profile = profile_drag_numpy(self.polars, self.geometries, cls, reynolds, q)
+        drag = result["drag"] + q * area * self.cd0 + profile
+        return {"lift": result["lift"], "drag": drag, "pitching_moment": result["CM"] * q * area * self.mac,
+                "sectional_cl": cls, "reynolds": [reynolds * np.asarray(g["strip_chords"]) for g in self.geometries],
+                "profile_drag": profile, "dynamic_pressure": q, "s_ref": area, "mac": self.mac}
 
 
 class AirframePerformance:

@@ -46,7 +46,6 @@ from pyomo.opt import check_optimal_termination
 from uav_pyomo.blocks.atmosphere import isa_troposphere
 from uav_pyomo.blocks.geometry import mesh_values, panel_geometry
 from uav_pyomo.blocks.polar import PolarConfig
-from uav_pyomo.blocks.viscous import viscous_drag_coefficient
 from uav_pyomo.blocks.vlm import influence_matrices, solve_vlm_numpy, wake_leg_direction
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.performance import PolarAircraft
@@ -78,9 +77,11 @@ def fit_polar(airframe, altitude_m: float, airspeed_m_s: float) -> PolarConfig:
 
     At alpha = 0 and 6 deg the tail incidence that zeroes the pitching moment about the CG is
     found by the secant rule (the moment is nearly linear in it); CL0 and CL_alpha come from the
-    trimmed lifts, the induced-drag factor from the trimmed induced drag at 6 deg, CD0 from the
-    viscous strip drag of wing and tail plus the fuselage's.
+    trimmed lifts; the drag, induced plus the section polars' profile drag of wing and tail plus
+    the fuselage's CD0 (the airframe's drag), is fitted as CD0 + K CL^2 through both points
+    (the profile drag grows with lift, so K holds more than the induced drag).
     """
+    from uav_pyomo.scenarios.airframe import SURFACES, profile_drag_numpy, strip_sectional_cl
     from uav_pyomo.blocks.geometry import panel_geometry as geometry_of
     from uav_pyomo.blocks.vlm import rotate_panel_vectors
 
@@ -108,22 +109,22 @@ def fit_polar(airframe, altitude_m: float, airspeed_m_s: float) -> PolarConfig:
     alphas = np.radians([0.0, 6.0])
     solutions = [trimmed(a) for a in alphas]
     area = solutions[0]["s_ref"]
-    q_s = 0.5 * rho * airspeed_m_s**2 * area
+    q = 0.5 * rho * airspeed_m_s**2
+    q_s = q * area
     cl = np.array([s["lift"] for s in solutions]) / q_s
-    cdi = solutions[1]["drag"] / q_s
     reynolds = rho * airspeed_m_s / float(state.dynamic_viscosity_Pa_s)
-    mach = airspeed_m_s / float(state.speed_of_sound_m_s)
     config = airframe.config
-    cdv = 0.0
-    for mesh, surface in zip(meshes, (config.wing, config.tail)):
-        geometry = panel_geometry(mesh)
-        cdv += viscous_drag_coefficient(geometry, reynolds, mach, surface.thickness_to_chord, 0.05,
-                                        surface.max_thickness_chord_fraction) * geometry["s_ref"] / area
+    geometries = [panel_geometry(mesh) for mesh in meshes]
+    polars = [airframe.section_polars[name] for name in SURFACES]
+    cd = np.array([(s["drag"] + profile_drag_numpy(polars, geometries, strip_sectional_cl(s, geometries, a, q),
+                                                   reynolds, q)) / q_s + config.drag.fuselage_cd0
+                   for s, a in zip(solutions, alphas)])
+    factor = max((cd[1] - cd[0]) / (cl[1] ** 2 - cl[0] ** 2), 1e-3)
     slope = (cl[1] - cl[0]) / (alphas[1] - alphas[0])
     return PolarConfig(zero_alpha_lift_coefficient=float(np.clip(cl[0], -0.9, 0.9)),
                        lift_curve_slope_per_rad=float(min(slope, 2 * math.pi)),
-                       zero_lift_drag_coefficient=float(cdv + config.drag.fuselage_cd0),
-                       induced_drag_factor=float(cdi / cl[1] ** 2),
+                       zero_lift_drag_coefficient=float(max(cd[0] - factor * cl[0] ** 2, 1e-3)),
+                       induced_drag_factor=float(factor),
                        reference_area_m2=float(area), max_lift_coefficient=2.5)
 
 
@@ -157,6 +158,8 @@ def _polar_phase(scenario, polar: PolarConfig):
             descent_final_altitude_m=None)
         problem = build_range_problem(craft, requirement, cruise_config=phase_config)
         phase = problem.trajectory.phases["cruise"]
+    # the same steady end as the scenario (its steady start comes with the phase configuration)
+    phase.require_steady_final(scenario.steady_final_states())
     if scenario.problem == "DP":
         _hold_path(phase, scenario.phase)
         _trim_path(phase, craft)
@@ -276,8 +279,12 @@ def _trimmed_flight(scenario) -> None:
 
     phase = scenario.phase
     hold = [var for _, var, _ in scenario.airframe.design_variables()]
+    # A steady end (d state / dtau = 0 at tau = 1) is one more equation of the last element's
+    # polynomial: its second-to-last point is left free for it (square again).
+    points = list(phase.block.tau)
+    released = {name: points[-2] for name in scenario.steady_final_states()}
     for name in ("airspeed", "flight_path_angle"):
-        hold.extend(phase.state(name)[t] for t in phase.block.tau)
+        hold.extend(phase.state(name)[t] for t in phase.block.tau if released.get(name) != t)
     hold.append(scenario.airframe.block.aero.vlm.airspeed[SIZING])
     duration_held = not phase.final("altitude").fixed
     if duration_held:

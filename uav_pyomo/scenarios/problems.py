@@ -226,21 +226,24 @@ class Scenario:
         lim = cfg.mission.limits
         battery = cfg.battery
         start = cfg.mission.initial_state
+        fw = cfg.mission.flight_worthiness
         floor = (start.altitude_m if self.phase_name == "climb" else cfg.mission.cruise.altitude_m)
         limits = PathLimits(
-            # the altitude may dip 2 m below the start (a hand launch from shoulder height; the
-            # collocation polynomial of a climb from level flight starts with a tiny overshoot)
-            altitude_min_m=floor - 2.0,
+            # the altitude may go below the start by the configured margin only (default 0 m)
+            altitude_min_m=floor - fw.altitude_margin_below_start_m,
             airspeed_min_m_s=lim.airspeed_min_m_per_s, airspeed_max_m_s=lim.airspeed_max_m_per_s,
             angle_of_attack_min_deg=lim.alpha_min_deg, angle_of_attack_max_deg=lim.alpha_max_deg,
-            load_factor_min=0.0, load_factor_max=lim.load_factor,
+            # no ballistic arcs, no pull-up past the data's limit (flight_worthiness)
+            load_factor_min=fw.load_factor_min, load_factor_max=min(fw.load_factor_max, lim.load_factor),
             min_state_of_charge=battery.min_state_of_charge,
             max_battery_current_A=None,  # the battery block limits the C-rate itself
             stall_speed_margin=None)
         transcription = TranscriptionConfig.graded(self.options.nfe or DEFAULT_NFE[self.phase_name],
                                                    growth=GRID_GROWTH[self.phase_name],
                                                    ncp=self.options.ncp)
-        return PhaseConfig(transcription=transcription, limits=limits, duration_max_s=20000.0)
+        # steady, trimmed flight at the phase start: the aircraft is evaluated at tau = 0 too
+        return PhaseConfig(transcription=transcription, limits=limits, duration_max_s=20000.0,
+                           steady_initial=True)
 
     def _boundary_conditions(self) -> None:
         mission = self.config.mission
@@ -263,6 +266,18 @@ class Scenario:
             phase.fix_initial("altitude", mission.cruise.altitude_m)
             phase.fix_initial("airspeed", mission.baseline_trajectory.cruise_airspeed_m_per_s)
             phase.final("battery_energy_used").setub(mission.cruise.energy_budget_Wh * 3600.0)
+        phase.require_steady_final(self.steady_final_states())
+
+    def steady_final_states(self) -> tuple:
+        """States whose rate vanishes at tau = 1 by an explicit constraint: airspeed and
+        flight-path angle, but not one the problem prescribes at every point (the cruise's level
+        flight, DP's constant airspeeds: their rates are zero by the prescription). DP's climb
+        prescribes gamma_max sin^2(pi tau), whose collocation polynomial is not exactly flat at
+        tau = 1: its second-to-last point is left free for the steady end
+        (:meth:`_fix_baseline_path`)."""
+        if self.phase_name == "cruise":
+            return () if self.problem == "DP" else ("airspeed",)
+        return ("flight_path_angle",) if self.problem == "DP" else ("airspeed", "flight_path_angle")
 
     def _fix_baseline_path(self) -> None:
         """DP: airspeed and flight-path angle follow the configured baseline path."""
@@ -273,8 +288,11 @@ class Scenario:
             gamma_max = math.radians(path.climb_max_flight_path_angle_deg)
             tau = phase.tau_values()
             phase.set_profile("flight_path_angle", gamma_max * np.sin(np.pi * tau) ** 2)
+            # all but the second-to-last point: it makes the end steady (steady_final_states)
+            free = list(phase.block.tau)[-2]
             for t in phase.block.tau:
-                phase.state("flight_path_angle")[t].fix()
+                if t != free:
+                    phase.state("flight_path_angle")[t].fix()
         else:
             phase.hold("airspeed", path.cruise_airspeed_m_per_s)
 
