@@ -70,6 +70,7 @@ class InitializationError(RuntimeError):
     def __init__(self, stage: str, message: str):
         super().__init__(f"initialization stage '{stage}' failed: {message}")
         self.stage = stage
+        self.message = message
 
 
 def fit_polar(airframe, altitude_m: float, airspeed_m_s: float) -> PolarConfig:
@@ -301,6 +302,27 @@ def _trimmed_flight(scenario) -> None:
         fit_energy_budget(phase)
 
 
+def _trimmed_flight_or_keep(scenario) -> None:
+    """The trimmed-flight stage; when its square solve fails, the point of the stages before it
+    is kept and the reason is noted (``scenario.initialization_notes``, reported in the summary).
+
+    The stage only makes a held guess path consistent with the full aircraft. A path that the
+    full aircraft cannot follow exactly (the polar model's minimum-time climb rides the power
+    limit; the full aircraft's profile drag is higher near stall) has no square solution, yet the
+    full NLP, which may change the path, converges from the aerostructure stage's point: it, and
+    its certificate, decide.
+    """
+    nlp = scenario.nlp
+    before = nlp.initial_point()
+    try:
+        _trimmed_flight(scenario)
+    except InitializationError as err:
+        for var, value in zip(nlp.variables, before):
+            var.set_value(float(value), skip_validation=True)
+        scenario.initialization_notes.append(
+            f"trimmed flight skipped (the solve started from the aerostructure stage's point): {err.message}")
+
+
 def _solve_trimmed_flight(scenario, square) -> None:
     from uav_pyomo.solver import constraint_violations, solve
 
@@ -317,9 +339,11 @@ def _solve_trimmed_flight(scenario, square) -> None:
                                                   pyo.TerminationCondition.feasible)
             and results.constraint_violation <= TRIMMED_FLIGHT_TOLERANCE):
         return
-    worst = constraint_violations(scenario.model, top=5, tol=1e-6)
+    # the square system's rows: the equalities (its inequalities are relaxed)
+    worst = constraint_violations(scenario.model, top=10**9, tol=1e-6)
+    worst = worst[(worst["kind"] == "constraint") & (worst["lower"] == worst["upper"])].head(5)
     raise InitializationError("trimmed flight", f"IPOPT ended with {results.solver.termination_condition}; "
-                              f"largest violations:\n{worst[['component', 'violation']].to_string()}")
+                              f"largest equality violations:\n{worst[['component', 'violation']].to_string()}")
 
 
 #: Share of the energy budget a held-duration start is shortened to when it needs more (below).
@@ -426,7 +450,7 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
     _stage("aerostructure", timings, aerostructure, log)
     nlp_log = None if log is None else (lambda step, seconds: log(f"nlp {step}", seconds))
     scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(scenario.model, log=nlp_log), log)
-    _stage("trimmed flight", timings, lambda: _trimmed_flight(scenario), log)
+    _stage("trimmed flight", timings, lambda: _trimmed_flight_or_keep(scenario), log)
     _stage("scaling", timings, lambda: _scale_trajectory(scenario), log)
     timings["initialization"] = sum(timings.values())
     # the split of the nlp stage (the final solve reuses that NLP: it reports no conversion)

@@ -159,6 +159,8 @@ class Scenario:
         released by :meth:`solve`.
     coarse_objective : float or None
         Objective (SI units) of the coarse solution the initialization started from, if any.
+    initialization_notes : list of str
+        What the initialization could not do and did instead (a skipped stage and its reason).
 
     Parameters
     ----------
@@ -176,6 +178,7 @@ class Scenario:
         self.results = None
         self.nlp = None
         self.coarse_objective = None
+        self.initialization_notes: list[str] = []
         began = time.perf_counter()
         self.model = pyo.ConcreteModel(name=f"{problem}_{objective}")
         self.airframe = Airframe(self.model, config, self.options.airframe)
