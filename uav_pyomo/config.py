@@ -110,7 +110,7 @@ class _Validated:
 
 @dataclass(frozen=True)
 class SparConfig(_Validated):
-    """Tube spar of the wing; control points ordered tip -> root (as twist)."""
+    """Tube spar of a lifting surface (wing or tail); control points ordered tip -> root (as twist)."""
 
     chord_fraction: float = number("-", "chordwise position of the spar (x/c)", gt=0.0, lt=1.0)
     material: str = field(metadata={"doc": "name of a section of materials.toml"})
@@ -162,10 +162,20 @@ class SurfaceConfig(_Validated):
 
 
 @dataclass(frozen=True)
-class WingConfig(SurfaceConfig):
-    """Main wing: a lifting surface with a tube spar."""
+class SparredSurfaceConfig(SurfaceConfig):
+    """A lifting surface with a tube spar."""
 
     spar: SparConfig = field(metadata={"doc": "tube spar"})
+
+
+@dataclass(frozen=True)
+class WingConfig(SparredSurfaceConfig):
+    """Main wing: a lifting surface with a tube spar, its root clamped at the fuselage."""
+
+
+@dataclass(frozen=True)
+class TailConfig(SparredSurfaceConfig):
+    """Horizontal tail: a lifting surface with a tube spar, its root clamped at the tail boom."""
 
 
 @dataclass(frozen=True)
@@ -201,6 +211,8 @@ class DesignBoundsConfig(_Validated):
     wing_twist_cp_deg: Bound = field(metadata={"baseline": "wing.twist_cp_deg"})
     spar_radius_cp_m: Bound = field(metadata={"baseline": "wing.spar.radius_cp_m"})
     spar_thickness_cp_m: Bound = field(metadata={"baseline": "wing.spar.thickness_cp_m"})
+    tail_spar_radius_cp_m: Bound = field(metadata={"baseline": "tail.spar.radius_cp_m"})
+    tail_spar_thickness_cp_m: Bound = field(metadata={"baseline": "tail.spar.thickness_cp_m"})
     tail_span_m: Bound = field(metadata={"baseline": "tail.span_m"})
     tail_root_chord_m: Bound = field(metadata={"baseline": "tail.root_chord_m"})
     tail_root_leading_edge_x_m: Bound = field(metadata={"baseline": "tail.root_leading_edge_x_m"})
@@ -334,7 +346,7 @@ class UavConfig(_Validated):
 
     mass: MassConfig = field(metadata={"file": "baseline.toml"})
     wing: WingConfig = field(metadata={"file": "baseline.toml"})
-    tail: SurfaceConfig = field(metadata={"file": "baseline.toml"})
+    tail: TailConfig = field(metadata={"file": "baseline.toml"})
     drag: DragConfig = field(metadata={"file": "baseline.toml"})
     design_bounds: DesignBoundsConfig = field(metadata={"file": "baseline.toml"})
     battery: BatteryConfig = field(metadata={"file": "propulsion.toml"})
@@ -346,12 +358,20 @@ class UavConfig(_Validated):
 
     @property
     def spar_material(self) -> SparMaterial:
+        """The wing spar's material."""
         return self.materials[self.wing.spar.material]
 
+    @property
+    def tail_spar_material(self) -> SparMaterial:
+        """The tail spar's material."""
+        return self.materials[self.tail.spar.material]
+
     def _check(self):
-        if self.wing.spar.material not in self.materials:
-            raise ConfigError("wing.spar.material", self.wing.spar.material,
-                              f"unknown material; allowed: {', '.join(sorted(self.materials))}")
+        for surface in ("wing", "tail"):
+            material = self.get(f"{surface}.spar.material")
+            if material not in self.materials:
+                raise ConfigError(f"{surface}.spar.material", material,
+                                  f"unknown material; allowed: {', '.join(sorted(self.materials))}")
         m = self.mass
         fixed = m.empty_mass_kg + self.battery.mass_kg + m.payload_mass_kg
         if fixed >= m.mtow_kg:
@@ -387,18 +407,19 @@ class UavConfig(_Validated):
                                   "its largest span or root chord, from the wing root leading edge)")
 
     def _check_spar_fits_airfoil(self):
-        """Radius <= (t/c) c / 2 at each control point (evenly spaced tip -> root)."""
-        wing = self.wing
-        n = len(wing.spar.radius_cp_m)
-        for i, r in enumerate(wing.spar.radius_cp_m):
-            eta = i / (n - 1) if n > 1 else 1.0  # 0 at the tip, 1 at the root
-            chord = wing.root_chord_m * (wing.taper + (1.0 - wing.taper) * eta)
-            limit = 0.5 * wing.thickness_to_chord * chord
-            if r > limit:
-                raise ConfigError(
-                    f"wing.spar.radius_cp_m[{i}]", r,
-                    f"larger than the airfoil allows: must be <= (t/c) c / 2 = {limit:.6g} m "
-                    f"(t/c = {wing.thickness_to_chord}, local chord {chord:.6g} m)")
+        """Radius <= (t/c) c / 2 at each control point (evenly spaced tip -> root), wing and tail."""
+        for name in ("wing", "tail"):
+            surface = getattr(self, name)
+            n = len(surface.spar.radius_cp_m)
+            for i, r in enumerate(surface.spar.radius_cp_m):
+                eta = i / (n - 1) if n > 1 else 1.0  # 0 at the tip, 1 at the root
+                chord = surface.root_chord_m * (surface.taper + (1.0 - surface.taper) * eta)
+                limit = 0.5 * surface.thickness_to_chord * chord
+                if r > limit:
+                    raise ConfigError(
+                        f"{name}.spar.radius_cp_m[{i}]", r,
+                        f"larger than the airfoil allows: must be <= (t/c) c / 2 = {limit:.6g} m "
+                        f"(t/c = {surface.thickness_to_chord}, local chord {chord:.6g} m)")
 
     def _check_baseline_within_bounds(self):
         for f in dataclasses.fields(DesignBoundsConfig):

@@ -31,14 +31,16 @@ class MassConfig:
         check_domains(self)
 
 
-def build_mass_balance(block: pyo.Block, config: MassConfig) -> None:
+def build_mass_balance(block: pyo.Block, config: MassConfig, tail_spar: bool = False) -> None:
     """Total mass and CG position (x aft of the wing root leading edge).
 
     Equations::
 
-        m      = m_empty + m_batt + m_payload + m_spar (+ m_skin)        total_mass_definition
+        m      = m_empty + m_batt + m_payload + m_spar (+ m_skin)
+                 (+ m_tail_spar)                                         total_mass_definition
         m x_cg = m_empty x_empty + m_batt x_batt + m_payload x_payload
-                 + m_spar x_spar (+ m_skin x_spar)                       cg_moment_balance
+                 + m_spar x_spar (+ m_skin x_spar)
+                 (+ m_tail_spar x_tail_spar)                             cg_moment_balance
         x_empty = x_TE,root - d_empty                                    (empty CG d_empty ahead
                                                                           of the root trailing edge)
         m     <= MTOW                                                    mtow_limit
@@ -46,7 +48,8 @@ def build_mass_balance(block: pyo.Block, config: MassConfig) -> None:
 
     Inputs: ``battery_mass`` [kg], ``spar_mass`` [kg] (both halves), ``spar_cg_x`` [m],
     ``wing_root_trailing_edge_x`` [m] (root leading-edge x + root chord), and ``wing_area`` [m^2]
-    when the skin model is on. Outputs: ``total_mass`` [kg], ``cg_x`` [m]; Expression
+    when the skin model is on; with ``tail_spar``, ``tail_spar_mass`` [kg] (both halves) and
+    ``tail_spar_cg_x`` [m] of the tail's tube spar. Outputs: ``total_mass`` [kg], ``cg_x`` [m]; Expression
     ``weight`` [N] = g m. Params (mutable): masses and positions from the config.
     Assumptions: the skin/rib mass acts at the spar CG; lateral CG on the symmetry plane.
     """
@@ -80,6 +83,11 @@ def build_mass_balance(block: pyo.Block, config: MassConfig) -> None:
                                   doc="input: wing planform area")
         block.skin_mass = pyo.Expression(expr=block.skin_areal_mass * block.wing_area)
         distributed.append((block.skin_mass, block.spar_cg_x))
+    if tail_spar:
+        block.tail_spar_mass = pyo.Var(within=pyo.NonNegativeReals, initialize=0.01, units=u.kg,
+                                       doc="input: spar mass of both tail halves")
+        block.tail_spar_cg_x = pyo.Var(initialize=0.8, units=u.m, doc="input: tail spar CG x")
+        distributed.append((block.tail_spar_mass, block.tail_spar_cg_x))
 
     block.empty_cg_x = pyo.Expression(
         expr=block.wing_root_trailing_edge_x - block.empty_cg_ahead_of_trailing_edge)
@@ -120,3 +128,6 @@ def initialize_mass_balance(block: pyo.Block) -> None:
         (block.cg_moment_balance, 1.0 / (mtow * length)),
     ):
         block.scaling_factor[component] = scale
+    if hasattr(block, "tail_spar_mass"):
+        block.scaling_factor[block.tail_spar_mass] = 100.0 / mtow
+        block.scaling_factor[block.tail_spar_cg_x] = 1.0 / max(abs(pyo.value(block.tail_spar_cg_x)), 0.1)

@@ -70,7 +70,8 @@ from dataclasses import dataclass
 import numpy as np
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.aerostructure import AerostructureConfig, build_aerostructure, initialize_aerostructure
+from uav_pyomo.blocks.aerostructure import (AerostructureConfig, build_aerostructure, initialize_aerostructure,
+                                            surface_structures)
 from uav_pyomo.blocks.atmosphere import isa_troposphere
 from uav_pyomo.blocks.block_tools import OutOfDomainError
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig, initialize_lifting_surface, mesh_values, panel_geometry
@@ -176,8 +177,9 @@ class AirframeOptions:
         return self.tail_mesh or tail_mesh_for(self.wing_mesh)
 
 
-def spar_material(config: UavConfig) -> SparMaterial:
-    m = config.spar_material
+def spar_material(config: UavConfig, surface: str = "wing") -> SparMaterial:
+    """The spar material of ``surface`` ('wing' or 'tail') from the configuration."""
+    m = config.materials[config.get(f"{surface}.spar.material")]
     return SparMaterial(m.youngs_modulus_Pa, m.shear_modulus_Pa, m.density_kg_per_m3,
                         m.yield_stress_Pa, m.safety_factor)
 
@@ -209,7 +211,7 @@ class Airframe:
         model.airframe = pyo.Block()
         block = self.block = model.airframe
         block.mass = pyo.Block()
-        build_mass_balance(block.mass, config.mass)
+        build_mass_balance(block.mass, config.mass, tail_spar=True)
         block.mass.battery_mass.setlb(0.05 * config.battery.mass_kg)
         block.mass.battery_mass.fix(config.battery.mass_kg)
 
@@ -247,17 +249,17 @@ class Airframe:
         self.twins = {c: c + TWIN_SUFFIX for c in based}
         names.extend(self.twins.values())
         b.conditions = pyo.Set(initialize=names, ordered=True, doc="flight conditions: nodes + sizing")
-        wing_x, wing_y = opts.wing_mesh
-        tail_x, tail_y = opts.resolved_tail_mesh
-        spar_cfg = cfg.wing.spar
-        ny = (wing_y + 1) // 2
+        wing = LiftingSurfaceConfig(*opts.wing_mesh, num_twist_cp=len(cfg.wing.twist_cp_deg))
+        tail = LiftingSurfaceConfig(*opts.resolved_tail_mesh, num_twist_cp=len(cfg.tail.twist_cp_deg))
+
+        def spar(surface, geometry):
+            data = cfg.get(f"{surface}.spar")
+            return TubeSparConfig(num_nodes=geometry.ny, material=spar_material(cfg, surface),
+                                  num_radius_cp=len(data.radius_cp_m), num_thickness_cp=len(data.thickness_cp_m))
+
         b.aero = pyo.Block()
         build_aerostructure(b.aero, b.conditions, AerostructureConfig(
-            wing=LiftingSurfaceConfig(wing_x, wing_y, num_twist_cp=len(cfg.wing.twist_cp_deg)),
-            tail=LiftingSurfaceConfig(tail_x, tail_y, num_twist_cp=len(cfg.tail.twist_cp_deg)),
-            spar=TubeSparConfig(num_nodes=ny, material=spar_material(cfg),
-                                num_radius_cp=len(spar_cfg.radius_cp_m),
-                                num_thickness_cp=len(spar_cfg.thickness_cp_m)),
+            wing=wing, tail=tail, spar=spar("wing", wing), tail_spar=spar("tail", tail),
             coupling=opts.coupling, c_max_t=cfg.wing.max_thickness_chord_fraction,
             spar_within_airfoil=True, with_viscous=False))
         self._set_baseline_design()
@@ -373,6 +375,13 @@ class Airframe:
                 / (mac * (pyo.value(vlm.lift[twin]) - pyo.value(vlm.lift[base])))
                 for base, twin in self.twins.items()}
 
+    def spars(self) -> list:
+        """(geometry block, spar block, name prefix of the mass balance's ``spar_mass`` and
+        ``spar_cg_x`` inputs) of the wing and the tail."""
+        aero = self.block.aero
+        return [(geometry, spar, "" if name == "wing" else f"{name}_")
+                for name, geometry, spar, _ in surface_structures(aero)]
+
     def _set_baseline_design(self) -> None:
         cfg = self.config
         aero = self.block.aero
@@ -387,13 +396,13 @@ class Airframe:
                 var.fix(value)
             for k, twist in enumerate(data.twist_cp_deg):
                 surface.twist_cp[k].fix(math.radians(twist) + incidence)
-        aero.wing.spar_position.fix(cfg.wing.spar.chord_fraction)
-        aero.tail.spar_position.fix(cfg.wing.spar.chord_fraction)
-        spar = aero.spar
-        for k, value in enumerate(cfg.wing.spar.radius_cp_m):
-            spar.radius_cp[k].fix(value)
-        for k, value in enumerate(cfg.wing.spar.thickness_cp_m):
-            spar.thickness_cp[k].fix(value)
+        for surface, spar, _ in self.spars():
+            data = cfg.get(f"{surface.local_name}.spar")
+            surface.spar_position.fix(data.chord_fraction)
+            for k, value in enumerate(data.radius_cp_m):
+                spar.radius_cp[k].fix(value)
+            for k, value in enumerate(data.thickness_cp_m):
+                spar.thickness_cp[k].fix(value)
         vlm = aero.vlm
         vlm.cd0.fix(cfg.drag.fuselage_cd0)
         bounds = cfg.design_bounds.tail_incidence_deg
@@ -429,6 +438,10 @@ class Airframe:
                 for k, v in aero.spar.thickness_cp.items()]
         out += [("tail_span", aero.tail.span, db.tail_span_m),
                 ("tail_root_chord", aero.tail.root_chord, db.tail_root_chord_m)]
+        out += [(f"tail_spar_radius_cp[{k}]", v, db.tail_spar_radius_cp_m)
+                for k, v in aero.tail_spar.radius_cp.items()]
+        out += [(f"tail_spar_thickness_cp[{k}]", v, db.tail_spar_thickness_cp_m)
+                for k, v in aero.tail_spar.thickness_cp.items()]
         if opts.design_battery:
             out.append(("battery_mass", self.block.mass.battery_mass, None))
         return out
@@ -448,10 +461,13 @@ class Airframe:
     def _link_masses(self) -> None:
         b = self.block
         aero, mass = b.aero, b.mass
-        b.spar_mass_link = pyo.Constraint(expr=mass.spar_mass == aero.spar.spar_mass,
-                                          doc="mass balance's spar mass is the FEM's")
-        b.spar_cg_link = pyo.Constraint(expr=mass.spar_cg_x == aero.spar.spar_cg[0],
-                                        doc="mass balance's spar CG is the FEM's")
+        for _, spar, prefix in self.spars():
+            b.add_component(f"{prefix}spar_mass_link", pyo.Constraint(
+                expr=mass.component(f"{prefix}spar_mass") == spar.spar_mass,
+                doc=f"mass balance's {prefix.replace('_', ' ')}spar mass is the FEM's"))
+            b.add_component(f"{prefix}spar_cg_link", pyo.Constraint(
+                expr=mass.component(f"{prefix}spar_cg_x") == spar.spar_cg[0],
+                doc=f"mass balance's {prefix.replace('_', ' ')}spar CG is the FEM's"))
         b.wing_trailing_edge_link = pyo.Constraint(
             expr=mass.wing_root_trailing_edge_x == aero.wing.x_offset + aero.wing.root_chord,
             doc="root trailing edge from the wing's position and root chord")
@@ -534,10 +550,11 @@ class Airframe:
         aero, mass = self.block.aero, self.block.mass
         for surface in (aero.wing, aero.tail):
             initialize_lifting_surface(surface)
-        for index, var in aero.spar.node_position.items():
-            var.set_value(pyo.value(aero.wing.spar_node[index]))
-        mass.spar_mass.set_value(pyo.value(aero.spar.spar_mass))
-        mass.spar_cg_x.set_value(pyo.value(aero.spar.spar_cg[0]))
+        for surface, spar, prefix in self.spars():
+            for index, var in spar.node_position.items():
+                var.set_value(pyo.value(surface.spar_node[index]))
+            mass.component(f"{prefix}spar_mass").set_value(pyo.value(spar.spar_mass))
+            mass.component(f"{prefix}spar_cg_x").set_value(pyo.value(spar.spar_cg[0]))
         mass.wing_root_trailing_edge_x.set_value(pyo.value(aero.wing.x_offset + aero.wing.root_chord))
         initialize_mass_balance(mass)
         aero.vlm.moment_reference[0].set_value(pyo.value(mass.cg_x))
@@ -654,7 +671,8 @@ class Airframe:
             pblock = perf.parent_block()
             # a guess: the trimmed-flight stage relaxes alpha's bounds, the NLP restores them
             pblock.angle_of_attack[n].set_value(pyo.value(vlm.alpha[c]), skip_validation=True)
-        self.block.mass.spar_mass.set_value(pyo.value(self.block.aero.spar.spar_mass))
+        for _, spar, prefix in self.spars():
+            self.block.mass.component(f"{prefix}spar_mass").set_value(pyo.value(spar.spar_mass))
         self._scale_links()
 
     def _scale_links(self) -> None:
@@ -691,9 +709,10 @@ class AirframeTwin:
     """Numpy twin of the airframe's aerostructure (linear coupling) at the current design.
 
     :meth:`forces` gives lift and drag at any (altitude, airspeed, alpha, tail incidence): the
-    VLM on the jig meshes with a body-fixed wake, the wing's panel normals and bound vectors turned
-    by the strip-mean spar rotations and the tail's by the incidence, the load transfer with moment
-    arms on the jig, the clamped-spar FEM, iterated to a fixed point (an analysis, for the
+    VLM on the jig meshes with a body-fixed wake, the panel normals and bound vectors of wing and
+    tail turned by the strip-mean rotations of their spars (the tail's also by the incidence),
+    the load transfer with moment arms on the jig, the clamped-spar FEM of each surface, iterated
+    to a fixed point (an analysis, for the
     re-simulation; the NLP holds the coupling as equations), plus the profile drag of the
     section polars on the strips' sectional cl and the fuselage CD0 -- the same equations as the
     Pyomo blocks.
@@ -704,10 +723,9 @@ class AirframeTwin:
         self.meshes = [mesh_values(aero.wing), mesh_values(aero.tail)]
         self.geometries = [panel_geometry(m) for m in self.meshes]
         self.influence = influence_matrices(self.meshes, wake_leg_direction("body_fixed", 0.0))
-        self.spar_nodes = np.array([[pyo.value(aero.wing.spar_node[j, k]) for k in range(3)]
-                                    for j in aero.wing.spanwise_nodes])
-        _, self.radius, self.thickness = spar_arrays(aero.spar)
-        self.material = aero.spar.config.material
+        #: per surface (wing, tail): spar nodes, element radii and wall thicknesses, material
+        self.spars = [spar_arrays(spar) + (spar.config.material,)
+                      for _, _, spar, _ in surface_structures(aero)]
         self.moment_reference = tuple(pyo.value(aero.vlm.moment_reference[k]) for k in range(3))
         self.cd0 = pyo.value(aero.vlm.cd0)
         self.polars = [airframe.section_polars[name] for name in SURFACES]
@@ -737,24 +755,30 @@ class AirframeTwin:
             raise OutOfDomainError(f"airspeed_m_s = {airspeed_m_s!r} is outside (0, {speed_of_sound:.1f}) "
                                    "m/s: the airframe's aerodynamics are those of subsonic forward flight")
         rho = float(state.density_kg_m3)
-        wing, tail = self.geometries
-        tail_vectors = [rotate_panel_vectors(tail[key], incidence=incidence_rad)
-                        for key in ("normals", "bound_vectors")]
-        panels = wing["normals"].shape[0]
-        rotation = np.zeros((len(self.spar_nodes), 3))
+        incidences = (None, incidence_rad)  # wing, tail
+        rotations = [np.zeros((len(nodes), 3)) for nodes, *_ in self.spars]
+
+        def turned(key):
+            vectors = []
+            for geometry, rotation, incidence in zip(self.geometries, rotations, incidences):
+                strip = np.broadcast_to(0.5 * (rotation[:-1] + rotation[1:]),
+                                        geometry[key].shape[:1] + rotation[1:].shape)
+                vectors.append(rotate_panel_vectors(geometry[key], rotation=strip, incidence=incidence))
+            return vectors
+
         for _ in range(self.max_passes):
-            strip = np.broadcast_to(0.5 * (rotation[:-1] + rotation[1:]), (panels,) + rotation[1:].shape)
             result = solve_vlm_numpy(
                 self.meshes, alpha_rad, airspeed_m_s, rho, wake="body_fixed",
                 moment_reference=self.moment_reference, influence=self.influence,
-                normals=[rotate_panel_vectors(wing["normals"], rotation=strip), tail_vectors[0]],
-                bound_vectors=[rotate_panel_vectors(wing["bound_vectors"], rotation=strip), tail_vectors[1]])
-            nodal_forces, nodal_moments = load_transfer(self.meshes[0], self.spar_nodes, result["forces"][0],
-                                                        self.moment_arm_points)
-            _, new_rotation, _, _ = solve_clamped_spar(self.spar_nodes, self.radius, self.thickness,
-                                                       self.material, nodal_forces, nodal_moments)
-            change = np.max(np.abs(new_rotation - rotation))
-            rotation = new_rotation
+                normals=turned("normals"), bound_vectors=turned("bound_vectors"))
+            change = 0.0
+            for s, (nodes, radius, thickness, material) in enumerate(self.spars):
+                nodal_forces, nodal_moments = load_transfer(self.meshes[s], nodes, result["forces"][s],
+                                                            self.moment_arm_points)
+                _, rotation, _, _ = solve_clamped_spar(nodes, radius, thickness, material,
+                                                       nodal_forces, nodal_moments)
+                change = max(change, float(np.max(np.abs(rotation - rotations[s]))))
+                rotations[s] = rotation
             if change <= self.tol:
                 break
         reynolds = rho * airspeed_m_s / float(state.dynamic_viscosity_Pa_s)
