@@ -25,7 +25,13 @@ Equations added by :meth:`Airframe.finalize` (per condition ``c``; node ``n`` of
   pull-up at n g needs about sqrt(n) times the 1 g airspeed, so it is free in that range)
   (``sizing_lift_balance``, ``sizing_airspeed_covers_mission``);
   stress within the allowable at every element end of every condition (the spar block);
-- masses: spar mass and CG from the FEM, battery mass shared by every phase's battery.
+- masses: spar masses and CGs of wing and tail from their FEMs (``spar_mass_link``,
+  ``spar_cg_link``, ``tail_spar_mass_link``, ``tail_spar_cg_link``), battery mass shared by every
+  phase's battery;
+- structure: the tail has a tube spar as the wing (``aero.tail_spar``, its root clamped at the
+  boom on the symmetry plane), loaded by the tail's VLM panel forces at every condition and the
+  sizing pull-up, with the wing's stress and spar-within-airfoil constraints and the same linear
+  aeroelastic coupling (rotated panel normals, on top of the trim incidence).
 
 Flyable optima (issue 18; limits from ``mission.flight_worthiness`` and the airfoils named in
 ``baseline.toml``):
@@ -184,6 +190,14 @@ def spar_material(config: UavConfig, surface: str = "wing") -> SparMaterial:
                         m.yield_stress_Pa, m.safety_factor)
 
 
+def surface_spar_config(config: UavConfig, surface: str, geometry: LiftingSurfaceConfig) -> TubeSparConfig:
+    """The tube-spar block options of ``surface`` ('wing' or 'tail') on its mesh ``geometry``: one
+    node per half-span station, the configured material and numbers of control points."""
+    data = config.get(f"{surface}.spar")
+    return TubeSparConfig(num_nodes=geometry.ny, material=spar_material(config, surface),
+                          num_radius_cp=len(data.radius_cp_m), num_thickness_cp=len(data.thickness_cp_m))
+
+
 def electric_propulsion(config: UavConfig) -> ElectricPropulsion:
     """The configuration's electric chain as a trajectory propulsion model."""
     return ElectricPropulsion(config.battery, config.esc, config.motor, config.propeller,
@@ -251,15 +265,10 @@ class Airframe:
         b.conditions = pyo.Set(initialize=names, ordered=True, doc="flight conditions: nodes + sizing")
         wing = LiftingSurfaceConfig(*opts.wing_mesh, num_twist_cp=len(cfg.wing.twist_cp_deg))
         tail = LiftingSurfaceConfig(*opts.resolved_tail_mesh, num_twist_cp=len(cfg.tail.twist_cp_deg))
-
-        def spar(surface, geometry):
-            data = cfg.get(f"{surface}.spar")
-            return TubeSparConfig(num_nodes=geometry.ny, material=spar_material(cfg, surface),
-                                  num_radius_cp=len(data.radius_cp_m), num_thickness_cp=len(data.thickness_cp_m))
-
         b.aero = pyo.Block()
         build_aerostructure(b.aero, b.conditions, AerostructureConfig(
-            wing=wing, tail=tail, spar=spar("wing", wing), tail_spar=spar("tail", tail),
+            wing=wing, tail=tail, spar=surface_spar_config(cfg, "wing", wing),
+            tail_spar=surface_spar_config(cfg, "tail", tail),
             coupling=opts.coupling, c_max_t=cfg.wing.max_thickness_chord_fraction,
             spar_within_airfoil=True, with_viscous=False))
         self._set_baseline_design()
