@@ -49,8 +49,8 @@ def build_mass_balance(block: pyo.Block, config: MassConfig, tail_spar: bool = F
     Inputs: ``battery_mass`` [kg], ``spar_mass`` [kg] (both halves), ``spar_cg_x`` [m],
     ``wing_root_trailing_edge_x`` [m] (root leading-edge x + root chord), and ``wing_area`` [m^2]
     when the skin model is on; with ``tail_spar``, ``tail_spar_mass`` [kg] (both halves) and
-    ``tail_spar_cg_x`` [m] of the tail's tube spar. Outputs: ``total_mass`` [kg], ``cg_x`` [m]; Expression
-    ``weight`` [N] = g m. Params (mutable): masses and positions from the config.
+    ``tail_spar_cg_x`` [m] of the tail's tube spar. Outputs: ``total_mass`` [kg], ``cg_x`` [m];
+    Expression ``weight`` [N] = g m. Params (mutable): masses and positions from the config.
     Assumptions: the skin/rib mass acts at the spar CG; lateral CG on the symmetry plane.
     """
     if not isinstance(config, MassConfig):
