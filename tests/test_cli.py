@@ -181,6 +181,12 @@ def test_infeasible_run_exit_1_files_written_and_flagged(registry, tmp_path):
     (["--nfe", "0"], "--nfe"),
     (["--mesh", "3", "4"], "mesh.num_y"),
     (["--config", "/nonexistent/data"], "/nonexistent/data"),
+    # values the blocks fed by the configuration reject (issue 26, item 3)
+    (["--set", "materials.aluminium.yield_stress_Pa=1e11"],
+     "materials.aluminium.yield_stress_Pa = 100000000000.0: out of range; allowed range (100000, 1e+11) Pa"),
+    (["--set", "mass.mtow_kg=2000"], "mass.mtow_kg = 2000: out of range; allowed range (0, 1000) kg"),
+    (["--set", "wing.twist_cp_deg=[1.0]"], "wing.twist_cp_deg"),
+    (["--set", "tail.airfoil=naca9999"], "tail.airfoil"),
 ])
 def test_bad_input_exit_2_names_the_field_and_writes_nothing(registry, tmp_path, capsys, extra,
                                                              field):
@@ -572,3 +578,17 @@ def test_a_signal_while_writing_leaves_no_partial_folder(registry, tmp_path, cap
     assert run_recorded(registry, tmp_path / "out") == 143
     assert "no results folder written" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []  # no staging folder, no lock file, no folder
+
+
+def test_spar_control_points_the_mesh_cannot_hold_are_bad_input(tmp_path, capsys):
+    """More spar control points than the wing mesh's spar elements: exit 2 naming the
+    configuration key and the spar block's range, raised by the real builder before it builds."""
+    out = tmp_path / "spar"
+    code = main(["run", "--problem", "dtp", "--objective", "min-energy", "--out", str(out),
+                 "--set", "wing.spar.radius_cp_m=[0.004, 0.006, 0.008, 0.01, 0.011, 0.012]",
+                 "--set", "wing.spar.thickness_cp_m=[0.001, 0.001, 0.001, 0.001, 0.001, 0.001]"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "wing.spar.radius_cp_m" in err and "6 control points on the 3 x 11 wing mesh" in err
+    assert "allowed range [1, 5]" in err and "Traceback" not in err
+    assert not out.exists()

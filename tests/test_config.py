@@ -11,13 +11,19 @@ from scipy.integrate import quad
 
 from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN, isa_troposphere
 from uav_pyomo.blocks.block_tools import DomainError, field_domain
-from uav_pyomo.blocks.geometry import ROOT_CHORD_DOMAIN, SPAN_DOMAIN, TAPER_DOMAIN, THICKNESS_TO_CHORD_DOMAIN
+from uav_pyomo.blocks.geometry import (ROOT_CHORD_DOMAIN, SPAN_DOMAIN, TAPER_DOMAIN, THICKNESS_TO_CHORD_DOMAIN,
+                                       TWIST_CP_COUNT_DOMAIN, LiftingSurfaceConfig)
+from uav_pyomo.blocks.mass_balance import FLIGHT_MASS_DOMAIN, MassConfig
+from uav_pyomo.blocks.propulsion import (INITIAL_STATE_OF_CHARGE_DOMAIN, BatteryConfig, EscConfig, MotorConfig,
+                                         PropellerConfig)
+from uav_pyomo.blocks.section_polar import STALL_MARGIN_DOMAIN, load_section_polar
 from uav_pyomo.blocks.structures import SPAR_SIZE_DOMAIN, SparMaterial, TubeSparConfig
 from uav_pyomo.config import (
     DATA_FILES,
     ClimbConfig,
     ConfigError,
     CruiseConfig,
+    FlightWorthinessConfig,
     InitialStateConfig,
     SparConfig,
     SurfaceConfig,
@@ -28,6 +34,7 @@ from uav_pyomo.config import (
     parse_override,
     read_data_files,
 )
+from uav_pyomo.dae.performance import ElectricPropulsion, PolarAircraft
 from uav_pyomo.dae.phase import PathLimits
 
 
@@ -339,3 +346,64 @@ def test_block_option_errors_name_the_field_and_range():
                                                     "allowed range (100000, 1e+11) Pa")):
         SparMaterial(70e9, 30e9, 3000.0, 1e11, 2.5)
     assert issubclass(ConfigError, DomainError) and issubclass(DomainError, ValueError)
+
+
+#: Every configuration value that feeds a block option with a domain of its own: (dotted key, a
+#: value outside the block's domain, the configuration section and field, the block's domain,
+#: the block-side check of the value).
+SHARED_DOMAIN_PAIRS = [
+    ("materials.aluminium.yield_stress_Pa", 1e11, SparMaterial, "yield_stress_Pa",
+     field_domain(SparMaterial, "yield_stress_Pa"), None),
+    ("materials.carbon_fibre.safety_factor", 0.5, SparMaterial, "safety_factor",
+     field_domain(SparMaterial, "safety_factor"), None),
+    ("battery.specific_energy_Wh_per_kg", 2000.0, BatteryConfig, "specific_energy_Wh_per_kg",
+     field_domain(BatteryConfig, "specific_energy_Wh_per_kg"), None),
+    ("esc.efficiency", 1.2, EscConfig, "efficiency", field_domain(EscConfig, "efficiency"), None),
+    ("motor.kv_rpm_per_V", 0.0, MotorConfig, "kv_rpm_per_V", field_domain(MotorConfig, "kv_rpm_per_V"), None),
+    ("propeller.induced_power_factor", 0.9, PropellerConfig, "induced_power_factor",
+     field_domain(PropellerConfig, "induced_power_factor"), None),
+    ("mass.mtow_kg", 1000.0, MassConfig, "mtow_kg", FLIGHT_MASS_DOMAIN,
+     lambda value: PolarAircraft(mass_kg=value)),
+    ("mission.initial_state.state_of_charge", 0.0, InitialStateConfig, "state_of_charge",
+     INITIAL_STATE_OF_CHARGE_DOMAIN, lambda value: ElectricPropulsion(None, None, None, None, value)),
+    ("mission.climb.target_altitude_m", 12000.0, ClimbConfig, "target_altitude_m", ALTITUDE_DOMAIN,
+     isa_troposphere),
+    ("mission.flight_worthiness.section_stall_cl_margin", 0.6, FlightWorthinessConfig,
+     "section_stall_cl_margin", STALL_MARGIN_DOMAIN,
+     lambda value: load_section_polar(default_data_dir() / "airfoils" / "sd7037.toml", stall_margin=value)),
+    ("wing.span_m", 0.0, SurfaceConfig, "span_m", SPAN_DOMAIN, None),
+    ("wing.spar.thickness_cp_m", [0.0, 0.001], SparConfig, "thickness_cp_m", SPAR_SIZE_DOMAIN, None),
+]
+
+
+@pytest.mark.parametrize(("key", "value", "section", "name", "domain", "block_check"), SHARED_DOMAIN_PAIRS,
+                         ids=[pair[0] for pair in SHARED_DOMAIN_PAIRS])
+def test_a_value_the_block_rejects_fails_in_the_configuration(baseline, key, value, section, name, domain,
+                                                              block_check):
+    """One domain (issue 26, item 3): the configuration field is the block's domain object, the
+    block rejects the value, and the configuration rejects it first with a ConfigError naming
+    the dotted key and the block's allowed range."""
+    assert field_domain(section, name) is domain
+    with pytest.raises(ValueError):
+        (block_check or (lambda v: domain.check(name, v[0] if isinstance(v, list) else v)))(value)
+    with pytest.raises(ConfigError) as caught:
+        baseline.with_overrides({key: value})
+    assert caught.value.field.startswith(key)
+    assert domain.describe() in str(caught.value)
+
+
+def test_twist_control_point_count_is_the_geometry_blocks(baseline):
+    """The geometry block needs >= 2 twist control points; the configuration's lists too."""
+    with pytest.raises(DomainError, match="num_twist_cp"):
+        LiftingSurfaceConfig(num_twist_cp=int(TWIST_CP_COUNT_DOMAIN.low) - 1)
+    for surface in ("wing", "tail"):
+        with pytest.raises(ConfigError, match=re.escape(f"{surface}.twist_cp_deg = [1.0]: needs at least 2")):
+            baseline.with_overrides({f"{surface}.twist_cp_deg": [1.0]})
+
+
+def test_an_airfoil_without_a_section_polar_fails_in_the_configuration(baseline):
+    """The section polar is read (and checked by the polar's own rules) when the configuration
+    is validated, not when the airframe is built."""
+    with pytest.raises(ConfigError, match=r"tail\.airfoil = 'naca9999': no section polar .*shipped: naca0009, sd7037"):
+        baseline.with_overrides({"tail.airfoil": "naca9999"})
+    assert baseline.section_polar("wing").airfoil.lower().startswith("sd7037")

@@ -528,15 +528,13 @@ def test_sectional_stall_is_active_on_a_case_built_to_hit_it(config):
 def test_profile_drag_is_the_stored_polar_on_the_vlm_strips(solved, config):
     """The model's profile drag is 2 q sum c_j w_j cd(cl_j, Re_j) of the polars in data/airfoils
     (read afresh), and the drag the dynamics sees is induced + q S CD0 + profile drag."""
-    from uav_pyomo.blocks.section_polar import load_section_polar, section_cd_numpy
-    from uav_pyomo.scenarios.airframe import airfoil_path
+    from uav_pyomo.blocks.section_polar import section_cd_numpy
 
     scenario = solved("TP", "min_energy")
     airframe = scenario.airframe
     b = airframe.block
     vlm = b.aero.vlm
-    polars = {"wing": load_section_polar(airfoil_path(config.wing.airfoil)),
-              "tail": load_section_polar(airfoil_path(config.tail.airfoil))}
+    polars = {name: config.section_polar(name) for name in ("wing", "tail")}
     for c in airframe.flown_conditions:
         q = pyo.value(vlm.dynamic_pressure[c])
         total = 0.0

@@ -168,7 +168,7 @@ def test_loader_names_the_bad_field(tmp_path):
                               "cl_max_coefficients = [-1.")
     with pytest.raises(ConfigError, match=r"fit\.cl_min_coefficients.*below cl_max"):
         load_section_polar(inverted)
-    with pytest.raises(ConfigError, match=r"stall_margin.*\[0\.0, 0\.5\]"):
+    with pytest.raises(ConfigError, match=r"stall_margin.*allowed range \[0, 0\.5\]"):
         polar("sd7037", stall_margin=0.7)
 
 

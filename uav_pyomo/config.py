@@ -30,10 +30,12 @@ from pathlib import Path
 from types import MappingProxyType
 
 from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN
-from uav_pyomo.blocks.block_tools import Domain, DomainError, check_domains, number
-from uav_pyomo.blocks.geometry import ROOT_CHORD_DOMAIN, SPAN_DOMAIN, TAPER_DOMAIN, THICKNESS_TO_CHORD_DOMAIN
+from uav_pyomo.blocks.block_tools import ConfigError, Domain, DomainError, check_domains, number
+from uav_pyomo.blocks.geometry import (ROOT_CHORD_DOMAIN, SPAN_DOMAIN, TAPER_DOMAIN, THICKNESS_TO_CHORD_DOMAIN,
+                                       TWIST_CP_COUNT_DOMAIN)
 from uav_pyomo.blocks.mass_balance import MassConfig
-from uav_pyomo.blocks.propulsion import BatteryConfig, EscConfig, MotorConfig, PropellerConfig
+from uav_pyomo.blocks.propulsion import INITIAL_STATE_OF_CHARGE_DOMAIN, BatteryConfig, EscConfig, MotorConfig, PropellerConfig
+from uav_pyomo.blocks.section_polar import STALL_MARGIN_DOMAIN, SectionPolarConfig, load_section_polar
 from uav_pyomo.blocks.structures import SPAR_SIZE_DOMAIN, SparMaterial
 from uav_pyomo.blocks.vlm import MAX_THICKNESS_POSITION_DOMAIN
 
@@ -52,24 +54,6 @@ def default_data_dir() -> Path:
     if packaged.is_dir():
         return Path(str(packaged))
     return Path(__file__).resolve().parents[1] / "data"
-
-
-class ConfigError(DomainError):
-    """Invalid configuration value: names the field (dotted path), the value and what is allowed.
-
-    A :class:`~uav_pyomo.blocks.block_tools.DomainError` (so a ``ValueError``): sections that are
-    block options (the spar materials) fail with the block's own domains, re-raised as this with
-    the dotted path.
-    """
-
-    def __init__(self, field_path: str, value: object, allowed: str):
-        super().__init__(field_path, value, allowed)
-
-    def prefixed(self, prefix: str) -> ConfigError:
-        """The same error with ``prefix.`` in front of the field path."""
-        if not prefix:
-            return self
-        return ConfigError(f"{prefix}.{self.field}", self.value, self.allowed)
 
 
 class _Validated:
@@ -137,7 +121,8 @@ class SurfaceConfig(_Validated):
     taper: float = number("-", "tip chord / root chord", domain=dataclasses.replace(TAPER_DOMAIN, high=2.0))
     sweep_deg: float = number("deg", "quarter-chord sweep (OAS sweep input)", gt=-60.0, lt=60.0)
     dihedral_deg: float = number("deg", "dihedral", gt=-30.0, lt=30.0)
-    twist_cp_deg: tuple[float, ...] = number("deg", "twist control points, tip -> root", ge=-30.0, le=30.0)
+    twist_cp_deg: tuple[float, ...] = number("deg", "twist control points, tip -> root", ge=-30.0, le=30.0,
+                                             min_len=int(TWIST_CP_COUNT_DOMAIN.low))
     incidence_deg: float = number("deg", "incidence of the root chord", ge=-20.0, le=20.0)
     root_leading_edge_x_m: float = number("m", "x of the root leading edge (aft of wing root LE)")
     root_leading_edge_z_m: float = number("m", "z of the root leading edge")
@@ -225,7 +210,7 @@ class InitialStateConfig(_Validated):
     altitude_m: float = number("m", "initial altitude", domain=ALTITUDE_DOMAIN)
     airspeed_m_per_s: float = number("m/s", "initial airspeed", gt=0.0)
     flight_path_angle_deg: float = number("deg", "initial flight-path angle", gt=-90.0, lt=90.0)
-    state_of_charge: float = number("-", "initial battery state of charge", gt=0.0, le=1.0)
+    state_of_charge: float = number("-", "initial battery state of charge", domain=INITIAL_STATE_OF_CHARGE_DOMAIN)
 
 
 @dataclass(frozen=True)
@@ -267,7 +252,7 @@ class FlightWorthinessConfig(_Validated):
     launch_stall_speed_factor: float = number(
         "-", "k of V_launch >= k V_stall (steady level flight at launch)", ge=1.0, le=2.0)
     section_stall_cl_margin: float = number(
-        "-", "sectional lift-coefficient margin kept from cl_max (and cl_min)", ge=0.0, le=0.5)
+        "-", "sectional lift-coefficient margin kept from cl_max (and cl_min)", domain=STALL_MARGIN_DOMAIN)
     tail_incidence_margin_deg: float = number(
         "deg", "trim margin: tail incidence kept this far inside its limits", ge=0.0, le=10.0)
     static_margin_min_mac: float = number(
@@ -348,6 +333,27 @@ class UavConfig(_Validated):
     def spar_material(self) -> SparMaterial:
         return self.materials[self.wing.spar.material]
 
+    def section_polar(self, surface: str) -> SectionPolarConfig:
+        """The section polar of ``surface`` ('wing' or 'tail'): its airfoil's file shipped with
+        the package (``data/airfoils``) with the configured stall margin.
+
+        Raises
+        ------
+        ConfigError
+            Naming ``<surface>.airfoil`` when no such file exists or the polar rejects the
+            stall margin (its own checks, those of the section-polar block).
+        """
+        name = getattr(self, surface).airfoil
+        path = default_data_dir() / "airfoils" / f"{name}.toml"
+        field_path = f"{surface}.airfoil"
+        if not path.is_file():
+            shipped = ", ".join(sorted(p.stem for p in path.parent.glob("*.toml")))
+            raise ConfigError(field_path, name, f"no section polar {path}; shipped: {shipped}")
+        try:
+            return load_section_polar(path, stall_margin=self.mission.flight_worthiness.section_stall_cl_margin)
+        except DomainError as err:
+            raise ConfigError(field_path, name, f"its section polar rejects the data: {err}") from None
+
     def _check(self):
         if self.wing.spar.material not in self.materials:
             raise ConfigError("wing.spar.material", self.wing.spar.material,
@@ -359,6 +365,8 @@ class UavConfig(_Validated):
                 "mass.mtow_kg", m.mtow_kg,
                 f"must exceed empty + battery + payload = {m.empty_mass_kg} + {self.battery.mass_kg}"
                 f" + {m.payload_mass_kg} = {fixed:.6g} kg (spar mass comes on top)")
+        for surface in ("wing", "tail"):
+            self.section_polar(surface)
         self._check_positions_within_length_scale()
         self._check_spar_fits_airfoil()
         self._check_baseline_within_bounds()

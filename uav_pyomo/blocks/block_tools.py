@@ -31,8 +31,8 @@ class OutOfDomainError(ValueError):
 class DomainError(ValueError):
     """A value outside its documented domain: names the field, the value and what is allowed.
 
-    The configuration's :class:`~uav_pyomo.config.ConfigError` is one of these with a dotted path
-    as the field, so a block option and the configuration value that feeds it fail alike.
+    The configuration's :class:`ConfigError` is one of these with a dotted path as the field, so
+    a block option and the configuration value that feeds it fail alike.
     """
 
     def __init__(self, field_name: str, value: object, allowed: str):
@@ -40,6 +40,25 @@ class DomainError(ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(f"{field_name} = {value!r}: {allowed}")
+
+
+class ConfigError(DomainError):
+    """Invalid configuration value: names the field (dotted path), the value and what is allowed.
+
+    Raised by :mod:`uav_pyomo.config` (which exports it) and by the data files the blocks read
+    themselves (section polars). Defined here, below every block, so that the configuration can
+    take its domains from the blocks it feeds: sections that are block options (the spar
+    materials) fail with the block's own domains, re-raised as this with the dotted path.
+    """
+
+    def __init__(self, field_path: str, value: object, allowed: str):
+        super().__init__(field_path, value, allowed)
+
+    def prefixed(self, prefix: str) -> "ConfigError":
+        """The same error with ``prefix.`` in front of the field path."""
+        if not prefix:
+            return self
+        return ConfigError(f"{prefix}.{self.field}", self.value, self.allowed)
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,8 @@ SPAN_DOMAIN = Domain(1e-3, unit="m")
 ROOT_CHORD_DOMAIN = Domain(1e-4, unit="m")
 TAPER_DOMAIN = Domain(1e-3, unit="-")
 THICKNESS_TO_CHORD_DOMAIN = Domain(1e-3, 0.5, unit="-")
+#: Number of twist B-spline control points of a surface (the configuration's twist_cp_deg lists).
+TWIST_CP_COUNT_DOMAIN = Domain(2, integer=True)
 
 
 def require_odd_span_nodes(num_y: int) -> None:
@@ -285,7 +287,7 @@ class LiftingSurfaceConfig:
 
     num_x: int = ranged(3, domain=CHORDWISE_NODES_DOMAIN)
     num_y: int = ranged(11, domain=SPANWISE_NODES_DOMAIN)
-    num_twist_cp: int = ranged(2, domain=Domain(2, integer=True))
+    num_twist_cp: int = ranged(2, domain=TWIST_CP_COUNT_DOMAIN)
     s_ref_type: str = ranged("wetted", domain=Choice(("wetted", "projected")))
 
     def __post_init__(self):
@@ -595,7 +597,7 @@ class MeshSurfaceConfig:
     """
 
     mesh: np.ndarray
-    num_twist_cp: int = ranged(2, domain=Domain(2, integer=True))
+    num_twist_cp: int = ranged(2, domain=TWIST_CP_COUNT_DOMAIN)
     s_ref_type: str = ranged("wetted", domain=Choice(("wetted", "projected")))
 
     def __post_init__(self):

@@ -10,16 +10,20 @@ from dataclasses import dataclass
 
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import check_domains, number
+from uav_pyomo.blocks.block_tools import Domain, check_domains, number
 
 u = pyo.units
+
+#: Flight mass of an aircraft of the classes modelled (kg): the polar aircraft's ``mass_kg`` and
+#: the configuration's ``mass.mtow_kg``.
+FLIGHT_MASS_DOMAIN = Domain(0.0, 1000.0, True, True, unit="kg")
 
 
 @dataclass(frozen=True)
 class MassConfig:
     """Masses and component positions (x aft of the wing root leading edge)."""
 
-    mtow_kg: float = number("kg", "maximum take-off mass", gt=0.0)
+    mtow_kg: float = number("kg", "maximum take-off mass", domain=FLIGHT_MASS_DOMAIN)
     empty_mass_kg: float = number("kg", "empty mass without battery, payload and spar", gt=0.0)
     payload_mass_kg: float = number("kg", "payload mass", ge=0.0)
     empty_cg_ahead_of_wing_trailing_edge_m: float = number("m", "empty CG distance ahead of root TE")

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.block_tools import TEXT, DomainError, check_domains, declare_input, number, ranged
+from uav_pyomo.blocks.block_tools import TEXT, Domain, DomainError, check_domains, declare_input, number, ranged
 
 u = pyo.units
 _NEWTON_MAX_STEPS = 60  # bisection safeguard: at least halves the bracket, 2^-60 < 1e-18
@@ -69,6 +69,10 @@ def _scale(suffix, component, factor: float) -> None:
 # ----------------------------------------------------------------------------------------------
 # Configurations (also the configuration's battery, esc, motor and propeller sections)
 # ----------------------------------------------------------------------------------------------
+
+#: State of charge a flight starts from: the electric chain's ``initial_state_of_charge`` and the
+#: configuration's ``mission.initial_state.state_of_charge``.
+INITIAL_STATE_OF_CHARGE_DOMAIN = Domain(0.0, 1.0, low_open=True, unit="-")
 
 
 @dataclass(frozen=True)

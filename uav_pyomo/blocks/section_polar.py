@@ -35,14 +35,19 @@ from pathlib import Path
 import numpy as np
 import pyomo.environ as pyo
 
-from uav_pyomo.config import ConfigError
+from uav_pyomo.blocks.block_tools import ConfigError, Domain, DomainError
 
-__all__ = ["PolarFitError", "SectionPolarConfig", "load_section_polar", "build_section_polar",
+__all__ = ["STALL_MARGIN_DOMAIN", "PolarFitError", "SectionPolarConfig", "load_section_polar", "build_section_polar",
            "section_cl_max_numpy", "section_cl_min_numpy", "section_cd_numpy"]
 
 u = pyo.units
 
 _MAX_POLYNOMIAL_TERMS = 10
+#: Lift-coefficient margin a user keeps from cl_max (and cl_min); also the domain of the
+#: configuration's ``mission.flight_worthiness.section_stall_cl_margin``.
+STALL_MARGIN_DOMAIN = Domain(0.0, 0.5, unit="-")
+_THICKNESS_TO_CHORD_DOMAIN = Domain(0.0, 0.5, True, True, unit="-")
+_LOG10_REYNOLDS_DOMAIN = Domain(3.0, 8.0, unit="-")
 
 
 @dataclass(frozen=True)
@@ -125,9 +130,9 @@ class SectionPolarConfig:
     def __post_init__(self):
         if not isinstance(self.airfoil, str) or not self.airfoil:
             raise ConfigError("airfoil", self.airfoil, "must be a non-empty string")
-        self._require_range("thickness_to_chord", 0.0, 0.5, open_ends=True)
-        self._require_range("log10_reynolds_reference", 3.0, 8.0)
-        self._require_range("stall_margin", 0.0, 0.5)
+        self._require_in("thickness_to_chord", _THICKNESS_TO_CHORD_DOMAIN)
+        self._require_in("log10_reynolds_reference", _LOG10_REYNOLDS_DOMAIN)
+        self._require_in("stall_margin", STALL_MARGIN_DOMAIN)
         if not isinstance(self.enforce_negative_stall, bool):
             raise ConfigError("enforce_negative_stall", self.enforce_negative_stall, "must be True or False")
         try:
@@ -149,12 +154,12 @@ class SectionPolarConfig:
         object.__setattr__(self, "profile_drag_coefficients", rows)
         self._check_fit_range()
 
-    def _require_range(self, name: str, low: float, high: float, open_ends: bool = False) -> None:
-        value = getattr(self, name)
-        number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not (number and ((low < value < high) if open_ends else (low <= value <= high))):
-            left, right = ("(", ")") if open_ends else ("[", "]")
-            raise ConfigError(name, value, f"must be in {left}{low}, {high}{right}")
+    def _require_in(self, name: str, domain: Domain) -> None:
+        """Raise :class:`ConfigError` naming ``name`` unless its value lies in ``domain``."""
+        try:
+            domain.check(name, getattr(self, name))
+        except DomainError as err:
+            raise ConfigError(err.field, err.value, err.allowed) from None
 
     def _check_fit_range(self) -> None:
         """The limits are ordered and cd is positive on a grid over the fit range."""

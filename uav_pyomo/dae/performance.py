@@ -108,9 +108,9 @@ import pyomo.environ as pyo
 from pyomo.util.check_units import assert_units_equivalent
 
 from uav_pyomo.blocks.atmosphere import isa_troposphere
-from uav_pyomo.blocks.block_tools import require_in_range
+from uav_pyomo.blocks.mass_balance import FLIGHT_MASS_DOMAIN
 from uav_pyomo.blocks.polar import PolarConfig, build_polar
-from uav_pyomo.blocks.propulsion import (ChainConstants, build_electric_propulsion,
+from uav_pyomo.blocks.propulsion import (INITIAL_STATE_OF_CHARGE_DOMAIN, ChainConstants, build_electric_propulsion,
                                          initialize_electric_propulsion, operating_point)
 from uav_pyomo.blocks.simple_propulsion import SimplePropulsionConfig, build_simple_propulsion
 from uav_pyomo.dae.dynamics import CONTROL_NAMES, STATE_NAMES
@@ -217,8 +217,7 @@ class ElectricPropulsion:
     initial_state_of_charge: float = 1.0
 
     def __post_init__(self):
-        require_in_range("initial_state_of_charge", self.initial_state_of_charge, 0.0, 1.0,
-                         low_open=True)
+        INITIAL_STATE_OF_CHARGE_DOMAIN.check("initial_state_of_charge", self.initial_state_of_charge)
 
     def build(self, block: pyo.Block, flight: FlightConditions) -> None:
         block.state_of_charge_from_energy = pyo.Expression(
@@ -297,7 +296,7 @@ class PolarAircraft:
     mass_kg: float = 4.0
 
     def __post_init__(self):
-        require_in_range("mass_kg", self.mass_kg, 0.0, 1000.0, low_open=True, high_open=True)
+        FLIGHT_MASS_DOMAIN.check("mass_kg", self.mass_kg)
         if not isinstance(self.propulsion, PropulsionModel):
             raise ValueError(f"propulsion = {self.propulsion!r} has no build(block, flight) method")
 

@@ -72,10 +72,10 @@ import pyomo.environ as pyo
 
 from uav_pyomo.blocks.aerostructure import AerostructureConfig, build_aerostructure, initialize_aerostructure
 from uav_pyomo.blocks.atmosphere import isa_troposphere
-from uav_pyomo.blocks.block_tools import OutOfDomainError
+from uav_pyomo.blocks.block_tools import DomainError, OutOfDomainError
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig, initialize_lifting_surface, mesh_values, panel_geometry
 from uav_pyomo.blocks.mass_balance import build_mass_balance, initialize_mass_balance
-from uav_pyomo.blocks.section_polar import (build_section_polar, load_section_polar, section_cd_numpy)
+from uav_pyomo.blocks.section_polar import build_section_polar, section_cd_numpy
 from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig, solve_clamped_spar, spar_arrays
 from uav_pyomo.blocks.transfer import load_transfer
 from uav_pyomo.blocks.vlm import influence_matrices, rotate_panel_vectors, solve_vlm_numpy, wake_leg_direction
@@ -89,16 +89,6 @@ SIZING = "sizing"
 #: Suffix of a static-margin twin condition's name.
 TWIN_SUFFIX = "_np"
 SURFACES = ("wing", "tail")
-
-
-def airfoil_path(name: str):
-    """The section-polar file of airfoil ``name`` shipped with the package (data/airfoils)."""
-    from uav_pyomo.config import default_data_dir
-
-    path = default_data_dir() / "airfoils" / f"{name}.toml"
-    if not path.is_file():
-        raise ConfigError("airfoil", name, f"no section polar {path}")
-    return path
 
 
 def strip_sectional_cl(result, geometries, alpha: float, dynamic_pressure: float) -> list:
@@ -182,6 +172,32 @@ def spar_material(config: UavConfig) -> SparMaterial:
                         m.yield_stress_Pa, m.safety_factor)
 
 
+#: The spar block's control-point counts and the configuration lists that set them.
+SPAR_CONTROL_POINTS = {"num_radius_cp": "wing.spar.radius_cp_m", "num_thickness_cp": "wing.spar.thickness_cp_m"}
+
+
+def spar_config(config: UavConfig, wing_mesh: tuple[int, int]) -> TubeSparConfig:
+    """The tube-spar block's options for the configuration on a wing mesh ``(num_x, num_y)``.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``wing.spar.radius_cp_m`` (or ``thickness_cp_m``) when the block rejects its
+        number of control points on this mesh (at most one per spar element), before anything
+        is built.
+    """
+    counts = {name: len(config.get(path)) for name, path in SPAR_CONTROL_POINTS.items()}
+    try:
+        return TubeSparConfig(num_nodes=(wing_mesh[1] + 1) // 2, material=spar_material(config), **counts)
+    except DomainError as err:
+        path = SPAR_CONTROL_POINTS.get(err.field)
+        if path is None:
+            raise
+        raise ConfigError(path, list(config.get(path)),
+                          f"{counts[err.field]} control points on the {wing_mesh[0]} x {wing_mesh[1]} wing "
+                          f"mesh: {err.allowed} (at most one per spar element; a finer mesh allows more)") from None
+
+
 def electric_propulsion(config: UavConfig) -> ElectricPropulsion:
     """The configuration's electric chain as a trajectory propulsion model."""
     return ElectricPropulsion(config.battery, config.esc, config.motor, config.propeller,
@@ -204,6 +220,7 @@ class Airframe:
         self.model = model
         self.config = config
         self.options = options
+        self.spar_config = spar_config(config, options.wing_mesh)
         self.phases: dict[str, tuple[pyo.Block, FlightConditions]] = {}
         self.conditions: dict[str, tuple[str, object]] = {}
         model.airframe = pyo.Block()
@@ -249,15 +266,11 @@ class Airframe:
         b.conditions = pyo.Set(initialize=names, ordered=True, doc="flight conditions: nodes + sizing")
         wing_x, wing_y = opts.wing_mesh
         tail_x, tail_y = opts.resolved_tail_mesh
-        spar_cfg = cfg.wing.spar
-        ny = (wing_y + 1) // 2
         b.aero = pyo.Block()
         build_aerostructure(b.aero, b.conditions, AerostructureConfig(
             wing=LiftingSurfaceConfig(wing_x, wing_y, num_twist_cp=len(cfg.wing.twist_cp_deg)),
             tail=LiftingSurfaceConfig(tail_x, tail_y, num_twist_cp=len(cfg.tail.twist_cp_deg)),
-            spar=TubeSparConfig(num_nodes=ny, material=spar_material(cfg),
-                                num_radius_cp=len(spar_cfg.radius_cp_m),
-                                num_thickness_cp=len(spar_cfg.thickness_cp_m)),
+            spar=self.spar_config,
             coupling=opts.coupling, c_max_t=cfg.wing.max_thickness_chord_fraction,
             spar_within_airfoil=True, with_viscous=False))
         self._set_baseline_design()
@@ -284,8 +297,7 @@ class Airframe:
         self.section_polars = {}
         for name in SURFACES:
             surface = aero.component(name)
-            data = cfg.wing if name == "wing" else cfg.tail
-            polar = load_section_polar(airfoil_path(data.airfoil), stall_margin=fw.section_stall_cl_margin)
+            polar = cfg.section_polar(name)
             self.section_polars[name] = polar
             strips = vlm.surface[name].strips
             reynolds = pyo.Expression(
