@@ -46,7 +46,8 @@ KINDS = {
                   "test_dynamics.py", "test_sensitivity.py", "test_resimulation.py",
                   "test_trajectory.py", "test_results.py", "test_wing_case.py"),
     "integration": ("test_scenarios.py", "test_cli.py", "test_interruption.py",
-                    "test_packaging.py", "test_studies.py", "test_examples.py"),
+                    "test_packaging.py", "test_studies.py", "test_examples.py",
+                    "test_requirements_check.py"),
 }
 KIND_OF_FILE = {name: kind for kind, names in KINDS.items() for name in names}
 #: The scenario tests of the cruise (range) objective: their own worker group.

@@ -3,6 +3,8 @@
 1. ``design``: geometry, spar mass and CG, mass balance from the design guess (the baseline).
 2. ``polar``: a drag polar of the baseline from numpy VLM solutions of wing and tail (lift slope,
    zero-alpha lift, induced-drag factor) and the viscous strip drag plus the fuselage CD0.
+   ``requirements``: the mission's physical requirements against that aircraft (numpy:
+   :mod:`uav_pyomo.scenarios.requirements_check`); one not met fails here, naming it.
 3. ``polar trajectory``: the same phase and requirements with the polar aircraft and the electric
    chain, solved by IPOPT; its states and controls become the guess. DP: the prescribed path
    trimmed point by point with the polar aircraft (numpy), no optimization.
@@ -58,9 +60,9 @@ from uav_pyomo.scenarios.airframe import SIZING
 #: the rounding of their states times the 1 / element-length factor (3e-8 J/s in the energy equations of the last
 #: element of the range tests' 30-element cruise: 3.6e4 J, an element of 0.13 % of the phase).
 TRIMMED_FLIGHT_TOLERANCE = 1e-6
-STAGES = ("design", "polar", "polar trajectory", "propulsion", "aerostructure", "nlp",
+STAGES = ("design", "polar", "requirements", "polar trajectory", "propulsion", "aerostructure", "nlp",
           "trimmed flight", "scaling")
-COARSE_START_STAGES = ("coarse solve", "design", "polar", "coarse trajectory", "propulsion",
+COARSE_START_STAGES = ("coarse solve", "design", "polar", "requirements", "coarse trajectory", "propulsion",
                        "aerostructure", "nlp", "trimmed flight", "scaling")
 
 
@@ -252,6 +254,19 @@ def stage_timing_key(name: str) -> str:
     return f"initialization_{name.replace(' ', '_')}"
 
 
+def _check_requirements(scenario, polar: PolarConfig) -> None:
+    """Stage ``requirements``: raise :class:`InitializationError` naming every physical
+    requirement of the mission the aircraft cannot meet
+    (:func:`~uav_pyomo.scenarios.requirements_check.check_requirements`)."""
+    from uav_pyomo.scenarios.requirements_check import check_requirements
+
+    findings = check_requirements(scenario.config, polar, float(pyo.value(scenario.airframe.block.mass.total_mass)),
+                                  scenario.problem, scenario.objective)
+    unmet = [finding.message for finding in findings if not finding.met]
+    if unmet:
+        raise InitializationError("requirements", "; ".join(unmet))
+
+
 def _solve_polar_trajectory(scenario, polar):
     problem, phase = _polar_phase(scenario, polar)
     if scenario.problem == "DP":
@@ -432,6 +447,7 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
         altitude, speed = mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s
     polar = _stage("polar", timings, lambda: fit_polar(airframe, altitude, speed), log)
     scenario.polar = polar
+    _stage("requirements", timings, lambda: _check_requirements(scenario, polar), log)
     if start is None:
         _stage("polar trajectory", timings, lambda: _solve_polar_trajectory(scenario, polar), log)
     else:

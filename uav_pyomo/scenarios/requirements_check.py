@@ -1,0 +1,238 @@
+"""Physical requirements of the mission checked on the configured aircraft, before any NLP.
+
+The staged initialization holds the configured design while it makes the trajectory guess
+consistent (:mod:`uav_pyomo.scenarios.initialization`): an aircraft that cannot fly the
+mission's fixed points makes its trimmed-flight stage fail with a large residual (a propeller
+power balance off by a kilowatt) that does not say why. :func:`check_requirements` says why
+first, in numpy and in milliseconds, from the baseline polar of the ``polar`` stage
+(:func:`~uav_pyomo.scenarios.initialization.fit_polar`), the electric chain's numpy twin and
+the configuration. Each finding compares what a requirement needs with what the aircraft has:
+
+- ``launch stall``: the 1 g stall speed ``sqrt(2 W / (rho S CL_max))`` against the airspeed of
+  the phase start (the launch of a climb, the start of a cruise), with ``CL_max`` the smaller
+  of the polar's lift coefficient at the angle-of-attack limit and the wing section's
+  ``cl_max`` at the start's Reynolds number (both upper bounds: the polar is the rigid
+  aircraft's and linear, no aircraft lift coefficient exceeds its sections' maximum);
+- ``level flight at <point>``: the shaft power the propeller needs for the thrust of steady level
+  flight (drag of the polar at ``L = W``) at each fixed airspeed of the mission (a climb's launch
+  and arrival, a cruise's start) against the drive chain's maximum shaft power there (the
+  largest the motor, ESC and battery deliver to this propeller, at any throttle, within the
+  motor's current and power limits and the battery's C-rate, at the initial state of charge);
+- ``climb``: the climb objectives of TP and DTP need some airspeed within the envelope where the
+  drive chain has more than the level-flight power; DP's baseline path needs the thrust of its
+  steepest point at its airspeed (drag plus ``W sin(gamma_max)``);
+- ``energy``: the battery's usable energy ``(s0 - s_min) E_pack`` against the cruise's energy
+  budget, or against the potential energy ``m g dh`` of the climb.
+
+Every model is optimistic (an ideal-or-better aircraft), so a finding that is not met
+(:attr:`Finding.met`, within :data:`TOLERANCE`) is a physical requirement the problem cannot
+meet from the configured aircraft; none of the default problems has one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uav_pyomo.blocks.atmosphere import isa_troposphere
+from uav_pyomo.blocks.polar import PolarConfig
+from uav_pyomo.blocks.propulsion import propeller_performance
+from uav_pyomo.blocks.section_polar import section_cl_max_numpy
+from uav_pyomo.config import UavConfig
+from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
+from uav_pyomo.dae.performance import ElectricPropulsion
+from uav_pyomo.scenarios.airframe import electric_propulsion
+
+#: A finding fails when its requirement exceeds what the aircraft has by more than this fraction:
+#: the polar is a two-point fit of the VLM and the level-flight lift leaves out the thrust's
+#: share (T sin alpha, about 1 % of the weight at 12 deg), so closer calls are left to the NLP.
+TOLERANCE = 0.05
+#: Throttle settings sampled for the drive chain's maximum shaft power at an airspeed.
+THROTTLE_SAMPLES = 201
+#: Airspeeds sampled within the envelope's limits for the climb's excess power.
+AIRSPEED_SAMPLES = 41
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One physical requirement of the mission against the configured aircraft.
+
+    Attributes
+    ----------
+    name : str
+        What is checked (``launch stall``, ``level flight at launch``, ``climb``, ``energy``).
+    required, available : float
+        What the requirement needs and what the aircraft has, in ``units``.
+    units : str
+    message : str
+        The comparison as a sentence (the reason of a failed initialization).
+    """
+
+    name: str
+    required: float
+    available: float
+    units: str
+    message: str
+
+    @property
+    def met(self) -> bool:
+        """Whether the requirement is met within :data:`TOLERANCE`."""
+        return self.required <= self.available * (1.0 + TOLERANCE)
+
+
+def _power(watts: float) -> str:
+    """``640 W`` or ``2.1 kW``."""
+    return f"{watts / 1000.0:.2g} kW" if abs(watts) >= 1000.0 else f"{watts:.3g} W"
+
+
+class _DriveChain:
+    """The electric chain's numpy twin at full charge: maximum shaft power and the shaft power a
+    thrust needs, at an airspeed and altitude."""
+
+    def __init__(self, propulsion: ElectricPropulsion):
+        self.propulsion = propulsion
+        battery, motor = propulsion.battery, propulsion.motor
+        self.limits = {"the motor's current limit": ("motor_current", motor.max_current_A, "A"),
+                       "the battery's C-rate limit": ("battery_current",
+                                                      battery.max_c_rate_per_h * battery.capacity_Ah, "A"),
+                       "the motor's power limit": ("motor_power", motor.max_power_W, "W")}
+
+    def maximum(self, airspeed_m_s: float, altitude_m: float) -> tuple[float, float, str]:
+        """(shaft power W, thrust N, what limits them) at the largest admissible throttle."""
+        throttle = np.linspace(0.0, 1.0, THROTTLE_SAMPLES)
+        point = self.propulsion.numpy_operating_point(throttle, airspeed_m_s, altitude_m)
+        point["motor_power"] = point["motor_voltage"] * point["motor_current"]
+        admissible = np.ones_like(throttle, dtype=bool)
+        for key, limit, _ in self.limits.values():
+            admissible &= point[key] <= limit
+        power = np.where(admissible, point["shaft_power"], -np.inf)
+        best = int(np.argmax(power))
+        if not np.isfinite(power[best]):
+            return 0.0, 0.0, "no admissible throttle"
+        if best == THROTTLE_SAMPLES - 1:
+            return float(point["shaft_power"][best]), float(point["thrust"][best]), "full throttle"
+        beyond = best + 1
+        binding = next(name for name, (key, limit, _) in self.limits.items() if point[key][beyond] > limit)
+        key, limit, unit = self.limits[binding]
+        return (float(point["shaft_power"][best]), float(point["thrust"][best]),
+                f"{binding} of {limit:.3g} {unit}")
+
+    def shaft_power_for(self, thrust_N: float, airspeed_m_s: float, altitude_m: float) -> float:
+        """Shaft power (W) the propeller needs for ``thrust_N`` at the airspeed: its speed from
+        ``T = rho D^4 (c0 n^2 + c1 n V / D + c2 V^2 / D^2)``, then its power model."""
+        prop = self.propulsion.propeller
+        rho = float(isa_troposphere(altitude_m).density_kg_m3)
+        c0, c1, c2 = prop.thrust_coefficients
+        d, v = prop.diameter_m, airspeed_m_s
+        b, c = c1 * v / d, c2 * v**2 / d**2 - thrust_N / (rho * d**4)
+        n = (-b + math.sqrt(b * b - 4.0 * c0 * c)) / (2.0 * c0)
+        return float(propeller_performance(prop, v, rho, 2.0 * math.pi * n)[2])
+
+
+def _level_drag_N(polar: PolarConfig, weight_N: float, airspeed_m_s: float, altitude_m: float) -> float:
+    """Drag (N) of the polar aircraft in steady level flight (L = W)."""
+    q_s = 0.5 * float(isa_troposphere(altitude_m).density_kg_m3) * airspeed_m_s**2 * polar.reference_area_m2
+    lift_coefficient = weight_N / q_s
+    return q_s * (polar.zero_lift_drag_coefficient + polar.induced_drag_factor * lift_coefficient**2)
+
+
+def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, problem: str,
+                       objective: str) -> list[Finding]:
+    """The findings of the module docstring for ``problem`` and ``objective``.
+
+    Parameters
+    ----------
+    config : UavConfig
+        The mission, the envelope's limits, the electric chain and the wing's airfoil.
+    polar : PolarConfig
+        The trimmed baseline polar of the aircraft (the ``polar`` stage).
+    mass_kg : float
+        Flight mass of the aircraft (its mass balance, spar included).
+    problem, objective : str
+        Configuration names (``DTP``, ``min_energy``).
+    """
+    mission = config.mission
+    weight = mass_kg * STANDARD_GRAVITY_M_PER_S2
+    chain = _DriveChain(electric_propulsion(config))
+    start = mission.initial_state
+    if objective == "max_range":
+        points = {"the cruise start": (mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s)}
+    else:
+        points = {"launch": (start.altitude_m, start.airspeed_m_per_s),
+                  "arrival": (mission.climb.target_altitude_m, start.airspeed_m_per_s)}
+    altitude, airspeed = next(iter(points.values()))
+    findings = [_stall(config, polar, weight, altitude, airspeed)]
+    for where, (h, v) in points.items():
+        maximum, _, limited = chain.maximum(v, h)
+        needed = chain.shaft_power_for(_level_drag_N(polar, weight, v, h), v, h)
+        findings.append(Finding(
+            f"level flight at {where}", needed, maximum, "W",
+            f"the drive chain's maximum shaft power {_power(maximum)} ({limited}) is "
+            f"{'below' if needed > maximum else 'within'} the {_power(needed)} needed for level flight "
+            f"at {v:g} m/s ({where}, {h:g} m)"))
+    if objective != "max_range":
+        findings.append(_climb(config, polar, chain, weight, problem))
+    findings.append(_energy(config, mass_kg, objective))
+    return findings
+
+
+def _stall(config: UavConfig, polar: PolarConfig, weight_N: float, altitude_m: float,
+           airspeed_m_s: float) -> Finding:
+    state = isa_troposphere(altitude_m)
+    rho = float(state.density_kg_m3)
+    reynolds = rho * airspeed_m_s * config.wing.mean_aerodynamic_chord_m / float(state.dynamic_viscosity_Pa_s)
+    alpha_max = math.radians(config.mission.limits.alpha_max_deg)
+    polar_cl = polar.zero_alpha_lift_coefficient + polar.lift_curve_slope_per_rad * alpha_max
+    section_cl = float(section_cl_max_numpy(config.section_polar("wing"), reynolds))
+    cl_max = min(polar_cl, section_cl)
+    stall = math.sqrt(2.0 * weight_N / (rho * polar.reference_area_m2 * cl_max)) if cl_max > 0.0 else math.inf
+    return Finding("launch stall", stall, airspeed_m_s, "m/s",
+                   f"the 1 g stall speed {stall:.3g} m/s (CL_max {cl_max:.2f}, the smaller of {polar_cl:.2f} at "
+                   f"the {config.mission.limits.alpha_max_deg:g} deg alpha limit and the wing section's "
+                   f"{section_cl:.2f}; {weight_N:.3g} N on {polar.reference_area_m2:.3g} m^2) is "
+                   f"{'above' if stall > airspeed_m_s else 'below'} the start's airspeed {airspeed_m_s:g} m/s")
+
+
+def _climb(config: UavConfig, polar: PolarConfig, chain: _DriveChain, weight_N: float,
+           problem: str) -> Finding:
+    mission, limits = config.mission, config.mission.limits
+    altitude = mission.initial_state.altitude_m
+    if problem == "DP":
+        v = mission.initial_state.airspeed_m_per_s
+        gamma = math.radians(mission.baseline_trajectory.climb_max_flight_path_angle_deg)
+        thrust = _level_drag_N(polar, weight_N * math.cos(gamma), v, altitude) + weight_N * math.sin(gamma)
+        needed = chain.shaft_power_for(thrust, v, altitude)
+        maximum, _, limited = chain.maximum(v, altitude)
+        return Finding("climb", needed, maximum, "W",
+                       f"the drive chain's maximum shaft power {_power(maximum)} ({limited}) is "
+                       f"{'below' if needed > maximum else 'within'} the {_power(needed)} the baseline "
+                       f"climb needs at its steepest point ({math.degrees(gamma):g} deg at {v:g} m/s)")
+    best = None
+    for v in np.linspace(limits.airspeed_min_m_per_s, limits.airspeed_max_m_per_s, AIRSPEED_SAMPLES):
+        maximum = chain.maximum(float(v), altitude)[0]
+        needed = chain.shaft_power_for(_level_drag_N(polar, weight_N, float(v), altitude), float(v), altitude)
+        if best is None or maximum - needed > best[1] - best[2]:
+            best = (float(v), maximum, needed)
+    v, maximum, needed = best
+    return Finding("climb", needed, maximum, "W",
+                   f"at its best airspeed in the [{limits.airspeed_min_m_per_s:g}, "
+                   f"{limits.airspeed_max_m_per_s:g}] m/s envelope ({v:.3g} m/s) the drive chain's maximum "
+                   f"shaft power {_power(maximum)} {'leaves nothing' if needed >= maximum else 'leaves power'} to "
+                   f"climb beyond the {_power(needed)} of level flight")
+
+
+def _energy(config: UavConfig, mass_kg: float, objective: str) -> Finding:
+    battery, mission = config.battery, config.mission
+    usable = (mission.initial_state.state_of_charge - battery.min_state_of_charge) * battery.energy_Wh
+    if objective == "max_range":
+        needed, what = mission.cruise.energy_budget_Wh, "the cruise's energy budget"
+    else:
+        rise = mission.climb.target_altitude_m - mission.initial_state.altitude_m
+        needed = mass_kg * STANDARD_GRAVITY_M_PER_S2 * rise / 3600.0
+        what = f"the potential energy of the {rise:g} m climb"
+    return Finding("energy", needed, usable, "Wh",
+                   f"the battery's usable energy {usable:.4g} Wh (from a state of charge of "
+                   f"{mission.initial_state.state_of_charge:g} down to {battery.min_state_of_charge:g}) is "
+                   f"{'below' if needed > usable else 'above'} {what}, {needed:.4g} Wh")
