@@ -187,6 +187,8 @@ def test_infeasible_run_exit_1_files_written_and_flagged(registry, tmp_path):
     (["--set", "mass.mtow_kg=2000"], "mass.mtow_kg = 2000: out of range; allowed range (0, 1000) kg"),
     (["--set", "wing.twist_cp_deg=[1.0]"], "wing.twist_cp_deg"),
     (["--set", "tail.airfoil=naca9999"], "tail.airfoil"),
+    (["--free-design", "wing_twist", "spar_thickness_cp"],
+     "--free-design: free_design = 'wing_twist': unknown design variable; allowed names: wing_span"),
 ])
 def test_bad_input_exit_2_names_the_field_and_writes_nothing(registry, tmp_path, capsys, extra,
                                                              field):
@@ -274,6 +276,36 @@ def test_run_options_validation_names_the_field():
                           ({"mesh": (3,)}, "mesh"), ({"start": "warm"}, "start")):
         with pytest.raises(ValueError, match=field):
             RunOptions(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"free_design": ("wing_twist",)}, "free_design = 'wing_twist': unknown design variable; allowed names: "
+                                       "wing_span, wing_root_chord, wing_taper, wing_sweep, wing_twist_cp, "
+                                       "wing_twist_root, spar_radius_cp"),
+    ({"free_design": "wing_span"}, "free_design = 'wing_span': must be a list of design-variable names"),
+    ({"free_design": ("wing_span", "wing_span")}, "names a design variable twice"),
+    ({"free_design": ("wing_span",), "free_design_bounds": {"tail_span": (0.3, 0.5)}},
+     "free_design_bounds.tail_span = (0.3, 0.5): bounds of a design variable that is not free; free: wing_span"),
+    ({"free_design": ("wing_span",), "free_design_bounds": {"wing_span": (2.0, 1.0)}},
+     "free_design_bounds.wing_span = (2.0, 1.0): must be finite with lower < upper"),
+])
+def test_free_design_options_name_the_field_and_the_allowed_names(kwargs, message):
+    """Issue 26 (item 1): the free design variables are a checked subset of the families."""
+    from uav_pyomo.scenarios.airframe import AirframeOptions
+
+    for options in (RunOptions, AirframeOptions):
+        with pytest.raises(ConfigError) as caught:
+            options(**kwargs)
+        assert message in str(caught.value)
+    chosen = RunOptions(free_design=["spar_thickness_cp", "wing_twist_root"],
+                        free_design_bounds={"wing_twist_root": (-5, 8)})
+    assert chosen.free_design == ("spar_thickness_cp", "wing_twist_root")
+    assert chosen.free_design_bounds == (("wing_twist_root", -5.0, 8.0),)
+    airframe = AirframeOptions(free_design=chosen.free_design, design_battery=True)
+    assert airframe.free_families == ("wing_twist_root", "spar_thickness_cp", "battery_mass")
+    assert AirframeOptions().free_families == ("wing_span", "wing_root_chord", "wing_taper", "wing_twist_cp",
+                                               "spar_radius_cp", "spar_thickness_cp", "tail_span",
+                                               "tail_root_chord")
 
 
 def test_registry_refuses_a_second_builder_without_replace(registry):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -268,6 +269,46 @@ def test_dtp_is_no_worse_than_dp_and_tp(solved, objective):
     for problem in ("DP", "TP"):
         other = solved(problem, objective).objective_value()
         assert sign * dtp <= sign * other * (1 + 1e-7), problem
+
+
+def test_free_design_bounds_outside_the_physical_domain_are_named(config):
+    """A per-variable bound is checked against the domain the configuration checks its own
+    bounds against, before anything is built."""
+    airframe = replace(COARSE.airframe, free_design=("wing_span", "battery_mass"),
+                       free_design_bounds={"wing_span": (0.0, 2.5)})
+    with pytest.raises(ConfigError, match=re.escape("free_design_bounds.wing_span = (0.0, 2.5): out of range; "
+                                                    "allowed range [0.001, inf) m (the physical domain of wing.span_m)")):
+        Scenario(config, "DTP", "min_energy", replace(COARSE, airframe=airframe))
+    airframe = replace(airframe, free_design_bounds={"battery_mass": (-1.0, 2.0)})
+    with pytest.raises(ConfigError, match=r"free_design_bounds\.battery_mass .*allowed range \(0, 1000\) kg"):
+        Scenario(config, "DTP", "min_energy", replace(COARSE, airframe=airframe))
+
+
+@pytest.mark.slow
+def test_dtp_min_energy_with_only_twist_and_spar_thickness_free_lies_between_tp_and_dtp(solved, config):
+    """Issue 26 (item 1, point 5): a chosen subset of the design variables, the published
+    study's twist (every control point, the root's too, within its own bounds) and spar wall
+    thickness, solves to a certified optimum; its feasible set lies between TP's (nothing free)
+    and DTP's (everything free), and so does its optimum."""
+    from uav_pyomo.solver import kkt_certificate
+
+    free = ("wing_twist_cp", "wing_twist_root", "spar_thickness_cp")
+    options = replace(COARSE, airframe=replace(COARSE.airframe, free_design=free,
+                                               free_design_bounds={"wing_twist_root": (-5.0, 8.0)}))
+    scenario = prepare(config, "DTP", "min_energy", options)
+    design = scenario.airframe.design_variables()
+    aero = scenario.airframe.block.aero
+    assert {name for name, _, _ in design} == {"wing_twist_cp[0]", "wing_twist_cp[1]",
+                                               "spar_thickness_cp[0]", "spar_thickness_cp[1]"}
+    assert aero.wing.twist_cp[1].bounds == pytest.approx((math.radians(-5.0), math.radians(8.0)))
+    assert aero.wing.span.fixed and aero.spar.radius_cp[0].fixed and aero.tail.span.fixed
+    results = scenario.solve()
+    assert pyo.check_optimal_termination(results)
+    assert kkt_certificate(scenario.model, results).passed()
+    energy = scenario.objective_value()
+    dtp, tp = solved("DTP", "min_energy").objective_value(), solved("TP", "min_energy").objective_value()
+    assert dtp * (1 - 1e-7) <= energy <= tp * (1 + 1e-7)
+    assert energy < tp * (1 - 1e-4)  # a lighter spar and a better twist save energy
 
 
 @pytest.mark.slow

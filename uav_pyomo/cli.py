@@ -45,7 +45,8 @@ from collections.abc import Sequence
 from uav_pyomo import __version__
 from uav_pyomo.config import OBJECTIVES, PROBLEMS, ConfigError, load_config, parse_override
 from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names, posable_problems
-from uav_pyomo.scenarios.resolution import NFE_RANGE, WING_NUM_X_RANGE, WING_NUM_Y_RANGE
+from uav_pyomo.scenarios.resolution import (DEFAULT_FREE_DESIGN, DESIGN_VARIABLE_FAMILIES, NFE_RANGE, WING_NUM_X_RANGE,
+                                            WING_NUM_Y_RANGE)
 
 EXIT_OPTIMAL, EXIT_NOT_OPTIMAL, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -92,6 +93,9 @@ def _add_run_arguments(run: argparse.ArgumentParser, *, script: str | None = Non
                      help="initialization's start: coarse (the same problem solved first at the "
                      "default mesh and grid), polar (the polar aircraft's trajectory optimum), "
                      "auto (default: coarse when the wing mesh is finer than the default)")
+    run.add_argument("--free-design", nargs="+", metavar="NAME",
+                     help="the design variables DP and DTP free (default: "
+                     f"{' '.join(DEFAULT_FREE_DESIGN)}); any of {', '.join(DESIGN_VARIABLE_FAMILIES)}")
     if script is None:
         run.add_argument("--compare", action="store_true",
                          help="solve DP, TP and DTP for the objective and write a comparison "
@@ -233,7 +237,7 @@ def _prepare(args) -> tuple[list, dict, dict, RunOptions, str]:
 
     registry = args.registry if args.registry is not None else default_registry()
     options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
-                         start=args.start)
+                         start=args.start, free_design=args.free_design)
     problem, objective = canonical_names(args.problem, args.objective)
     if args.compare:
         problems = posable_problems(objective)
@@ -260,7 +264,7 @@ def _run(args, stream) -> int:
         target = check_target(args.out, args.overwrite)
         lock = ResultsLock(target)
     except ConfigError as err:
-        field = {"nfe": "--nfe", "mesh": "--mesh"}.get(err.field.split(".")[0], err.field)
+        field = {"nfe": "--nfe", "mesh": "--mesh", "free_design": "--free-design"}.get(err.field.split(".")[0], err.field)
         raise BadInput(f"{field}: {err}" if field != err.field else str(err)) from None
     except (ResultsFolderError, FileNotFoundError) as err:
         raise BadInput(str(err)) from None

@@ -64,6 +64,7 @@ Flyable optima (issue 18; limits from ``mission.flight_worthiness`` and the airf
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -79,9 +80,11 @@ from uav_pyomo.blocks.section_polar import build_section_polar, section_cd_numpy
 from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig, solve_clamped_spar, spar_arrays
 from uav_pyomo.blocks.transfer import load_transfer
 from uav_pyomo.blocks.vlm import influence_matrices, rotate_panel_vectors, solve_vlm_numpy, wake_leg_direction
-from uav_pyomo.config import ConfigError, UavConfig
+from uav_pyomo.config import Bound, ConfigError, UavConfig
 from uav_pyomo.dae.performance import ElectricPropulsion, FlightConditions, Forces
-from uav_pyomo.scenarios.resolution import check_wing_mesh
+from uav_pyomo.blocks.mass_balance import FLIGHT_MASS_DOMAIN
+from uav_pyomo.scenarios.resolution import (DEFAULT_FREE_DESIGN, DESIGN_VARIABLE_FAMILIES, check_design_bounds,
+                                            check_free_design, check_wing_mesh)
 
 u = pyo.units
 
@@ -144,6 +147,21 @@ class AirframeOptions:
     static_margin_at : str
         Where the static-margin constraint holds: 'start_and_sizing' (default; two twin
         conditions) or 'all' (a twin of every flown condition: twice the conditions).
+    free_design : tuple of str or None
+        The design variables a design problem (DP, DTP) frees, by family
+        (:data:`~uav_pyomo.scenarios.resolution.DESIGN_VARIABLE_FAMILIES`); None (default):
+        :data:`~uav_pyomo.scenarios.resolution.DEFAULT_FREE_DESIGN`. ``design_sweep`` and
+        ``design_battery`` add ``wing_sweep`` and ``battery_mass`` to either. The others stay
+        at their configured values. ``wing_twist_root`` frees the root twist control point,
+        which the default leaves at the rigging angle: with every other twist point free, a
+        uniform twist change is, but for the thrust line and the wake direction, the same as
+        an alpha change at every node (with the tail incidence following), a direction so flat
+        that IPOPT crawls along it.
+    free_design_bounds : mapping of str to (float, float)
+        Bounds ``(lower, upper)`` of free families overriding the configuration's
+        ``design_bounds`` (its units: m, deg, kg; every control point of a family alike; the
+        root twist point may differ from the others); stored as sorted ``(name, lower,
+        upper)`` triples. ``battery_mass`` has no configured bound.
     """
 
     wing_mesh: tuple[int, int] = DEFAULT_WING_MESH
@@ -152,6 +170,8 @@ class AirframeOptions:
     design_sweep: bool = False
     design_battery: bool = False
     static_margin_at: str = "start_and_sizing"
+    free_design: tuple[str, ...] | None = None
+    free_design_bounds: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self):
         if self.static_margin_at not in ("start_and_sizing", "all"):
@@ -160,6 +180,17 @@ class AirframeOptions:
         object.__setattr__(self, "wing_mesh", check_wing_mesh(tuple(self.wing_mesh)))
         if self.coupling not in ("linear", "nonlinear"):
             raise ConfigError("coupling", self.coupling, "allowed: 'linear', 'nonlinear'")
+        object.__setattr__(self, "free_design", check_free_design(self.free_design))
+        object.__setattr__(self, "free_design_bounds",
+                           check_design_bounds(self.free_design_bounds, self.free_families))
+
+    @property
+    def free_families(self) -> tuple[str, ...]:
+        """The design-variable families a design problem frees, in the design table's order."""
+        chosen = set(DEFAULT_FREE_DESIGN if self.free_design is None else self.free_design)
+        chosen |= {"wing_sweep"} if self.design_sweep else set()
+        chosen |= {"battery_mass"} if self.design_battery else set()
+        return tuple(name for name in DESIGN_VARIABLE_FAMILIES if name in chosen)
 
     @property
     def resolved_tail_mesh(self) -> tuple[int, int]:
@@ -198,6 +229,43 @@ def spar_config(config: UavConfig, wing_mesh: tuple[int, int]) -> TubeSparConfig
                           f"mesh: {err.allowed} (at most one per spar element; a finer mesh allows more)") from None
 
 
+#: The configuration's ``design_bounds`` entry of each design-variable family (None: none).
+FAMILY_BOUND_KEYS = {"wing_span": "wing_span_m", "wing_root_chord": "wing_root_chord_m", "wing_taper": "wing_taper",
+                     "wing_sweep": "wing_sweep_deg", "wing_twist_cp": "wing_twist_cp_deg",
+                     "wing_twist_root": "wing_twist_cp_deg", "spar_radius_cp": "spar_radius_cp_m",
+                     "spar_thickness_cp": "spar_thickness_cp_m", "tail_span": "tail_span_m",
+                     "tail_root_chord": "tail_root_chord_m", "battery_mass": None}
+
+
+def design_bounds(config: UavConfig, options: AirframeOptions) -> dict[str, tuple[Bound | None, str | None]]:
+    """Bounds of every free family: ``{family: (Bound or None, configuration key or None)}``, the
+    key None where the options' ``free_design_bounds`` override the configuration's.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``free_design_bounds.<family>`` for an override outside the physical domain the
+        configuration checks its own bounds against (a battery mass outside the flight mass's).
+    """
+    out: dict[str, tuple[Bound | None, str | None]] = {}
+    for family in options.free_families:
+        key = FAMILY_BOUND_KEYS[family]
+        out[family] = (None if key is None else getattr(config.design_bounds, key), key)
+    for family, lower, upper in options.free_design_bounds:
+        key, field = FAMILY_BOUND_KEYS[family], f"free_design_bounds.{family}"
+        bound = Bound(lower, upper)
+        if key is None:
+            if not (FLIGHT_MASS_DOMAIN.contains(lower) and FLIGHT_MASS_DOMAIN.contains(upper)):
+                raise ConfigError(field, (lower, upper), f"out of range; {FLIGHT_MASS_DOMAIN.describe()}")
+        else:
+            try:
+                dataclasses.replace(config.design_bounds, **{key: bound})
+            except ConfigError as err:
+                raise ConfigError(field, (lower, upper), err.allowed) from None
+        out[family] = (bound, None)
+    return out
+
+
 def electric_propulsion(config: UavConfig) -> ElectricPropulsion:
     """The configuration's electric chain as a trajectory propulsion model."""
     return ElectricPropulsion(config.battery, config.esc, config.motor, config.propeller,
@@ -221,6 +289,7 @@ class Airframe:
         self.config = config
         self.options = options
         self.spar_config = spar_config(config, options.wing_mesh)
+        self.design_bounds = design_bounds(config, options)
         self.phases: dict[str, tuple[pyo.Block, FlightConditions]] = {}
         self.conditions: dict[str, tuple[str, object]] = {}
         model.airframe = pyo.Block()
@@ -421,29 +490,36 @@ class Airframe:
             aero.tail_incidence[c].set_value(0.0)
 
     def design_variables(self) -> list[tuple[str, object, object]]:
-        """(name, VarData, Bound) of every design variable (bounds from the configuration)."""
-        cfg, opts = self.config, self.options
+        """(name, VarData, Bound or None) of every free design variable
+        (:attr:`AirframeOptions.free_families`; bounds from :func:`design_bounds`)."""
+        return [(name, var, self.design_bounds[family][0])
+                for family in self.options.free_families for name, var in self._family_variables(family)]
+
+    def design_bound_key(self, name: str) -> str | None:
+        """The configuration's ``design_bounds`` key bounding design variable ``name`` (e.g.
+        ``wing_twist_cp[0]``), None where no configuration value does (the options' bounds)."""
+        family = next(f for f in self.options.free_families
+                      if any(n == name for n, _ in self._family_variables(f)))
+        return self.design_bounds[family][1]
+
+    def _family_variables(self, family: str) -> list[tuple[str, object]]:
+        """(name, VarData) of the design variables of ``family``."""
         aero = self.block.aero
-        db = cfg.design_bounds
-        out = [("wing_span", aero.wing.span, db.wing_span_m),
-               ("wing_root_chord", aero.wing.root_chord, db.wing_root_chord_m),
-               ("wing_taper", aero.wing.taper, db.wing_taper)]
-        if opts.design_sweep:
-            out.append(("wing_sweep", aero.wing.sweep, db.wing_sweep_deg))
-        # The root control point stays at the rigging angle: a uniform twist change is, but for
-        # the thrust line and the wake direction, the same as an alpha change at every node
-        # (with the tail incidence following), a direction so flat that IPOPT crawls along it.
-        root = aero.wing.twist_cp.index_set().last()
-        out += [(f"wing_twist_cp[{k}]", v, db.wing_twist_cp_deg) for k, v in aero.wing.twist_cp.items()
-                if k != root]
-        out += [(f"spar_radius_cp[{k}]", v, db.spar_radius_cp_m) for k, v in aero.spar.radius_cp.items()]
-        out += [(f"spar_thickness_cp[{k}]", v, db.spar_thickness_cp_m)
-                for k, v in aero.spar.thickness_cp.items()]
-        out += [("tail_span", aero.tail.span, db.tail_span_m),
-                ("tail_root_chord", aero.tail.root_chord, db.tail_root_chord_m)]
-        if opts.design_battery:
-            out.append(("battery_mass", self.block.mass.battery_mass, None))
-        return out
+        twist = aero.wing.twist_cp
+        root = twist.index_set().last()
+        return {
+            "wing_span": lambda: [("wing_span", aero.wing.span)],
+            "wing_root_chord": lambda: [("wing_root_chord", aero.wing.root_chord)],
+            "wing_taper": lambda: [("wing_taper", aero.wing.taper)],
+            "wing_sweep": lambda: [("wing_sweep", aero.wing.sweep)],
+            "wing_twist_cp": lambda: [(f"wing_twist_cp[{k}]", v) for k, v in twist.items() if k != root],
+            "wing_twist_root": lambda: [(f"wing_twist_cp[{root}]", twist[root])],
+            "spar_radius_cp": lambda: [(f"spar_radius_cp[{k}]", v) for k, v in aero.spar.radius_cp.items()],
+            "spar_thickness_cp": lambda: [(f"spar_thickness_cp[{k}]", v) for k, v in aero.spar.thickness_cp.items()],
+            "tail_span": lambda: [("tail_span", aero.tail.span)],
+            "tail_root_chord": lambda: [("tail_root_chord", aero.tail.root_chord)],
+            "battery_mass": lambda: [("battery_mass", self.block.mass.battery_mass)],
+        }[family]()
 
     def free_design(self) -> None:
         """Unfix the design variables within their configured bounds (angles: degrees -> rad)."""

@@ -111,7 +111,8 @@ class ScenarioOptions:
 
     @classmethod
     def from_run_options(cls, options: RunOptions) -> "ScenarioOptions":
-        airframe = AirframeOptions() if options.mesh is None else AirframeOptions(wing_mesh=options.mesh)
+        airframe = AirframeOptions(wing_mesh=options.mesh or DEFAULT_WING_MESH, free_design=options.free_design,
+                                   free_design_bounds=options.free_design_bounds)
         return cls(nfe=options.nfe, airframe=airframe, start=options.start)
 
     def starts_from_coarse(self) -> bool:
@@ -352,8 +353,6 @@ class Scenario:
             model (the initial altitude: the altitude floor and the sizing air density) are left
             out: the sensitivity would miss those effects.
         """
-        from dataclasses import fields
-
         from uav_pyomo.results.sensitivity import Requirement
         from uav_pyomo.results.tables import display_units, units_of
         from uav_pyomo.scenarios.airframe import SIZING
@@ -387,12 +386,10 @@ class Scenario:
             (tuple(k.format("tail_incidence_deg") for k in design_bound), "tail incidence",
              list(aero.tail_incidence.values())),
         ]
-        bound_keys = [f.name for f in fields(self.config.design_bounds)]
         design = {}
-        for name, var, bound in self.airframe.design_variables():
-            if bound is not None:
-                base = name.split("[")[0]
-                key = next(k for k in bound_keys if k == base or k.startswith(f"{base}_"))
+        for name, var, _ in self.airframe.design_variables():
+            key = self.airframe.design_bound_key(name)
+            if key is not None:
                 design.setdefault(key, []).append(var)
         for key, variables in design.items():
             words = key.removesuffix("_m").removesuffix("_deg").replace("_cp", " control points")

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from uav_pyomo.config import OBJECTIVES, PROBLEMS, ConfigError
-from uav_pyomo.scenarios.resolution import check_nfe, check_wing_mesh
+from uav_pyomo.scenarios.resolution import DESIGN_VARIABLE_FAMILIES, check_design_bounds, check_free_design, check_nfe, check_wing_mesh
 
 #: Modules that register the package's own problems when imported (by :func:`default_registry`).
 SCENARIO_MODULES: tuple[str, ...] = ("uav_pyomo.scenarios.problems",)
@@ -94,11 +94,19 @@ class RunOptions:
     start : str
         The initialization's start, one of :data:`START_CHOICES` (see
         :class:`uav_pyomo.scenarios.problems.ScenarioOptions`).
+    free_design : tuple of str or None
+        The design variables DP and DTP free, by family
+        (:data:`~uav_pyomo.scenarios.resolution.DESIGN_VARIABLE_FAMILIES`); None: the default
+        list (see :class:`uav_pyomo.scenarios.airframe.AirframeOptions`).
+    free_design_bounds : mapping of str to (float, float)
+        Bounds of free families overriding the configuration's ``design_bounds``.
     """
 
     nfe: int | None = None
     mesh: tuple[int, int] | None = None
     start: str = "auto"
+    free_design: tuple[str, ...] | None = None
+    free_design_bounds: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self):
         if self.nfe is not None:
@@ -107,6 +115,9 @@ class RunOptions:
             object.__setattr__(self, "mesh", check_wing_mesh(self.mesh))
         if self.start not in START_CHOICES:
             raise ConfigError("start", self.start, f"allowed: {', '.join(START_CHOICES)}")
+        object.__setattr__(self, "free_design", check_free_design(self.free_design))
+        families = self.free_design if self.free_design is not None else DESIGN_VARIABLE_FAMILIES
+        object.__setattr__(self, "free_design_bounds", check_design_bounds(self.free_design_bounds, families))
 
 
 def canonical_names(problem: str, objective: str) -> tuple[str, str]:

@@ -10,6 +10,7 @@ before loading the modelling stack.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from uav_pyomo.config import ConfigError
@@ -22,6 +23,15 @@ NFE_RANGE = (2, 80)
 WING_NUM_X_RANGE = (2, 11)
 #: Wing full-span spanwise nodes (odd), as OpenAeroStruct counts them.
 WING_NUM_Y_RANGE = (5, 61)
+#: Families of aircraft design variables a design problem (DP, DTP) may free, in the order of
+#: the design table: each wing twist control point but the root (``wing_twist_cp``), the root's
+#: (``wing_twist_root``), every spar control point of a family, the others one variable each.
+DESIGN_VARIABLE_FAMILIES = ("wing_span", "wing_root_chord", "wing_taper", "wing_sweep", "wing_twist_cp",
+                            "wing_twist_root", "spar_radius_cp", "spar_thickness_cp", "tail_span",
+                            "tail_root_chord", "battery_mass")
+#: The families DP and DTP free unless told otherwise (sweep and battery mass: by their flags).
+DEFAULT_FREE_DESIGN = ("wing_span", "wing_root_chord", "wing_taper", "wing_twist_cp", "spar_radius_cp",
+                       "spar_thickness_cp", "tail_span", "tail_root_chord")
 
 
 def check_nfe(nfe, field: str = "nfe") -> int:
@@ -48,6 +58,45 @@ def check_wing_mesh(mesh, field: str = "mesh") -> tuple[int, int]:
         raise ConfigError(f"{field}.num_y", num_y,
                           f"full-span spanwise nodes: must be an odd integer in [{y_low}, {y_high}]")
     return num_x, num_y
+
+
+def check_free_design(names, field: str = "free_design") -> tuple[str, ...] | None:
+    """``names`` as a tuple of distinct :data:`DESIGN_VARIABLE_FAMILIES` (None stays None: the
+    default list), else ``ConfigError`` naming ``field`` and listing the allowed names."""
+    if names is None:
+        return None
+    allowed = f"allowed names: {', '.join(DESIGN_VARIABLE_FAMILIES)}"
+    if isinstance(names, (str, bytes)) or not hasattr(names, "__iter__"):
+        raise ConfigError(field, names, f"must be a list of design-variable names; {allowed}")
+    names = tuple(names)
+    for name in names:
+        if name not in DESIGN_VARIABLE_FAMILIES:
+            raise ConfigError(field, name, f"unknown design variable; {allowed}")
+    if len(set(names)) != len(names):
+        raise ConfigError(field, list(names), "names a design variable twice")
+    return names
+
+
+def check_design_bounds(bounds, free: tuple[str, ...], field: str = "free_design_bounds"
+                        ) -> tuple[tuple[str, float, float], ...]:
+    """Per-family bounds ``{name: (lower, upper)}`` (or such pairs) of free families, as sorted
+    ``(name, lower, upper)`` triples, else ``ConfigError`` naming ``field.name``: the name must be
+    one of ``free``, the bounds two finite numbers, lower < upper (each family's physical domain
+    is checked by the airframe against its configuration)."""
+    items = bounds.items() if hasattr(bounds, "items") else [(b[0], tuple(b[1:])) for b in bounds]
+    out = []
+    for name, pair in items:
+        if name not in free:
+            raise ConfigError(f"{field}.{name}", pair, f"bounds of a design variable that is not free; "
+                                                       f"free: {', '.join(free)}")
+        try:
+            lower, upper = (float(v) for v in pair)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{field}.{name}", pair, "must be (lower, upper): two numbers") from None
+        if not (math.isfinite(lower) and math.isfinite(upper) and lower < upper):
+            raise ConfigError(f"{field}.{name}", pair, "must be finite with lower < upper")
+        out.append((name, lower, upper))
+    return tuple(sorted(out))
 
 
 @dataclass(frozen=True)
