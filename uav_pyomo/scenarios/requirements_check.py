@@ -4,7 +4,7 @@ The staged initialization holds the configured design while it makes the traject
 consistent (:mod:`uav_pyomo.scenarios.initialization`): an aircraft that cannot fly the
 mission's fixed points makes its trimmed-flight stage fail with a large residual (a propeller
 power balance off by a kilowatt) that does not say why. :func:`check_requirements` says why
-first, in numpy and in milliseconds, from the baseline polar of the ``polar`` stage
+first, in numpy and in a fraction of a second, from the baseline polar of the ``polar`` stage
 (:func:`~uav_pyomo.scenarios.initialization.fit_polar`), the electric chain's numpy twin and
 the configuration. Each finding compares what a requirement needs with what the aircraft has:
 
@@ -52,7 +52,7 @@ TOLERANCE = 0.05
 #: Throttle settings sampled for the drive chain's maximum shaft power at an airspeed.
 THROTTLE_SAMPLES = 201
 #: Airspeeds sampled within the envelope's limits for the climb's excess power.
-AIRSPEED_SAMPLES = 41
+AIRSPEED_SAMPLES = 21
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,7 @@ class _DriveChain:
         c0, c1, c2 = prop.thrust_coefficients
         d, v = prop.diameter_m, airspeed_m_s
         b, c = c1 * v / d, c2 * v**2 / d**2 - thrust_N / (rho * d**4)
-        n = (-b + math.sqrt(b * b - 4.0 * c0 * c)) / (2.0 * c0)
+        n = (-b + math.sqrt(max(b * b - 4.0 * c0 * c, 0.0))) / (2.0 * c0)
         return float(propeller_performance(prop, v, rho, 2.0 * math.pi * n)[2])
 
 
@@ -152,6 +152,12 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
         Flight mass of the aircraft (its mass balance, spar included).
     problem, objective : str
         Configuration names (``DTP``, ``min_energy``).
+
+    Returns
+    -------
+    list of Finding
+        ``launch stall``, ``level flight at <point>`` per fixed airspeed, ``climb`` (climb
+        objectives), ``energy``.
     """
     mission = config.mission
     weight = mass_kg * STANDARD_GRAVITY_M_PER_S2
