@@ -535,22 +535,49 @@ def test_trajectory_csv_starts_with_the_launch_state(results_folder):
     trajectory = pd.read_csv(folder / "trajectory.csv")
     launch = config.mission.initial_state
     first = trajectory.iloc[0]
-    assert first["point"] == "initial state" and first["time_s"] == 0.0
+    assert first["point"] == "steady start" and first["time_s"] == 0.0
+    assert first["node"] == "climb_start"
     assert (first["distance_m"], first["altitude_m"]) == (launch.x_m, launch.altitude_m)
     assert first["airspeed_m_per_s"] == launch.airspeed_m_per_s
     assert first["flight_path_angle_deg"] == pytest.approx(launch.flight_path_angle_deg, abs=1e-12)
     assert first["battery_energy_used_Wh"] == 0.0
     assert first["state_of_charge"] == launch.state_of_charge
-    assert math.isnan(first["alpha_deg"]) and math.isnan(first["thrust_N"])  # no equations at t = 0
+    # flown in steady level flight: thrust balances drag, lift (with the thrust's share) the weight
+    alpha = math.radians(first["alpha_deg"])
+    assert first["thrust_N"] * math.cos(alpha) == pytest.approx(first["drag_N"], rel=1e-6)
+    weight = first["lift_N"] / first["load_factor"]
+    assert first["lift_N"] + first["thrust_N"] * math.sin(alpha) == pytest.approx(weight, rel=1e-6)
     points = trajectory.iloc[1:]
     assert set(points["point"]) == {"collocation"}
     assert len(points) == 4 * 3  # 4 Radau elements of 3 points, the last one at the final time
     assert points["time_s"].is_monotonic_increasing and points["time_s"].iloc[0] > 0.0
     assert points["altitude_m"].iloc[-1] == pytest.approx(config.mission.climb.target_altitude_m)
-    assert not points[["alpha_deg", "throttle", "thrust_N"]].isna().any().any()
+    assert not trajectory[["alpha_deg", "throttle", "thrust_N", "static_margin_percent_mac",
+                           "trim_margin_deg", "max_cl_over_cl_max"]].isna().any().any()
     for column in ("time_s", "altitude_m", "airspeed_m_per_s", "flight_path_angle_deg",
                    "battery_energy_used_Wh", "battery_power_W", "battery_current_A", "thrust_N"):
         assert column in trajectory.columns, column
+
+
+@pytest.mark.slow
+def test_spanwise_csv_has_both_surfaces_and_their_stall_limits(results_folder):
+    folder, _, _ = results_folder
+    spanwise = pd.read_csv(folder / "spanwise.csv")
+    trajectory = pd.read_csv(folder / "trajectory.csv")
+    assert set(spanwise["surface"]) == {"wing", "tail"}
+    for column in ("cl_max", "cl_over_cl_max", "profile_drag_coefficient", "reynolds_number"):
+        assert spanwise[column].notna().all(), column
+    positive = spanwise["sectional_cl"] > 0
+    np.testing.assert_allclose(spanwise.loc[positive, "cl_over_cl_max"],
+                               spanwise.loc[positive, "sectional_cl"] / spanwise.loc[positive, "cl_max"],
+                               rtol=1e-12)
+    # the trajectory's per-node stall column is the worst strip of both surfaces at that node
+    worst = spanwise.groupby("node")["cl_over_cl_max"].max()
+    nodes = trajectory.set_index("node")["max_cl_over_cl_max"]
+    np.testing.assert_allclose(nodes.to_numpy(), worst[nodes.index].to_numpy(), rtol=1e-12)
+    summary = json.loads((folder / "summary.json").read_text())
+    fw = summary["details"]["flight_worthiness"]
+    assert fw["max_cl_over_cl_max"] == pytest.approx(spanwise["cl_over_cl_max"].max(), rel=1e-12)
 
 
 @pytest.mark.slow

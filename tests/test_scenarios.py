@@ -456,8 +456,14 @@ def test_cli_optimal_run_writes_the_documented_files(tmp_path):
     design = pd.read_csv(out / "design.csv")
     assert {"name", "value", "units", "lower", "upper", "at_bound", "baseline"} <= set(design.columns)
     for name in ("sensitivities.csv", "ipopt_history.csv", "kkt_certificate.csv", "trajectory_plot.png",
-                 "spanwise_lift_plot.png", "planform_plot.png"):
+                 "spanwise_lift_plot.png", "planform_plot.png", "stall_margin_plot.png",
+                 "altitude_distance_plot.png"):
         assert (out / name).exists(), name
+    assert set(summary["details"]["flight_worthiness"]) == set(FLIGHT_WORTHINESS_KEYS)
+    for column in ("static_margin_percent_mac", "trim_margin_deg", "max_cl_over_cl_max"):
+        assert trajectory[column].notna().all(), column
+    for column in ("surface", "cl_max", "cl_over_cl_max", "profile_drag_coefficient"):
+        assert column in spanwise.columns, column
 
 
 @pytest.mark.slow

@@ -37,6 +37,7 @@ and ``max_cl_over_cl_max``; :func:`strip_table` per condition, surface and strip
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -169,6 +170,15 @@ def flight_worthiness_tables(scenario) -> tuple[dict, pd.DataFrame, pd.DataFrame
     return flight_worthiness(scenario, strips, nodes), nodes, strips
 
 
+@dataclass(frozen=True)
+class FlightWorthinessReport:
+    """:func:`flight_worthiness_tables` of one point of a scenario."""
+
+    values: dict
+    nodes: pd.DataFrame
+    strips: pd.DataFrame
+
+
 def check_limits(scenario, values: dict, rel: float = 1e-6, rate_tol: float = 1e-6) -> list[str]:
     """The limits of the data that ``values`` (:func:`flight_worthiness`) violate (empty: none).
 
@@ -194,7 +204,7 @@ def check_limits(scenario, values: dict, rel: float = 1e-6, rate_tol: float = 1e
     return [name for name, ok in checks if not ok]
 
 
-def span_figure(scenario, strips: pd.DataFrame | None = None):
+def span_figure(scenario, strips: pd.DataFrame | None = None, title: str | None = None):
     """cl / cl_max along the span of wing and tail at the most critical condition (matplotlib)."""
     import matplotlib
 
@@ -210,14 +220,14 @@ def span_figure(scenario, strips: pd.DataFrame | None = None):
     axis.axhline(1.0, color="k", lw=0.8, ls="--")
     axis.set_xlabel("strip (tip = 0)")
     axis.set_ylabel("cl / cl_max(Re)")
-    axis.set_title(f"sectional cl over its stall limit at {critical}")
+    axis.set_title(title or f"sectional cl over its stall limit at {critical}")
     axis.legend()
     figure.tight_layout()
     return figure
 
 
-def altitude_figure(scenario):
-    """Altitude against distance (matplotlib)."""
+def altitude_figure(scenario, title: str | None = None):
+    """Altitude against distance, with the path's altitude floor (matplotlib)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -229,5 +239,7 @@ def altitude_figure(scenario):
     axis.axhline(scenario.phase.config.limits.altitude_min_m, color="k", lw=0.8, ls="--")
     axis.set_xlabel("distance (m)")
     axis.set_ylabel("altitude (m)")
+    if title:
+        axis.set_title(title)
     figure.tight_layout()
     return figure

@@ -179,6 +179,7 @@ class Scenario:
         self.nlp = None
         self.coarse_objective = None
         self.initialization_notes: list[str] = []
+        self._flight_worthiness = None
         began = time.perf_counter()
         self.model = pyo.ConcreteModel(name=f"{problem}_{objective}")
         self.airframe = Airframe(self.model, config, self.options.airframe)
@@ -385,7 +386,7 @@ class Scenario:
             (("mission.limits.alpha_min_deg", "mission.limits.alpha_max_deg"), "angle of attack",
              [alpha[t] for t in phase.block.tau] + [aero.vlm.alpha[SIZING]]),
             (tuple(k.format("tail_incidence_deg") for k in design_bound), "tail incidence",
-             list(aero.tail_incidence.values())),
+             [aero.tail_incidence[c] for c in self.airframe.flown_conditions]),
         ]
         bound_keys = [f.name for f in fields(self.config.design_bounds)]
         design = {}
@@ -417,6 +418,17 @@ class Scenario:
         from uav_pyomo.scenarios.reporting import scenario_figures
 
         return scenario_figures(self)
+
+    def flight_worthiness(self):
+        """:class:`~uav_pyomo.scenarios.flight_worthiness.FlightWorthinessReport` at the current
+        point, computed once per point (tables, figures and summary of a run all read it; the
+        static margin at every node costs two numpy aerostructure solves)."""
+        from uav_pyomo.scenarios.flight_worthiness import FlightWorthinessReport, flight_worthiness_tables
+
+        point = hash(tuple(var.value for var in self.model.component_data_objects(pyo.Var)))
+        if self._flight_worthiness is None or self._flight_worthiness[0] != point:
+            self._flight_worthiness = (point, FlightWorthinessReport(*flight_worthiness_tables(self)))
+        return self._flight_worthiness[1]
 
     def summary(self) -> dict:
         from uav_pyomo.scenarios.reporting import scenario_summary

@@ -4,19 +4,27 @@ Tables (file stem -> DataFrame):
 
 - ``design``: one row per design variable: value, units, bounds, at-bound flag, baseline value
   (angles in degrees), plus the battery mass; fixed entries are the baseline (TP);
-- ``trajectory``: the initial state at ``time_s`` = 0 (``point`` = ``initial state``), then one
-  row per collocation point in time order (``point`` = ``collocation``, ``node`` its flight
-  condition): states (``distance_m``, ``altitude_m``, ``airspeed_m_per_s``,
+- ``trajectory``: one row per point in time order: the phase's steady start at ``time_s`` = 0
+  (``point`` = ``steady start``, ``node`` its flight condition ``<phase>_start``: the aircraft is
+  flown there by its own alpha, throttle and tail incidence), then every collocation point
+  (``point`` = ``collocation``): states (``distance_m``, ``altitude_m``, ``airspeed_m_per_s``,
   ``flight_path_angle_deg``, ``battery_energy_used_Wh``, ``state_of_charge``), controls
-  (``alpha_deg``, ``throttle``, ``tail_incidence_deg``), ``CL``, ``CD``, ``lift_to_drag``,
-  ``lift_N``, ``drag_N``, ``thrust_N``, ``battery_power_W``, ``battery_current_A``,
-  ``propulsive_efficiency`` (T V / P_batt), ``load_factor`` (L / W). Radau collocation has no
-  equations at t = 0, so the initial row has states only (controls and forces left empty);
-- ``spanwise``: one row per (condition, wing strip): ``node`` (condition name), ``y_m`` (strip
+  (``alpha_deg``, ``throttle``, ``tail_incidence_deg``), ``CL``, ``CD`` (the dynamics' drag:
+  induced, fuselage and profile), ``lift_to_drag``, ``lift_N``, ``drag_N``, ``thrust_N``,
+  ``battery_power_W``, ``battery_current_A``, ``propulsive_efficiency`` (T V / P_batt),
+  ``load_factor`` (L / W), and the flight-worthiness columns ``static_margin_percent_mac``,
+  ``trim_margin_deg`` (distance of the tail incidence from its nearer limit) and
+  ``max_cl_over_cl_max`` (the largest over the strips of wing and tail). A phase without a
+  steady start begins with an ``initial state`` row of states only (Radau collocation has no
+  equations at t = 0);
+- ``spanwise``: one row per (flown condition, surface, strip), wing and tail: ``node``
+  (condition name), ``surface`` (``wing``, ``tail``), ``strip`` (tip = 0), ``y_m`` (strip
   centre), ``strip_width_m``, ``lift_per_span_N_per_m`` (both chordwise panels of the strip, per
-  unit span), ``sectional_cl``, ``twist_deg`` (strip mean), ``spar_radius_m``,
+  unit span), ``sectional_cl``, ``reynolds_number``, ``cl_max`` (the section's stall limit at
+  that Reynolds number), ``cl_over_cl_max`` (cl / cl_min for negative cl),
+  ``profile_drag_coefficient``, ``twist_deg`` (strip mean), ``spar_radius_m``,
   ``spar_wall_thickness_m`` and ``von_mises_over_allowable`` (largest of the element's two ends;
-  <= 1 is safe);
+  <= 1 is safe; empty for a surface without a spar);
 - ``planform``: leading and trailing edges, full span, of the wing and the horizontal tail of
   the baseline and of the optimum (``design``, ``surface``, ``y_m``, ``x_leading_edge_m``,
   ``x_trailing_edge_m``).
@@ -43,11 +51,16 @@ from uav_pyomo.results.plots import (
     trajectory_figure,
 )
 from uav_pyomo.results.tables import design_table
-from uav_pyomo.scenarios.airframe import SIZING
+from uav_pyomo.scenarios.airframe import SIZING, SURFACES
+from uav_pyomo.scenarios.flight_worthiness import altitude_figure, span_figure
 from uav_pyomo.scenarios.problems import OBJECTIVE_UNITS
 from uav_pyomo.solver import ReverseTape
 
 JOULE_PER_WH = 3600.0
+#: Per-node flight-worthiness columns of ``trajectory.csv``.
+NODE_COLUMNS = ["static_margin_percent_mac", "trim_margin_deg", "max_cl_over_cl_max"]
+#: Per-strip section columns of ``spanwise.csv``.
+STRIP_COLUMNS = ["sectional_cl", "reynolds_number", "cl_max", "cl_over_cl_max", "profile_drag_coefficient"]
 #: How the figure titles name the objectives.
 OBJECTIVE_TITLES = {"min_energy": "minimum climb energy", "min_time": "minimum time to climb",
                     "max_range": "maximum range"}
@@ -112,49 +125,65 @@ def trajectory_table(scenario, values: _Values | None = None) -> pd.DataFrame:
             "state_of_charge": soc0 - energy / capacity,
         }
 
-    rows = [{"point": "initial state", "node": "", **states(b.tau.first())}]
+    nodes = scenario.flight_worthiness().nodes.set_index("node")
+    starts = set(airframe.start_conditions)
+    rows = [] if starts else [{"point": "initial state", "node": "", **states(b.tau.first())}]
     for c, (_, n) in airframe.conditions.items():
         speed = value(b.airspeed[n])
         thrust, power = value(craft.thrust[n]), value(craft.battery_power[n])
         lift, drag = value(craft.lift[n]), value(craft.drag[n])
+        cl = value(vlm.CL[c])
         rows.append({
-            "point": "collocation", "node": c, **states(n),
+            "point": "steady start" if c in starts else "collocation", "node": c, **states(n),
             "alpha_deg": math.degrees(value(b.angle_of_attack[n])), "throttle": value(b.throttle[n]),
             "tail_incidence_deg": math.degrees(value(airframe.block.aero.tail_incidence[c])),
-            "CL": value(vlm.CL[c]), "CD": value(vlm.CD[c]), "lift_to_drag": lift / drag,
+            # the dynamics' drag (induced, fuselage and the sections' profile drag) on the VLM's
+            # reference area and dynamic pressure: CD / CL = D / L
+            "CL": cl, "CD": cl * drag / lift, "lift_to_drag": lift / drag,
             "lift_N": lift, "drag_N": drag, "thrust_N": thrust, "battery_power_W": power,
             "battery_current_A": value(craft.battery_current[n]),
             "propulsive_efficiency": thrust * speed / power if power > 0 else math.nan,
             "load_factor": lift / weight,
+            **nodes.loc[c, NODE_COLUMNS].to_dict(),
         })
     return pd.DataFrame(rows)
 
 
 def spanwise_table(scenario, values: _Values | None = None) -> pd.DataFrame:
+    """Per flown condition, surface and strip (see the module docstring)."""
     value = values or _Values()
-    aero = scenario.airframe.block.aero
-    vlm, spar, wing = aero.vlm, aero.spar, aero.wing
-    surface = vlm.surface["wing"]
+    airframe = scenario.airframe
+    aero = airframe.block.aero
+    vlm, spar = aero.vlm, aero.spar
     allowable = value(spar.allowable_stress)
-    strips = list(surface.strips)
-    mesh = mesh_values(wing)
-    y_centre = 0.5 * (mesh[0, :-1, 1] + mesh[0, 1:, 1])
+    sections = scenario.flight_worthiness().strips.set_index(["node", "surface", "strip"])
     rows = []
-    for c in aero.vlm.conditions:
-        alpha = value(vlm.alpha[c])
-        for j in strips:
-            lift = sum(-value(surface.panel_force[c, i, j, 0]) * math.sin(alpha)
-                       + value(surface.panel_force[c, i, j, 2]) * math.cos(alpha) for i in surface.chordwise_panels)
-            stress = max(value(spar.von_mises_stress[c, j, end]) for end in spar.ends)
-            width = value(wing.strip_width[j])
-            rows.append({
-                "node": c, "strip": j, "y_m": y_centre[j], "strip_width_m": width,
-                "lift_per_span_N_per_m": lift / width,
-                "sectional_cl": value(surface.sectional_cl[c, j]),
-                "twist_deg": math.degrees(0.5 * (value(wing.twist[j]) + value(wing.twist[j + 1]))),
-                "spar_radius_m": value(spar.radius[j]), "spar_wall_thickness_m": value(spar.thickness[j]),
-                "von_mises_over_allowable": stress / allowable,
-            })
+    for name in SURFACES:
+        geometry, surface = aero.component(name), vlm.surface[name]
+        strips = list(surface.strips)
+        mesh = mesh_values(geometry)
+        y_centre = 0.5 * (mesh[0, :-1, 1] + mesh[0, 1:, 1])
+        for c in airframe.flown_conditions:
+            alpha = value(vlm.alpha[c])
+            for j in strips:
+                lift = sum(-value(surface.panel_force[c, i, j, 0]) * math.sin(alpha)
+                           + value(surface.panel_force[c, i, j, 2]) * math.cos(alpha)
+                           for i in surface.chordwise_panels)
+                width = value(geometry.strip_width[j])
+                structure = {"spar_radius_m": math.nan, "spar_wall_thickness_m": math.nan,
+                             "von_mises_over_allowable": math.nan}
+                if name == "wing":
+                    stress = max(value(spar.von_mises_stress[c, j, end]) for end in spar.ends)
+                    structure = {"spar_radius_m": value(spar.radius[j]),
+                                 "spar_wall_thickness_m": value(spar.thickness[j]),
+                                 "von_mises_over_allowable": stress / allowable}
+                rows.append({
+                    "node": c, "surface": name, "strip": j, "y_m": y_centre[j], "strip_width_m": width,
+                    "lift_per_span_N_per_m": lift / width,
+                    **sections.loc[(c, name, j), STRIP_COLUMNS].to_dict(),
+                    "twist_deg": math.degrees(0.5 * (value(geometry.twist[j]) + value(geometry.twist[j + 1]))),
+                    **structure,
+                })
     return pd.DataFrame(rows)
 
 
@@ -207,7 +236,7 @@ def figure_title(scenario, what: str) -> str:
 
 def _spanwise_node_labels(scenario, trajectory: pd.DataFrame) -> dict:
     """The first, the middle and the sizing condition, each said in an engineer's words."""
-    nodes = trajectory[trajectory["point"] == "collocation"]
+    nodes = trajectory[trajectory["node"] != ""]
     labels = {}
     for row in (nodes.iloc[0], nodes.iloc[len(nodes) // 2]):
         labels[row["node"]] = (f"{row['node']} (t = {row['time_s']:.1f} s, "
@@ -231,10 +260,13 @@ def scenario_figures(scenario) -> dict:
         "power_energy_plot": power_energy_figure(trajectory,
                                                  figure_title(scenario, "battery power and energy")),
         "spanwise_lift_plot": spanwise_figure(
-            spanwise, semi_span, figure_title(scenario, "wing lift per span"),
+            spanwise[spanwise["surface"] == "wing"], semi_span, figure_title(scenario, "wing lift per span"),
             node_labels=_spanwise_node_labels(scenario, trajectory)),
         "planform_plot": planform_figure(planform_table(scenario),
                                          figure_title(scenario, "planform, wing and tail")),
+        "stall_margin_plot": span_figure(scenario, scenario.flight_worthiness().strips,
+                                         figure_title(scenario, "cl / cl_max at the most critical condition")),
+        "altitude_distance_plot": altitude_figure(scenario, figure_title(scenario, "altitude against distance")),
     }
 
 
@@ -257,6 +289,8 @@ def scenario_summary(scenario) -> dict:
         "max_von_mises_over_allowable": float(spanwise["von_mises_over_allowable"].max()),
         "min_state_of_charge": float(trajectory["state_of_charge"].min()),
         "flight_conditions": len(airframe.block.conditions),
+        "flight_worthiness": dict(scenario.flight_worthiness().values),
+        "initialization_notes": list(scenario.initialization_notes),
     }
     if scenario.coarse_objective is not None:
         summary["coarse_start_objective"] = {"value": scenario.coarse_objective,
