@@ -23,8 +23,8 @@ Tables (file stem -> DataFrame):
   unit span), ``sectional_cl``, ``reynolds_number``, ``cl_max`` (the section's stall limit at
   that Reynolds number), ``cl_over_cl_max`` (cl / cl_min for negative cl),
   ``profile_drag_coefficient``, ``twist_deg`` (strip mean), ``spar_radius_m``,
-  ``spar_wall_thickness_m`` and ``von_mises_over_allowable`` (largest of the element's two ends;
-  <= 1 is safe; empty for a surface without a spar);
+  ``spar_wall_thickness_m`` and ``von_mises_over_allowable`` (the surface's own spar: largest of
+  the element's two ends; <= 1 is safe);
 - ``planform``: leading and trailing edges, full span, of the wing and the horizontal tail of
   the baseline and of the optimum (``design``, ``surface``, ``y_m``, ``x_leading_edge_m``,
   ``x_trailing_edge_m``).
@@ -95,10 +95,11 @@ def baseline_values(scenario) -> dict:
     incidence = math.radians(cfg.wing.incidence_deg)
     for k, twist in enumerate(cfg.wing.twist_cp_deg):
         values[aero.wing.twist_cp[k].name] = math.radians(twist) + incidence
-    for k, r in enumerate(cfg.wing.spar.radius_cp_m):
-        values[aero.spar.radius_cp[k].name] = r
-    for k, t in enumerate(cfg.wing.spar.thickness_cp_m):
-        values[aero.spar.thickness_cp[k].name] = t
+    for spar, data in ((aero.spar, cfg.wing.spar), (aero.tail_spar, cfg.tail.spar)):
+        for k, r in enumerate(data.radius_cp_m):
+            values[spar.radius_cp[k].name] = r
+        for k, t in enumerate(data.thickness_cp_m):
+            values[spar.thickness_cp[k].name] = t
     return values
 
 
@@ -154,8 +155,8 @@ def spanwise_table(scenario, values: _Values | None = None) -> pd.DataFrame:
     value = values or _Values()
     airframe = scenario.airframe
     aero = airframe.block.aero
-    vlm, spar = aero.vlm, aero.spar
-    allowable = value(spar.allowable_stress)
+    vlm = aero.vlm
+    spars = {"wing": aero.spar, "tail": aero.tail_spar}
     sections = scenario.flight_worthiness().strips.set_index(["node", "surface", "strip"])
     rows = []
     for name in SURFACES:
@@ -170,19 +171,15 @@ def spanwise_table(scenario, values: _Values | None = None) -> pd.DataFrame:
                            + value(surface.panel_force[c, i, j, 2]) * math.cos(alpha)
                            for i in surface.chordwise_panels)
                 width = value(geometry.strip_width[j])
-                structure = {"spar_radius_m": math.nan, "spar_wall_thickness_m": math.nan,
-                             "von_mises_over_allowable": math.nan}
-                if name == "wing":
-                    stress = max(value(spar.von_mises_stress[c, j, end]) for end in spar.ends)
-                    structure = {"spar_radius_m": value(spar.radius[j]),
-                                 "spar_wall_thickness_m": value(spar.thickness[j]),
-                                 "von_mises_over_allowable": stress / allowable}
+                spar = spars[name]
+                stress = max(value(spar.von_mises_stress[c, j, end]) for end in spar.ends)
                 rows.append({
                     "node": c, "surface": name, "strip": j, "y_m": y_centre[j], "strip_width_m": width,
                     "lift_per_span_N_per_m": lift / width,
                     **sections.loc[(c, name, j), STRIP_COLUMNS].to_dict(),
                     "twist_deg": math.degrees(0.5 * (value(geometry.twist[j]) + value(geometry.twist[j + 1]))),
-                    **structure,
+                    "spar_radius_m": value(spar.radius[j]), "spar_wall_thickness_m": value(spar.thickness[j]),
+                    "von_mises_over_allowable": stress / value(spar.allowable_stress),
                 })
     return pd.DataFrame(rows)
 
@@ -284,6 +281,7 @@ def scenario_summary(scenario) -> dict:
         "battery_energy_used_Wh": value(phase.final("battery_energy_used")) / JOULE_PER_WH,
         "final_distance_m": value(phase.final("distance")),
         "total_mass_kg": value(mass.total_mass), "spar_mass_kg": value(mass.spar_mass),
+        "tail_spar_mass_kg": value(mass.tail_spar_mass),
         "battery_mass_kg": value(mass.battery_mass), "cg_x_m": value(mass.cg_x),
         "wing_span_m": value(airframe.block.aero.wing.span),
         "max_von_mises_over_allowable": float(spanwise["von_mises_over_allowable"].max()),
