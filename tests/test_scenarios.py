@@ -506,6 +506,7 @@ def test_cli_optimal_run_writes_the_documented_files(tmp_path):
                  "altitude_distance_plot.png"):
         assert (out / name).exists(), name
     assert set(summary["details"]["flight_worthiness"]) == set(FLIGHT_WORTHINESS_KEYS)
+    assert summary["details"]["flight_worthiness_limits_violated"] == []
     for column in ("static_margin_percent_mac", "trim_margin_deg", "max_cl_over_cl_max"):
         assert trajectory[column].notna().all(), column
     for column in ("surface", "cl_max", "cl_over_cl_max", "profile_drag_coefficient"):

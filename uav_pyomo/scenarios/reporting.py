@@ -52,7 +52,7 @@ from uav_pyomo.results.plots import (
 )
 from uav_pyomo.results.tables import design_table
 from uav_pyomo.scenarios.airframe import SIZING, SURFACES
-from uav_pyomo.scenarios.flight_worthiness import altitude_figure, span_figure
+from uav_pyomo.scenarios.flight_worthiness import altitude_figure, check_limits, span_figure
 from uav_pyomo.scenarios.problems import OBJECTIVE_UNITS
 from uav_pyomo.solver import ReverseTape
 
@@ -288,6 +288,7 @@ def scenario_summary(scenario) -> dict:
         "min_state_of_charge": float(trajectory["state_of_charge"].min()),
         "flight_conditions": len(airframe.block.conditions),
         "flight_worthiness": dict(scenario.flight_worthiness().values),
+        "flight_worthiness_limits_violated": check_limits(scenario, scenario.flight_worthiness().values),
         "initialization_notes": list(scenario.initialization_notes),
     }
     if scenario.coarse_objective is not None:
