@@ -482,7 +482,7 @@ def test_figures_are_written_by_write_results(tmp_path, trajectory):
 # --- a solved scenario's results folder, read the way a user reads it --------------------------
 
 PLOTS = ("trajectory_plot", "controls_plot", "power_energy_plot", "spanwise_lift_plot",
-         "planform_plot", "convergence")
+         "planform_plot", "stall_margin_plot", "altitude_distance_plot", "convergence")
 
 
 @pytest.fixture(scope="module")

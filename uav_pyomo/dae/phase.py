@@ -310,8 +310,11 @@ class Phase:
                 doc="I_batt <= I_max")
         if has("battery_energy_capacity") is not None:
             usable = 1.0 - limits.min_state_of_charge
+            # as a fraction of the capacity: an O(1) row, whose slack (up to the usable fraction)
+            # times its multiplier is the complementarity IPOPT and the certificate see; in joules
+            # an inactive limit's slack of 1e5-1e6 J turned a multiplier of 1e-11 into 1e-6
             b.state_of_charge_limit = pyo.Constraint(
-                points, rule=lambda _, n: b.battery_energy_used[n] <= usable * craft.battery_energy_capacity,
+                points, rule=lambda _, n: b.battery_energy_used[n] / craft.battery_energy_capacity <= usable,
                 doc="state of charge 1 - E_used / capacity >= minimum")
 
     # ------------------------------------------------------------------ access

@@ -220,7 +220,9 @@ def span_figure(scenario, strips: pd.DataFrame | None = None, title: str | None 
     axis.axhline(1.0, color="k", lw=0.8, ls="--")
     axis.set_xlabel("strip (tip = 0)")
     axis.set_ylabel("cl / cl_max(Re)")
-    axis.set_title(title or f"sectional cl over its stall limit at {critical}")
+    axis.set_title(f"sectional cl over its stall limit at {critical}")
+    if title:
+        figure.suptitle(title)
     axis.legend()
     figure.tight_layout()
     return figure
@@ -240,6 +242,6 @@ def altitude_figure(scenario, title: str | None = None):
     axis.set_xlabel("distance (m)")
     axis.set_ylabel("altitude (m)")
     if title:
-        axis.set_title(title)
+        figure.suptitle(title)
     figure.tight_layout()
     return figure
