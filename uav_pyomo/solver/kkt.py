@@ -1,9 +1,11 @@
 """Independent KKT certificate of a solved Pyomo model.
 
 The certificate re-derives every derivative it needs by reverse-mode differentiation directly on
-the Pyomo expression graph (:class:`uav_pyomo.solver.pyomo_ad.ReverseTape`, two sweeps: the
-objective gradient and ``J' y``), so it shares nothing with the CasADi functions the solver used:
-a wrong conversion, a wrong Jacobian or Hessian, or a wrong multiplier sign shows up here.
+the Pyomo expression graph (:class:`uav_pyomo.solver.family_tape.FamilyTape`, evaluated in numpy
+by families of expressions of one shape; two sweeps: the objective gradient and ``J' y``), so it
+shares nothing with the CasADi functions the solver used: a wrong conversion, a wrong Jacobian or
+Hessian, or a wrong multiplier sign shows up here. The residual checks are numpy over all
+constraints and variables; only the worst entries' names are looked up.
 
 With the multiplier convention of :mod:`uav_pyomo.solver.cyipopt_solver` (sensitivities of the
 objective as stated to each bound), the KKT conditions checked are
@@ -27,7 +29,7 @@ import pyomo.environ as pyo
 from pyomo.common.collections import ComponentMap
 from pyomo.core.base.suffix import SuffixFinder
 
-from uav_pyomo.solver.pyomo_ad import ReverseTape
+from uav_pyomo.solver.family_tape import FamilyTape
 
 
 @dataclass
@@ -134,20 +136,20 @@ class KKTReport:
         )
 
 
-def _relative(violation, val, lb, ub, scale) -> float:
-    """Scaled violation relative to the bound it violates (see KKTReport)."""
-    if violation == 0.0:
-        return 0.0
-    bound = lb if val < lb else ub
-    scale = float(scale)
-    return violation * scale / max(1.0, abs(bound) * scale)
+def _relative(violation, val, lb, ub, scale) -> np.ndarray:
+    """Scaled violations relative to the bounds they violate (see KKTReport), elementwise."""
+    bound = np.abs(np.where(val < lb, lb, ub))
+    with np.errstate(invalid="ignore"):
+        return np.where(violation == 0.0, 0.0,
+                        violation * scale / np.maximum(1.0, bound * scale))
 
 
-def _complementarity(multiplier: float, slack: float, bound: float, objective_size: float) -> float:
-    """See :attr:`KKTReport.complementarity`."""
-    product = abs(multiplier * slack)
-    return min(product / (max(1.0, abs(multiplier)) * max(1.0, abs(bound))),
-               product / (1.0 + objective_size))
+def _complementarity(multiplier, slack, bound, objective_size: float) -> np.ndarray:
+    """See :attr:`KKTReport.complementarity` (elementwise)."""
+    product = np.abs(multiplier * slack)
+    return np.minimum(product / (np.maximum(1.0, np.abs(multiplier))
+                                 * np.maximum(1.0, np.abs(bound))),
+                      product / (1.0 + objective_size))
 
 
 def _multiplier_maps(model, results):
@@ -161,14 +163,31 @@ def _multiplier_maps(model, results):
     return tuple(maps)
 
 
+def _values_of(mapping, components) -> np.ndarray:
+    """``mapping[c]`` of every component (0 where missing or None)."""
+    return np.array([float(v or 0.0) for v in map(mapping.get, components)], dtype=float)
+
+
+def _bounds(values) -> np.ndarray:
+    """Bounds as floats, ``None`` as NaN (replaced by the caller with the right infinity)."""
+    return np.array([np.nan if v is None else float(v) for v in values], dtype=float)
+
+
 @dataclass
 class _Residuals:
-    """Per-entry residuals as ``(component name, value)``, collected by kind."""
+    """Residual entries by kind: values and the components they belong to, in the order the
+    entries are reported (constraints before variables: the order of equal residuals)."""
 
     feasibility: list = field(default_factory=list)
     feasibility_scaled: list = field(default_factory=list)
     complementarity: list = field(default_factory=list)
     signs: list = field(default_factory=list)
+
+    @staticmethod
+    def add(kind: list, components, values, chosen) -> None:
+        """Append the ``chosen`` entries (a boolean mask) of ``values`` to ``kind``."""
+        where = np.flatnonzero(chosen)
+        kind.append((np.asarray(values, dtype=float)[where], [components[k] for k in where]))
 
 
 @dataclass
@@ -197,103 +216,104 @@ class _Derivatives:
     constraint_term: np.ndarray
 
 
-def _derivatives(objective, constraints, duals) -> _Derivatives:
+def _derivatives(objective, bodies, constraints, duals) -> _Derivatives:
     """Constraint bodies, ``grad f`` and ``J' y`` by two reverse sweeps of one tape."""
-    roots = ([objective.expr] if objective is not None else []) + [c.body for c in constraints]
-    tape = ReverseTape(roots)
-    bodies = tape.root_values[1:] if objective is not None else tape.root_values
-    objective_size = abs(float(tape.root_values[0])) if objective is not None else 0.0
-    y = np.array([float(duals.get(con, 0.0) or 0.0) for con in constraints])
+    roots = ([objective.expr] if objective is not None else []) + bodies
+    tape = FamilyTape(roots)
     offset = 1 if objective is not None else 0
+    objective_size = abs(float(tape.root_values[0])) if objective is not None else 0.0
+    y = _values_of(duals, constraints)
     weights = np.zeros(len(roots))
     if objective is not None:
         weights[0] = 1.0
     objective_gradient = tape.gradient(weights)
     weights[:] = 0.0
     weights[offset:] = y
-    return _Derivatives(tape.variables, bodies, objective_size, y, objective_gradient,
-                        tape.gradient(weights))
+    return _Derivatives(tape.variables, tape.root_values[offset:], objective_size, y,
+                        objective_gradient, tape.gradient(weights))
 
 
-def _check_constraints(constraints, derivatives, sense, scaling, residuals) -> None:
+def _check_constraints(constraints, lb, ub, scale, derivatives, sense, residuals) -> None:
     """Feasibility, complementarity and multiplier signs of the constraints."""
-    objective_size = derivatives.objective_size
-    for con, body, multiplier in zip(constraints, derivatives.bodies, derivatives.y):
-        lb = -np.inf if con.lb is None else float(con.lb)
-        ub = np.inf if con.ub is None else float(con.ub)
-        violation = max(lb - body, body - ub, 0.0)
-        residuals.feasibility.append((con.name, violation))
-        scaled_violation = _relative(violation, body, lb, ub, scaling.find(con))
-        if lb != ub:
-            scaled_violation = min(scaled_violation, _relative(violation, body, lb, ub, 1.0))
-        residuals.feasibility_scaled.append((con.name, scaled_violation))
-        if lb != ub:
-            lower_part, upper_part = max(sense * multiplier, 0.0), max(-sense * multiplier, 0.0)
-            if lower_part > 0.0:
-                if np.isfinite(lb):
-                    residuals.complementarity.append((con.name, _complementarity(
-                        lower_part, body - lb, lb, objective_size)))
-                else:
-                    residuals.signs.append((con.name, lower_part))
-            if upper_part > 0.0:
-                if np.isfinite(ub):
-                    residuals.complementarity.append((con.name, _complementarity(
-                        upper_part, ub - body, ub, objective_size)))
-                else:
-                    residuals.signs.append((con.name, upper_part))
+    body, y = derivatives.bodies, derivatives.y
+    violation = np.maximum(np.maximum(lb - body, body - ub), 0.0)
+    residuals.add(residuals.feasibility, constraints, violation, np.ones(len(body), bool))
+    inequality = lb != ub
+    scaled = _relative(violation, body, lb, ub, scale)
+    scaled = np.where(inequality, np.minimum(scaled, _relative(violation, body, lb, ub, 1.0)),
+                      scaled)
+    residuals.add(residuals.feasibility_scaled, constraints, scaled, np.ones(len(body), bool))
+    # a multiplier acts on one bound: the lower one if sense * y > 0, else the upper one
+    lower_part = np.where(inequality, np.maximum(sense * y, 0.0), 0.0)
+    upper_part = np.where(inequality, np.maximum(-sense * y, 0.0), 0.0)
+    part = np.maximum(lower_part, upper_part)
+    on_lower = lower_part > 0.0
+    bound = np.where(on_lower, lb, ub)
+    slack = np.where(on_lower, body - lb, ub - body)
+    finite = np.isfinite(bound)
+    with np.errstate(invalid="ignore"):
+        complementarity = _complementarity(part, slack, bound, derivatives.objective_size)
+    # one list per kind, in constraint order (each constraint adds at most one entry)
+    residuals.add(residuals.complementarity, constraints, complementarity, (part > 0.0) & finite)
+    residuals.add(residuals.signs, constraints, part, (part > 0.0) & ~finite)
 
 
 def _check_variables(derivatives, lower_duals, upper_duals, sense, residuals):
     """Bound feasibility, complementarity and signs of the variables; return the gradient of
     the Lagrangian and the size of its largest part, per variable."""
-    objective_gradient = derivatives.objective_gradient
-    constraint_term = derivatives.constraint_term
-    residual = objective_gradient - constraint_term
-    scale = np.maximum(np.abs(objective_gradient), np.abs(constraint_term))
-    for j, var in enumerate(derivatives.variables):
-        zl = float(lower_duals.get(var, 0.0) or 0.0)
-        zu = float(upper_duals.get(var, 0.0) or 0.0)
-        residual[j] -= zl + zu
-        scale[j] = max(scale[j], abs(zl), abs(zu))
-        val = float(var.value)
-        lb, ub = var.lb, var.ub
-        bound_violation = max((lb - val) if lb is not None else 0.0,
-                              (val - ub) if ub is not None else 0.0, 0.0)
-        if bound_violation > 0.0:
-            residuals.feasibility.append((var.name, bound_violation))
-            residuals.feasibility_scaled.append((var.name, _relative(
-                bound_violation, val, -np.inf if lb is None else lb, np.inf if ub is None else ub,
-                1.0)))
-        for z, bound, wrong_sign in ((zl, lb, sense * zl < 0.0), (zu, ub, sense * zu > 0.0)):
-            if z == 0.0:
-                continue
-            if bound is None or wrong_sign:
-                residuals.signs.append((var.name, abs(z)))
-            else:
-                residuals.complementarity.append((var.name, _complementarity(
-                    z, val - bound, bound, derivatives.objective_size)))
+    variables = derivatives.variables
+    zl, zu = _values_of(lower_duals, variables), _values_of(upper_duals, variables)
+    residual = derivatives.objective_gradient - derivatives.constraint_term - (zl + zu)
+    scale = np.maximum.reduce([np.abs(derivatives.objective_gradient),
+                               np.abs(derivatives.constraint_term), np.abs(zl), np.abs(zu)])
+    val = np.array([v.value for v in variables], dtype=float)
+    lb, ub = _bounds(v.lb for v in variables), _bounds(v.ub for v in variables)
+    lb, ub = np.where(np.isnan(lb), -np.inf, lb), np.where(np.isnan(ub), np.inf, ub)
+    bound_violation = np.maximum(np.maximum(lb - val, val - ub), 0.0)
+    violated = bound_violation > 0.0
+    residuals.add(residuals.feasibility, variables, bound_violation, violated)
+    residuals.add(residuals.feasibility_scaled, variables,
+                  _relative(bound_violation, val, lb, ub, 1.0), violated)
+    # per variable its lower then its upper bound multiplier: shape (n, 2), read row by row
+    z = np.stack([zl, zu], axis=1)
+    bound = np.stack([lb, ub], axis=1)
+    wrong_sign = np.stack([sense * zl < 0.0, sense * zu > 0.0], axis=1)
+    given = z != 0.0
+    sign_entry = given & (~np.isfinite(bound) | wrong_sign)
+    with np.errstate(invalid="ignore"):
+        complementarity = _complementarity(z, val[:, None] - bound, bound,
+                                           derivatives.objective_size)
+    pairs = [var for var in variables for _ in range(2)]
+    residuals.add(residuals.complementarity, pairs, complementarity.ravel(),
+                  (given & ~sign_entry).ravel())
+    residuals.add(residuals.signs, pairs, np.abs(z).ravel(), sign_entry.ravel())
     return residual, scale
 
 
 def _report(residuals, variables, residual, scale, n_constraints, n_worst) -> KKTReport:
-    """The largest residual of every kind and the table of the worst entries."""
+    """The largest residual of every kind and the table of the worst entries (the names of
+    the worst entries only are looked up)."""
     stationarity = np.abs(residual)
     stationarity_relative = stationarity / (1.0 + scale)
     rows = []  # kind, component, value
 
-    def worst(kind, entries):
-        entries = sorted(entries, key=lambda item: -item[1])[:n_worst]
-        rows.extend((kind, name, val) for name, val in entries if val > 0.0)
-        return entries[0][1] if entries else 0.0
+    def worst(kind, parts):
+        values = np.concatenate([v for v, _ in parts]) if parts else np.zeros(0)
+        components = [c for _, part in parts for c in part]
+        order = np.argsort(-values, kind="stable")[:n_worst]
+        rows.extend((kind, components[k].name, float(values[k])) for k in order
+                    if values[k] > 0.0)
+        return float(values[order[0]]) if len(order) else 0.0
 
     order = np.argsort(-stationarity_relative)[:n_worst]
+    scaled = [v for v, _ in residuals.feasibility_scaled]
     return KKTReport(
         primal_infeasibility=worst("primal_infeasibility", residuals.feasibility),
-        primal_infeasibility_scaled=max((v for _, v in residuals.feasibility_scaled), default=0.0),
+        primal_infeasibility_scaled=float(np.concatenate(scaled).max(initial=0.0)),
         stationarity=float(stationarity.max(initial=0.0)),
         stationarity_relative=worst(
             "stationarity_relative",
-            [(variables[j].name, float(stationarity_relative[j])) for j in order],
+            [(stationarity_relative[order], [variables[j] for j in order])],
         ),
         complementarity=worst("complementarity", residuals.complementarity),
         sign_violation=worst("sign_violation", residuals.signs),
@@ -327,14 +347,21 @@ def kkt_certificate(model, results=None, n_worst: int = 10) -> KKTReport:
     objective = objectives[0] if objectives else None
     sense = 1.0 if objective is None or objective.sense == pyo.minimize else -1.0
     scaling = SuffixFinder("scaling_factor", default=1.0, context=model)
-    constraints = [
-        con for con in model.component_data_objects(pyo.Constraint, active=True, descend_into=True)
-        if con.has_lb() or con.has_ub()
-    ]
-    derivatives = _derivatives(objective, constraints, duals)
+    constraints, bodies, lower, upper = [], [], [], []
+    for con in model.component_data_objects(pyo.Constraint, active=True, descend_into=True):
+        lb, body, ub = con.to_bounded_expression(evaluate_bounds=True)
+        if lb is not None or ub is not None:
+            constraints.append(con)
+            bodies.append(body)
+            lower.append(lb)
+            upper.append(ub)
+    lb, ub = _bounds(lower), _bounds(upper)
+    lb, ub = np.where(np.isnan(lb), -np.inf, lb), np.where(np.isnan(ub), np.inf, ub)
+    scale = np.array([float(scaling.find(con)) for con in constraints], dtype=float)
+    derivatives = _derivatives(objective, bodies, constraints, duals)
     residuals = _Residuals()
     # constraints before variables: the order in which equal residuals are reported
-    _check_constraints(constraints, derivatives, sense, scaling, residuals)
+    _check_constraints(constraints, lb, ub, scale, derivatives, sense, residuals)
     residual, scale = _check_variables(derivatives, lower_duals, upper_duals, sense, residuals)
     return _report(residuals, derivatives.variables, residual, scale, len(constraints), n_worst)
 
