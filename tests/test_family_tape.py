@@ -41,7 +41,9 @@ def test_every_expression_type_shared_nodes_and_bilinear_sums():
         sum(m.c[i] * m.g[i] for i in m.i),  # a bilinear sum, recorded in bulk
         sum(m.c[i] * m.g[20 - i] for i in m.i) + sum(m.g[i] * m.g[i] for i in m.i),
         sum(m.c[i] * m.c[i] for i in m.i),
-        sum(m.c[i] * m.g[i] for i in m.i if i != 3) + 2.0 * m.g[3],  # falls back to the walk
+        sum(m.c[i] * m.g[i] for i in m.i if i != 3) + 2.0 * m.g[3],  # numbers as factors
+        sum((i + 1.5) * m.g[i] for i in m.i) + m.x,  # a linear expression and a new variable
+        sum(m.c[i] * m.g[i] for i in m.i) * m.k,  # a Param: left to the walk
         pyo.log(m.z) + 1.0, pyo.log(m.z) + 2.0,  # one family of two instances
     ]
     rng = np.random.default_rng(3)

@@ -24,7 +24,9 @@ extension  object                      written as
 ``.txt``
 ========== =========================== ===================================================
 
-Names may contain ``/`` for subfolders (``"dtp/design.csv"``).
+Names may contain ``/`` for subfolders (``"dtp/design.csv"``). A :class:`DrawnWhenWritten`
+value stands for content that is only made while the folder is written (figures: the command
+line prints its summary first); its key names the group, its files go in the key's folder.
 """
 
 from __future__ import annotations
@@ -330,6 +332,35 @@ class ResultsLock:
         self.release()
 
 
+class DrawnWhenWritten:
+    """Content made only when its results folder is written (:func:`write_results`).
+
+    Parameters
+    ----------
+    draw : callable
+        ``draw() -> {file name: object}``, names relative to the folder of this entry's key
+        (key ``"figures"``: the results folder; ``"dtp/figures"``: its ``dtp/`` subfolder).
+        Called once, before anything is written: an error or a signal in it leaves no folder
+        (and an existing one untouched), as one while writing does.
+    """
+
+    def __init__(self, draw) -> None:
+        self.draw = draw
+
+
+def _drawn(content: Mapping[str, object]) -> dict[str, object]:
+    """``content`` with every :class:`DrawnWhenWritten` entry replaced by what it draws."""
+    items = {}
+    for name, item in content.items():
+        if isinstance(item, DrawnWhenWritten):
+            folder = PurePosixPath(name).parent
+            items.update({str(folder / drawn) if str(folder) != "." else drawn: value
+                          for drawn, value in item.draw().items()})
+        else:
+            items[name] = item
+    return items
+
+
 def _relative_path(name: str) -> PurePosixPath:
     path = PurePosixPath(name)
     if path.is_absolute() or not path.parts or ".." in path.parts:
@@ -379,7 +410,8 @@ def write_results(
     directory
         The results folder; its parent folders are created if needed.
     content
-        Relative file names (extension gives the format) to DataFrames, mappings, Figures, text.
+        Relative file names (extension gives the format) to DataFrames, mappings, Figures, text,
+        or :class:`DrawnWhenWritten` groups (drawn here, before anything is written).
     overwrite
         Replace an existing folder if it is empty or holds only what this tool wrote there
         (:func:`check_target`). Without it an existing folder raises ``FileExistsError``
@@ -394,7 +426,10 @@ def write_results(
         The absolute path of the folder written.
     """
     target = check_target(directory, overwrite)
-    items = [(_relative_path(name), item) for name, item in content.items()]
+    for name, item in content.items():
+        if not isinstance(item, DrawnWhenWritten):
+            _relative_path(name)  # bad names are refused before anything is drawn
+    items = [(_relative_path(name), item) for name, item in _drawn(content).items()]
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_staging(target.parent)
     staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(target, "partial"), dir=target.parent))

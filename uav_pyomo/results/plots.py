@@ -16,11 +16,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 CONTROL_COLUMNS = ("alpha_deg", "throttle", "tail_incidence_deg")
 POWER_COLUMNS = ("battery_power_W", "battery_energy_used_Wh", "state_of_charge")
@@ -62,6 +64,11 @@ def _line_style(label: str) -> dict:
 
 
 def _new_figure(rows: int, width: float = 7.5, height: float = 2.4) -> Figure:
+    # imported here, where a figure is drawn: matplotlib (with the pyplot import Pyomo's
+    # deferred-import hook adds to it) takes seconds, and a run needs it only for its figures
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height * rows + 0.8), layout="constrained")
     FigureCanvasAgg(fig)
     return fig

@@ -240,10 +240,10 @@ def report(problem, results, config, options: RunOptions, timings: dict, *, cert
            ) -> tuple[dict, dict, object]:
     """The results folder's content of a solved (or stopped) problem at its current point:
     ``(content, summary, sensitivities)``; the certificate and sensitivities only with
-    ``certify`` (and sensitivities only at an optimum)."""
-    from uav_pyomo.results.files import run_summary
-    from uav_pyomo.results.plots import convergence_figure
-    from uav_pyomo.scenarios.reporting import figure_title
+    ``certify`` (and sensitivities only at an optimum). The figures (the problem's and
+    ``convergence.png``) are the entry ``figures``, drawn when the folder is written
+    (:class:`uav_pyomo.results.files.DrawnWhenWritten`): the summary comes first."""
+    from uav_pyomo.results.files import DrawnWhenWritten, run_summary
     from uav_pyomo.results.sensitivity import sensitivity_table
     from uav_pyomo.results.tables import history_table, kkt_tables, objective_units
     from uav_pyomo.solver import constraint_violations, kkt_certificate
@@ -257,17 +257,9 @@ def report(problem, results, config, options: RunOptions, timings: dict, *, cert
     report_began = time.perf_counter()
     history = history_table(results, objective_units(model))
     content: dict[str, object] = {f"{name}.csv": table for name, table in problem.tables().items()}
-    figures = getattr(problem, "figures", None)
-    if figures is not None:
-        content.update({f"{name}.png": figure for name, figure in figures().items()})
-    clash = sorted(set(content) & set(RESERVED_FILES))
-    if clash:
-        raise ValueError(f"the problem's tables or figures {clash} would replace files "
-                         "the run writes itself; rename them")
+    _check_reserved(content)
     content["ipopt_history.csv"] = history
-    content["convergence.png"] = convergence_figure(
-        history, figure_title(problem, "IPOPT convergence") if isinstance(problem, Scenario)
-        else "IPOPT convergence")
+    content["figures"] = DrawnWhenWritten(lambda: _figures(problem, history))
     if certificate is not None:
         content["kkt_certificate.csv"], content["kkt_worst.csv"] = kkt_tables(certificate)
     sensitivities = None
@@ -285,6 +277,28 @@ def report(problem, results, config, options: RunOptions, timings: dict, *, cert
     content["summary.json"] = summary
     content["configuration.json"] = config.to_dict()
     return content, summary, sensitivities
+
+
+def _check_reserved(content) -> None:
+    """Refuse a problem's table or figure that would replace a file the run writes itself."""
+    clash = sorted(set(content) & set(RESERVED_FILES))
+    if clash:
+        raise ValueError(f"the problem's tables or figures {clash} would replace files "
+                         "the run writes itself; rename them")
+
+
+def _figures(problem, history) -> dict:
+    """The problem's figures and the convergence figure, as results-folder content."""
+    from uav_pyomo.results.plots import convergence_figure
+    from uav_pyomo.scenarios.reporting import figure_title
+
+    figures = getattr(problem, "figures", None)
+    content = {f"{name}.png": figure for name, figure in (figures() if figures else {}).items()}
+    _check_reserved(content)
+    content["convergence.png"] = convergence_figure(
+        history, figure_title(problem, "IPOPT convergence") if isinstance(problem, Scenario)
+        else "IPOPT convergence")
+    return content
 
 
 def run_problem(builder: Callable, config, options: RunOptions | None = None, *,

@@ -40,7 +40,7 @@ from itertools import chain
 from operator import attrgetter
 
 import numpy as np
-from pyomo.common.numeric_types import value
+from pyomo.common.numeric_types import native_numeric_types, value
 from pyomo.core.expr import numeric_expr as ne
 from pyomo.core.expr import relational_expr as rel
 
@@ -325,8 +325,7 @@ class FamilyTape:
         self._variable_slots: list[int] = []
         self._slot_values: list[float] = []  # of the leaves; instances' slots get NaN
         self._families: dict[tuple, _Family] = {}
-        self._named_slot: dict[int, int] = {}   # id of a recorded named Expression -> slot
-        self._named_depth: dict[int, int] = {}  # ... -> the depth of its instance
+        self._named: dict[int, tuple] = {}  # id of a recorded named Expression -> (slot, depth)
         self._named_nodes: list = []            # kept alive: their ids stay unique
         self._variable_slot: dict[int, int] = {}
         # id of an operation node -> (walk, position); the caller's roots keep the nodes alive
@@ -359,8 +358,7 @@ class FamilyTape:
             walks.pop()
             slot = self._finish(walk)
             if walk.named is not None:
-                self._named_slot[id(walk.named)] = slot
-                self._named_depth[id(walk.named)] = walk.depth
+                self._named[id(walk.named)] = (slot, walk.depth)
                 self._named_nodes.append(walk.named)
         return slot
 
@@ -381,59 +379,71 @@ class FamilyTape:
         using its value would make that walk depend on this one).
         """
         stack, signature, leaves = walk.stack, walk.signature, walk.leaves
-        kinds, seen, named_slot = _KIND_OF_TYPE, self._seen, self._named_slot
+        kinds, seen, named = _KIND_OF_TYPE, self._seen, self._named
         slot_values, variable_slot = self._slot_values, self._variable_slot
+        depth = walk.depth
         while stack:
             node = stack.pop()
             kind = kinds.get(type(node))
             if kind is None:
                 kind = _kind_of_type(node)
             if kind > _NAMED:  # an operation
-                first = seen.get(id(node))
+                key = id(node)
+                first = seen.get(key)
                 if first is None:
-                    seen[id(node)] = (walk, len(signature))
+                    seen[key] = (walk, len(signature))
                 elif first[0] is walk:
                     signature.append((_SHARED, first[1]))
                     continue
                 elif first[0].family is not None:
                     signature.append(_LEAF)
                     leaves.append(self._shared_slot(*first))
-                    walk.depth = max(walk.depth, first[0].depth + 1)
+                    if first[0].depth >= depth:
+                        depth = first[0].depth + 1
                     continue
                 if kind in _FIXED_ARITY:
                     signature.append(kind)
-                elif kind == _SUM and node.nargs() >= _BILINEAR_TERMS and self._bilinear(walk, node):
-                    continue
+                elif kind == _SUM and node.nargs() >= _BILINEAR_TERMS:
+                    walk.depth = depth
+                    if self._bilinear(walk, node):
+                        depth = walk.depth
+                        continue
+                    signature.append(_operation_token(node, kind))
                 else:
                     signature.append(_operation_token(node, kind))
                 stack.extend(reversed(node.args))
                 continue
             signature.append(_LEAF)
-            if kind == _VARIABLE and not node.fixed:
-                slot = variable_slot.get(id(node))
+            if kind == _VARIABLE:
+                slot = variable_slot.get(id(node))  # free variables only
                 if slot is None:
-                    slot = variable_slot[id(node)] = len(slot_values)
-                    slot_values.append(float(node.value))
-                    self.variables.append(node)
-                    self._variable_slots.append(slot)
+                    slot = len(slot_values)
+                    slot_values.append(node.value)
+                    if not node.fixed:
+                        variable_slot[id(node)] = slot
+                        self.variables.append(node)
+                        self._variable_slots.append(slot)
                 leaves.append(slot)
             elif kind == _NAMED:
-                slot = named_slot.get(id(node))
-                if slot is None:
+                recorded = named.get(id(node))
+                if recorded is None:
                     signature.pop()
                     stack.append(node)
+                    walk.depth = depth
                     return node
-                leaves.append(slot)
-                walk.depth = max(walk.depth, self._named_depth[id(node)] + 1)
-            else:  # a number, a fixed variable, a Param or a sub-tree without variables
+                leaves.append(recorded[0])
+                if recorded[1] >= depth:
+                    depth = recorded[1] + 1
+            else:  # a number, a Param or a sub-tree without variables
                 leaves.append(len(slot_values))
-                slot_values.append(float(node) if kind == _NUMBER else float(value(node)))
+                slot_values.append(node if kind == _NUMBER else value(node))
+        walk.depth = depth
         return None
 
     def _bilinear(self, walk: _Walk, node) -> bool:
-        """Record a sum of products of two variables or recorded named Expressions (a
-        circulation system's ``sum_k a_ik Gamma_k``) in bulk, as the walk would; whether it
-        was one.
+        """Record a sum of products of two factors, each a number, a variable or a recorded
+        named Expression (a circulation system's ``sum_k a_ik Gamma_k``, a linear
+        expression's ``sum_k c_k x_k``) in bulk, as the walk would; whether it was one.
 
         The lookups run in ``map`` over all the factors at once; any other sum is left to the
         walk (False, nothing recorded).
@@ -445,12 +455,18 @@ class FamilyTape:
         keys = list(map(id, factors))
         slots = list(map(self._variable_slot.get, keys))
         if None in slots:
-            named = list(map(self._named_slot.get, keys))
-            slots = [v if v is not None else n for v, n in zip(slots, named)]
-            if None in slots:
-                return False
-            depths = [d for d in map(self._named_depth.get, keys) if d is not None]
-            walk.depth = max(walk.depth, max(depths) + 1)
+            named = list(map(self._named.get, keys))
+            depths = [n[1] for n in named if n is not None]
+            slots = [v if v is not None else n and n[0] for v, n in zip(slots, named)]
+            missing = [k for k, slot in enumerate(slots) if slot is None]
+            if not all(type(factors[k]) in native_numeric_types for k in missing):
+                return False  # a new variable, a Param, an expression: the walk's
+            values = self._slot_values
+            for k in missing:
+                slots[k] = len(values)
+                values.append(factors[k])
+            if depths:
+                walk.depth = max(walk.depth, 1 + max(depths))
         walk.signature.append(_operation_token(node, _SUM))
         walk.signature.extend(_PRODUCT_OF_LEAVES * len(terms))
         walk.leaves.extend(slots)
