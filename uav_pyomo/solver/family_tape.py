@@ -326,10 +326,11 @@ class FamilyTape:
         self._slot_values: list[float] = []  # of the leaves; instances' slots get NaN
         self._families: dict[tuple, _Family] = {}
         self._named: dict[int, tuple] = {}  # id of a recorded named Expression -> (slot, depth)
-        self._named_nodes: list = []            # kept alive: their ids stay unique
+        self._named_nodes: list = []        # kept alive: their ids stay unique
         self._variable_slot: dict[int, int] = {}
-        # id of an operation node -> (walk, position); the caller's roots keep the nodes alive
+        # id of an operation node -> (walk, position); ``roots`` keeps the nodes alive
         self._seen: dict[int, tuple] = {}
+        roots = list(roots)
         collecting = gc.isenabled()
         gc.disable()  # the walk allocates millions of small objects and frees none
         try:
