@@ -17,7 +17,7 @@ panels (half wing) at the axis' nfe.
 Usage::
 
     python benchmarks/bench_scaling.py --quick          # 5 small cases, a few minutes
-    python benchmarks/bench_scaling.py                  # nfe 8..40 at 3 x 11, mesh 3 x 11..7 x 31 at nfe 8
+    python benchmarks/bench_scaling.py                  # nfe 8..40 at 3x11, mesh 3x11..7x31 at nfe 8
     python benchmarks/bench_scaling.py --nfe 8 16 --mesh 3x11 5x21 --max-iter 10
 
 The machine's load changes every number: run it alone, or state ``uptime`` beside the table.
