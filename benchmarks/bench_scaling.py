@@ -40,8 +40,8 @@ import numpy as np
 
 FULL_NFE = (8, 16, 24, 32, 40)
 FULL_MESH = ((3, 11), (3, 15), (5, 21), (7, 31))
-QUICK_NFE = (8, 12, 16)
-QUICK_MESH = ((3, 11), (3, 15), (5, 15))
+QUICK_NFE = (8, 16, 24)
+QUICK_MESH = ((3, 11), (5, 15), (5, 21))
 #: IPOPT's timing-statistics lines (wall seconds) that make up the per-iteration split.
 LINEAR_SOLVER_LINES = ("LinearSystemSymbolicFactorization", "LinearSystemFactorization",
                        "LinearSystemBackSolve")
