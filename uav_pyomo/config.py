@@ -30,7 +30,7 @@ from pathlib import Path
 from types import MappingProxyType
 
 from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN
-from uav_pyomo.blocks.block_tools import ConfigError, Domain, DomainError, check_domains, number
+from uav_pyomo.blocks.block_tools import Choice, ConfigError, Domain, DomainError, check_domains, number, ranged
 from uav_pyomo.blocks.geometry import (ROOT_CHORD_DOMAIN, SPAN_DOMAIN, TAPER_DOMAIN, THICKNESS_TO_CHORD_DOMAIN,
                                        TWIST_CP_COUNT_DOMAIN)
 from uav_pyomo.blocks.mass_balance import MassConfig
@@ -230,10 +230,53 @@ class ClimbConfig(_Validated):
     target_altitude_m: float = number("m", "altitude to reach", domain=ALTITUDE_DOMAIN)
 
 
+#: How the range cruise treats its altitude (``mission.cruise.altitude_mode``).
+CRUISE_ALTITUDE_MODES = Choice(("level", "free"))
+#: What limits the range cruise's energy (``mission.cruise.energy_limit``).
+CRUISE_ENERGY_LIMITS = Choice(("budget", "usable_battery"))
+
+
 @dataclass(frozen=True)
 class CruiseConfig(_Validated):
+    """The range mission's cruise.
+
+    ``altitude_mode``: ``level`` holds the flight-path angle at zero (the altitude stays at
+    ``altitude_m``); ``free`` makes altitude and flight-path angle free trajectory states
+    between ``altitude_min_m`` and ``altitude_max_m``, from steady level flight at
+    ``altitude_m``. ``energy_limit``: ``budget`` bounds the energy used by ``energy_budget_Wh``;
+    ``usable_battery`` flies until the state of charge reaches ``battery.min_state_of_charge``
+    (from ``initial_state.state_of_charge``), and ``energy_budget_Wh`` is not used.
+    """
+
     energy_budget_Wh: float = number("Wh", "battery energy available for the range mission", gt=0.0)
-    altitude_m: float = number("m", "cruise altitude", domain=ALTITUDE_DOMAIN)
+    altitude_m: float = number("m", "cruise altitude (the start of a free-altitude cruise)",
+                               domain=ALTITUDE_DOMAIN)
+    altitude_mode: str = ranged(domain=CRUISE_ALTITUDE_MODES,
+                                doc="'level' (gamma = 0 throughout) or 'free' (altitude and gamma free)")
+    altitude_min_m: float = number("m", "altitude floor of a free-altitude cruise", domain=ALTITUDE_DOMAIN)
+    altitude_max_m: float = number("m", "altitude ceiling of a free-altitude cruise", domain=ALTITUDE_DOMAIN)
+    energy_limit: str = ranged(domain=CRUISE_ENERGY_LIMITS,
+                               doc="'budget' (energy_budget_Wh) or 'usable_battery' (down to the "
+                                   "battery's minimum state of charge)")
+
+    def _check(self):
+        if not self.altitude_min_m < self.altitude_max_m:
+            raise ConfigError("altitude_min_m", self.altitude_min_m,
+                              f"must be < altitude_max_m = {self.altitude_max_m}")
+        if not self.altitude_min_m <= self.altitude_m <= self.altitude_max_m:
+            raise ConfigError("altitude_m", self.altitude_m,
+                              f"must lie in [altitude_min_m, altitude_max_m] = [{self.altitude_min_m}, "
+                              f"{self.altitude_max_m}] m")
+
+    @property
+    def free_altitude(self) -> bool:
+        """Whether altitude and flight-path angle are free in the cruise."""
+        return self.altitude_mode == "free"
+
+    @property
+    def on_usable_battery(self) -> bool:
+        """Whether the cruise runs on the whole usable battery instead of ``energy_budget_Wh``."""
+        return self.energy_limit == "usable_battery"
 
 
 @dataclass(frozen=True)

@@ -156,11 +156,13 @@ def _polar_phase(scenario, polar: PolarConfig):
     else:
         requirement = RangeRequirement(
             initial_altitude_m=mission.cruise.altitude_m,
-            energy_budget_kJ=mission.cruise.energy_budget_Wh * 3.6,
+            energy_budget_kJ=scenario.energy_budget_J() / 1e3,
             initial_airspeed_m_s=mission.baseline_trajectory.cruise_airspeed_m_per_s,
             descent_final_altitude_m=None)
         problem = build_range_problem(craft, requirement, cruise_config=phase_config)
         phase = problem.trajectory.phases["cruise"]
+        if scenario.free_altitude:
+            _free_altitude(phase)
     # the same steady end as the scenario (its steady start comes with the phase configuration)
     phase.require_steady_final(scenario.steady_final_states())
     if scenario.problem == "DP":
@@ -174,6 +176,15 @@ def _polar_phase(scenario, polar: PolarConfig):
             _hold_path(phase, scenario.phase)
             _trim_path(phase, craft)
     return problem, phase
+
+
+def _free_altitude(phase) -> None:
+    """Release the level cruise of :func:`~uav_pyomo.dae.trajectory.build_range_problem`: the
+    flight-path angle free but at the start (level there, as the scenario's cruise)."""
+    gamma = phase.state("flight_path_angle")
+    for t in phase.block.tau:
+        if t != phase.block.tau.first():
+            gamma[t].unfix()
 
 
 def _hold_path(phase, target) -> None:
@@ -314,7 +325,7 @@ def _trimmed_flight(scenario) -> None:
     square = FeasibilityProblem(scenario.nlp, hold=hold, relax=relax)
     _solve_trimmed_flight(scenario, square)
     if duration_held:
-        fit_energy_budget(phase)
+        fit_energy_budget(phase, scenario.energy_budget_J())
 
 
 def _trimmed_flight_or_keep(scenario) -> None:
@@ -365,15 +376,17 @@ def _solve_trimmed_flight(scenario, square) -> None:
 BUDGET_START_FRACTION = 0.995
 
 
-def fit_energy_budget(phase) -> bool:
-    """Shorten a held-duration phase whose trimmed flight needs more than its energy budget.
+def fit_energy_budget(phase, budget: float | None = None) -> bool:
+    """Shorten a held-duration phase whose trimmed flight needs more than its energy budget
+    (``budget``, J; None: the upper bound of the phase's final energy, if any).
 
     The finer aircraft of a coarse start (or the full aircraft after the polar one) has more
     drag than the guess it flies, so the guessed cruise can end past the budget (1 % at the
     published mesh); IPOPT would start by pushing the final energy into its bound and spreading
     that defect over the trajectory. With V(tau) and gamma(tau) held, energy and distance are
     integrals of the same per-node rates over the duration: scaled by ``k`` with it, they end
-    at :data:`BUDGET_START_FRACTION` of the budget. The airspeed and flight-path-angle
+    at :data:`BUDGET_START_FRACTION` of the budget (the altitude's change, an integral too, with
+    them). The airspeed and flight-path-angle
     equations are then off by (1 - k) times their rates, small in a cruise (its transients at
     the ends), which the full NLP absorbs. They are not re-solved with V(tau) and gamma(tau)
     held: the range tests' shortened cruise (wing 3 x 9 started from 2 x 7) has no trimmed
@@ -381,13 +394,13 @@ def fit_energy_budget(phase) -> bool:
     """
     b = phase.block
     final_energy = phase.final("battery_energy_used")
-    budget = final_energy.ub
+    budget = final_energy.ub if budget is None else budget
     used = final_energy.value
     if budget is None or used is None or used <= budget:
         return False
     k = BUDGET_START_FRACTION * budget / used
     b.duration.set_value(k * b.duration.value)
-    for name in ("distance", "battery_energy_used"):
+    for name in ("distance", "altitude", "battery_energy_used"):
         state, rate = phase.state(name), b.component(f"d_{name}")
         start = pyo.value(phase.initial(name))
         for t in b.tau:

@@ -13,8 +13,11 @@ Objectives (``uav_pyomo.config.OBJECTIVES``):
 - ``min_energy``: battery energy to climb from the initial state to the target altitude, level
   at both ends and at the initial airspeed at the top;
 - ``min_time``: duration of the same climb (TP, DTP; DP's time is fixed by its flight path);
-- ``max_range``: distance of a level cruise at the cruise altitude, starting at the baseline
-  cruise airspeed, on the energy budget.
+- ``max_range``: distance of a cruise from steady level flight at the cruise altitude and the
+  baseline cruise airspeed, level throughout (``mission.cruise.altitude_mode = "level"``) or free
+  in altitude and flight-path angle between the cruise's floor and ceiling (``"free"``; DP flies
+  its baseline path, level, either way), on the energy budget or on the whole usable battery
+  (``mission.cruise.energy_limit``).
 
 In every problem, at every node: alpha, throttle and the horizontal-tail incidence are free (in
 DP they follow from the prescribed path), the aircraft is trimmed, stresses are within the
@@ -232,10 +235,16 @@ class Scenario:
         battery = cfg.battery
         start = cfg.mission.initial_state
         fw = cfg.mission.flight_worthiness
-        floor = (start.altitude_m if self.phase_name == "climb" else cfg.mission.cruise.altitude_m)
-        limits = PathLimits(
+        cruise = cfg.mission.cruise
+        if self.free_altitude:
+            floor, ceiling = cruise.altitude_min_m, cruise.altitude_max_m
+        else:
             # the altitude may go below the start by the configured margin only (default 0 m)
-            altitude_min_m=floor - fw.altitude_margin_below_start_m,
+            floor = (start.altitude_m if self.phase_name == "climb" else cruise.altitude_m) \
+                - fw.altitude_margin_below_start_m
+            ceiling = PathLimits.altitude_max_m
+        limits = PathLimits(
+            altitude_min_m=floor, altitude_max_m=ceiling,
             airspeed_min_m_s=lim.airspeed_min_m_per_s, airspeed_max_m_s=lim.airspeed_max_m_per_s,
             angle_of_attack_min_deg=lim.alpha_min_deg, angle_of_attack_max_deg=lim.alpha_max_deg,
             # no ballistic arcs, no pull-up past the data's limit (flight_worthiness)
@@ -267,21 +276,53 @@ class Scenario:
                 raise ConfigError("mission.climb.target_altitude_m", mission.climb.target_altitude_m,
                                   f"must be above the initial altitude {start.altitude_m} m")
         else:
-            phase.hold("flight_path_angle", 0.0)  # level: the altitude ODE keeps h constant
+            if self.free_altitude:
+                # level at the start; with the steady start (PhaseConfig.steady_initial) that is
+                # steady level flight at the cruise altitude, free afterwards
+                phase.fix_initial("flight_path_angle", 0.0)
+            else:
+                phase.hold("flight_path_angle", 0.0)  # level: the altitude ODE keeps h constant
             phase.fix_initial("altitude", mission.cruise.altitude_m)
             phase.fix_initial("airspeed", mission.baseline_trajectory.cruise_airspeed_m_per_s)
-            phase.final("battery_energy_used").setub(mission.cruise.energy_budget_Wh * 3600.0)
+            if mission.cruise.on_usable_battery:
+                # The battery block's state_of_charge_minimum (s0 - E / E_pack >= s_min at every
+                # node) limits the energy; the phase's own limit, written for a full start
+                # (E <= (1 - s_min) E_pack), is the same constraint from a full battery and looser
+                # otherwise: not posed twice.
+                phase.block.state_of_charge_limit.deactivate()
+            else:
+                phase.final("battery_energy_used").setub(mission.cruise.energy_budget_Wh * 3600.0)
         phase.require_steady_final(self.steady_final_states())
+
+    @property
+    def free_altitude(self) -> bool:
+        """Whether the phase is a cruise free in altitude and flight-path angle (TP and DTP with
+        ``mission.cruise.altitude_mode = "free"``; DP flies its baseline path, level)."""
+        return (self.phase_name == "cruise" and self.problem != "DP"
+                and self.config.mission.cruise.free_altitude)
+
+    def energy_budget_J(self) -> float:
+        """Energy the cruise may use (J): ``mission.cruise.energy_budget_Wh``, or on the whole
+        battery (``energy_limit = "usable_battery"``) the usable energy at the current design,
+        (s0 - s_min) times the pack energy."""
+        mission = self.config.mission
+        if not mission.cruise.on_usable_battery:
+            return mission.cruise.energy_budget_Wh * 3600.0
+        capacity = pyo.value(self.phase.block.aircraft.battery_energy_capacity)
+        return (mission.initial_state.state_of_charge - self.config.battery.min_state_of_charge) * capacity
 
     def steady_final_states(self) -> tuple:
         """States whose rate vanishes at tau = 1 by an explicit constraint: airspeed and
         flight-path angle, but not one the problem prescribes at every point (the cruise's level
-        flight, DP's constant airspeeds: their rates are zero by the prescription). DP's climb
+        flight, DP's constant airspeeds: their rates are zero by the prescription; a cruise free
+        in altitude ends steady in both). DP's climb
         prescribes gamma_max sin^2(pi tau), whose collocation polynomial is not exactly flat at
         tau = 1: its second-to-last point is left free for the steady end
         (:meth:`_fix_baseline_path`)."""
         if self.phase_name == "cruise":
-            return () if self.problem == "DP" else ("airspeed",)
+            if self.problem == "DP":
+                return ()
+            return ("airspeed", "flight_path_angle") if self.free_altitude else ("airspeed",)
         return ("flight_path_angle",) if self.problem == "DP" else ("airspeed", "flight_path_angle")
 
     def _fix_baseline_path(self) -> None:
@@ -346,7 +387,8 @@ class Scenario:
         list of uav_pyomo.results.sensitivity.Requirement
             Climb: the target altitude and the airspeed at launch and arrival (one key sets
             both; DP holds it along the whole path). Cruise: the energy budget (the bound on the
-            energy used) and the airspeed at the start of the cruise. Both: the battery mass,
+            energy used; not on the whole battery, whose minimum state of charge is a number in
+            the battery's equations) and the airspeed at the start of the cruise. Both: the battery mass,
             unless the problem designs it; the lower and upper limits of the angle of attack
             (every node and the sizing pull-up), of the tail incidence (every condition) and of
             every free design variable (one key bounds all control points of a distribution).
@@ -370,11 +412,13 @@ class Scenario:
             ]
         else:
             requirements = [
-                Requirement((phase.final("battery_energy_used"),), "mission.cruise.energy_budget_Wh",
-                            "energy budget", u.W * u.hour, bound="upper"),
                 Requirement(fixed_airspeeds, "mission.baseline_trajectory.cruise_airspeed_m_per_s",
                             "airspeed at the start of the cruise", u.m / u.s),
             ]
+            if not self.config.mission.cruise.on_usable_battery:
+                requirements.insert(0, Requirement(
+                    (phase.final("battery_energy_used"),), "mission.cruise.energy_budget_Wh",
+                    "energy budget", u.W * u.hour, bound="upper"))
         battery = self.airframe.block.mass.battery_mass
         if battery.fixed:
             requirements.append(Requirement((battery,), "battery.mass_kg", "battery mass", u.kg))

@@ -232,7 +232,9 @@ def _climb(config: UavConfig, polar: PolarConfig, chain: _DriveChain, weight_N: 
 def _energy(config: UavConfig, mass_kg: float, objective: str) -> Finding:
     battery, mission = config.battery, config.mission
     usable = (mission.initial_state.state_of_charge - battery.min_state_of_charge) * battery.energy_Wh
-    if objective == "max_range":
+    if objective == "max_range" and mission.cruise.on_usable_battery:
+        needed, what = usable, "the cruise's energy (the whole usable battery)"
+    elif objective == "max_range":
         needed, what = mission.cruise.energy_budget_Wh, "the cruise's energy budget"
     else:
         rise = mission.climb.target_altitude_m - mission.initial_state.altitude_m
@@ -241,4 +243,5 @@ def _energy(config: UavConfig, mass_kg: float, objective: str) -> Finding:
     return Finding("energy", needed, usable, "Wh",
                    f"the battery's usable energy {usable:.4g} Wh (from a state of charge of "
                    f"{mission.initial_state.state_of_charge:g} down to {battery.min_state_of_charge:g}) is "
-                   f"{'below' if needed > usable else 'above'} {what}, {needed:.4g} Wh")
+                   f"{'below' if needed > usable else 'equal to' if needed == usable else 'above'} {what}, "
+                   f"{needed:.4g} Wh")
