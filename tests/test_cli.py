@@ -305,7 +305,8 @@ def test_free_design_options_name_the_field_and_the_allowed_names(kwargs, messag
     assert airframe.free_families == ("wing_twist_root", "spar_thickness_cp", "battery_mass")
     assert AirframeOptions().free_families == ("wing_span", "wing_root_chord", "wing_taper", "wing_twist_cp",
                                                "spar_radius_cp", "spar_thickness_cp", "tail_span",
-                                               "tail_root_chord")
+                                               "tail_root_chord", "tail_spar_radius_cp",
+                                               "tail_spar_thickness_cp")
 
 
 def test_registry_refuses_a_second_builder_without_replace(registry):
