@@ -266,9 +266,9 @@ def test_requirement_validation_names_the_field():
 @pytest.mark.slow
 def test_scenario_sensitivities_match_finite_difference_resolves():
     """DTP minimum climb energy (coarse wing and grid): d E*/d target altitude, d E*/d battery
-    mass and d E*/d the lower limit of the wing root chord (active at the optimum) from the
-    multipliers against central differences of re-solves (steps of 1e-4 max(1, |p|): at 1e-3,
-    0.7 % of the 0.15 m chord, the curvature alone moves the difference by 8e-5)."""
+    mass and d E*/d the lower limit of the tail root chord (active at the optimum; the wing's
+    root chord left its bound once the launch stall margin came in, issue 18) from the
+    multipliers against central differences of re-solves (steps of 1e-4 max(1, |p|))."""
     from uav_pyomo.config import load_config
     from uav_pyomo.scenarios.airframe import AirframeOptions
     from uav_pyomo.scenarios.problems import ScenarioOptions
@@ -286,9 +286,9 @@ def test_scenario_sensitivities_match_finite_difference_resolves():
         # from the optimum, a small barrier parameter keeps IPOPT near it
         return scenario.solve(options={"mu_init": 1e-6})
 
-    assert table.loc["design_bounds.wing_root_chord_m.lower", "d_objective_d_parameter"] > 1.0
+    assert table.loc["design_bounds.tail_root_chord_m.lower", "d_objective_d_parameter"] > 1.0
     for key in ("mission.climb.target_altitude_m", "battery.mass_kg",
-                "design_bounds.wing_root_chord_m.lower"):
+                "design_bounds.tail_root_chord_m.lower"):
         fd = finite_difference_sensitivity(scenario.model, requirements[key], resolve,
                                            relative_step=1e-4)
         # IPOPT's tolerance 1e-8 on the re-solves; the step's O(h^2) error is smaller

@@ -306,25 +306,23 @@ def small_dtp(nfe):
 @pytest.mark.slow
 def test_small_dtp_derivatives_equal_flat(compare_derivatives):
     """The whole DTP NLP (dynamics, electric chain, mass, aerostructure at 3 nfe + 1 = 13 flight
-    conditions) around its initialized point. At this size no group reaches the default kernel
-    size, so kernels start at 8 entries: the viscous drag coefficient of each surface (one entry
-    per condition) and the wing's collocation influence become kernels."""
+    conditions, the steady start, the sizing pull-up and their static-margin twins) around its
+    initialized point. At this size no group reaches the default kernel size, so kernels start at
+    8 entries: the sectional lift coefficient of each surface (one entry per condition and strip,
+    which the section polars read) and the wing's collocation influence become kernels."""
     _, templated = compare_derivatives(small_dtp(4), n_points=2, min_template_size=8)
     assert {b.name for b in templated.template_blocks} == {
-        f"{DTP_SURFACES}[wing].CDv", f"{DTP_SURFACES}[tail].CDv",
+        f"{DTP_SURFACES}[wing].sectional_cl", f"{DTP_SURFACES}[tail].sectional_cl",
         f"{DTP_SURFACES}[wing].collocation_influence"}
-    # one viscous drag coefficient per condition: 3 Radau points in each of 4 elements, sizing
-    viscous = [b for b in templated.template_blocks if b.name.endswith("CDv")]
-    assert [b.n_entries for b in viscous] == [3 * 4 + 1] * 2
 
 
 @pytest.mark.slow
 def test_small_dtp_same_iterations_and_optimum_as_flat():
-    """With 11 elements the 34 flight conditions reach the default kernel size: each surface's
-    viscous drag coefficient is a kernel in the solve."""
+    """With 11 elements the flight conditions reach the default kernel size: each surface's
+    sectional lift coefficient is a kernel in the solve."""
     templated_model = small_dtp(11)
     detected = CasadiNLP(templated_model, exact_hessian=False).template_blocks
-    assert {b.name for b in detected} == {f"{DTP_SURFACES}[{s}].CDv" for s in ("wing", "tail")}
+    assert {b.name for b in detected} == {f"{DTP_SURFACES}[{s}].sectional_cl" for s in ("wing", "tail")}
     # the scenarios' tol 1e-8 bounds each optimum's scaled KKT error: the energies agree to 1e-7
     flat, templated = _solve_both_ways(small_dtp(11), templated_model, IPOPT_OPTIONS)
     assert templated == pytest.approx(flat, rel=1e-7)

@@ -284,14 +284,30 @@ def _solve_polar_trajectory(scenario, polar):
         # The path is prescribed: the trimmed polar path is the guess, nothing to optimise.
         transfer_solution(phase, scenario.phase)
         return None
+    guess = {var: var.value for var in problem.model.component_data_objects(pyo.Var)}
     report = problem.solve()
-    # IPOPT's "solved to acceptable level" (TerminationCondition.feasible) is a good enough guess;
-    # the report has loaded its final point.
-    acceptable = report.results.solver.termination_condition == pyo.TerminationCondition.feasible
-    if not (report.optimal or acceptable):
+    if not _usable_polar_solution(report):
+        # IPOPT's adaptive barrier update has diverged from a start a step from the optimum (the
+        # DTP range on a 3 x 9 wing, 30 elements: within 5e-2 of feasibility at iteration 9, then
+        # dual infeasibility 1e21); the monotone update reaches it (133 iterations)
+        for var, value in guess.items():
+            var.set_value(value, skip_validation=True)
+        first = report.results.solver.termination_condition
+        report = problem.solve(options={"mu_strategy": "monotone"})
+        if _usable_polar_solution(report):
+            scenario.initialization_notes.append(
+                f"polar trajectory: IPOPT's adaptive barrier update ended with {first}; solved with the "
+                "monotone update")
+    if not _usable_polar_solution(report):
         raise InitializationError("polar trajectory", report.message)
     transfer_solution(phase, scenario.phase)
     return report
+
+
+def _usable_polar_solution(report) -> bool:
+    """Optimal, or IPOPT's "solved to acceptable level" (TerminationCondition.feasible): a good
+    enough guess (the report has loaded its final point)."""
+    return report.optimal or report.results.solver.termination_condition == pyo.TerminationCondition.feasible
 
 
 def _trimmed_flight(scenario) -> None:
