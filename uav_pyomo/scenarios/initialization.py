@@ -284,13 +284,13 @@ def _solve_polar_trajectory(scenario, polar):
         # The path is prescribed: the trimmed polar path is the guess, nothing to optimise.
         transfer_solution(phase, scenario.phase)
         return None
-    guess = {var: var.value for var in problem.model.component_data_objects(pyo.Var)}
+    guess = [(var, var.value) for var in problem.model.component_data_objects(pyo.Var)]
     report = problem.solve()
     if not _usable_polar_solution(report):
         # IPOPT's adaptive barrier update has diverged from a start a step from the optimum (the
         # DTP range on a 3 x 9 wing, 30 elements: within 5e-2 of feasibility at iteration 9, then
         # dual infeasibility 1e21); the monotone update reaches it (133 iterations)
-        for var, value in guess.items():
+        for var, value in guess:
             var.set_value(value, skip_validation=True)
         first = report.results.solver.termination_condition
         report = problem.solve(options={"mu_strategy": "monotone"})
