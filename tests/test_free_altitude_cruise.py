@@ -136,3 +136,22 @@ def test_the_descent_is_not_power_limited(free_range):
     current = np.array([pyo.value(b.aircraft.battery_current[n]) for n in nodes])
     config = free_range.config
     assert current.max() < 0.2 * config.battery.max_c_rate_per_h * config.battery.capacity_Ah
+
+
+def test_the_phase_state_of_charge_limit_starts_from_the_initial_state_of_charge(config):
+    """A cruise started at 60 % state of charge on its explicit budget: the phase's limit allows
+    the energy down to the minimum from there, (0.6 - 0.2) E_pack, not from a full pack."""
+    data = config.with_overrides({"mission.initial_state.state_of_charge": 0.6})
+    scenario = Scenario(data, "TP", "max_range", ScenarioOptions(nfe=4, airframe=MESH))
+    b = scenario.phase.block
+    limit = b.state_of_charge_limit
+    assert limit.active
+    usable = data.mission.initial_state.state_of_charge - data.battery.min_state_of_charge
+    for n in b.aircraft_points:
+        assert pyo.value(limit[n].upper) == pytest.approx(usable, rel=1e-15)
+    # the chain's own state of charge agrees: at the limit it is the minimum
+    capacity = pyo.value(b.aircraft.battery_energy_capacity)
+    last = list(b.aircraft_points)[-1]
+    b.battery_energy_used[last].set_value(usable * capacity)
+    state_of_charge = pyo.value(b.aircraft.propulsion.state_of_charge_from_energy[last])
+    assert state_of_charge == pytest.approx(data.battery.min_state_of_charge, rel=1e-12)

@@ -75,11 +75,18 @@ def test_dtp_model_is_consistent_and_has_the_design_freedom(config):
     # Units: the scenario's own links and the phase (each discipline block checks its own units in
     # its tests; walking the symbolic influence coefficients of the whole VLM again takes minutes)
     assert_units_consistent(scenario.phase.block)
-    for name in ("flight_condition_link", "lift_link", "drag_link", "trim", "sizing_lift_balance",
+    for name in ("flight_condition_link", "lift_link", "trim", "sizing_lift_balance",
                  "sizing_reynolds", "sizing_mach", "spar_mass_link", "moment_reference_link",
                  "twin_condition_link", "static_margin", "launch_stall_margin", "wing_strip_reynolds_range",
-                 "tail_strip_reynolds_range", "profile_drag"):
+                 "tail_strip_reynolds_range"):
         assert_units_consistent(m.airframe.component(name))
+    # The drag rows hold the whole profile-drag polynomial of every strip (20 s to walk at every
+    # condition); one rule builds each condition's row, so each kind of condition is checked once.
+    for name in ("drag_link", "profile_drag"):
+        family = m.airframe.component(name)
+        for condition in ("climb_start", "climb_000", SIZING):
+            if condition in family:
+                assert_units_consistent(family[condition])
     for con in m.component_objects(pyo.Constraint, active=True):
         assert con.doc, con.name
     conditions = scenario.airframe.block.conditions

@@ -15,7 +15,8 @@ component                units      meaning
 =======================  =========  ==================================================
 
 and optionally ``battery_current[n]`` (A; enables the current limit), ``battery_energy_capacity``
-(J, scalar; enables the state-of-charge limit), ``lift_coefficient[n]`` and
+(J, scalar; enables the state-of-charge limit, from a full battery unless the block also has a
+scalar ``initial_state_of_charge``, -), ``lift_coefficient[n]`` and
 ``lift_coefficient_max`` (enable CL <= CL_max) and ``reference_area`` (m^2; with CL_max enables the
 stall-speed margin). Each may be a Var or a named Expression. The block may declare further
 per-node Vars and Constraints of its own (circulations, displacements, a horizontal-tail incidence
@@ -220,6 +221,9 @@ class ElectricPropulsion:
         INITIAL_STATE_OF_CHARGE_DOMAIN.check("initial_state_of_charge", self.initial_state_of_charge)
 
     def build(self, block: pyo.Block, flight: FlightConditions) -> None:
+        block.initial_state_of_charge = pyo.Param(
+            initialize=self.initial_state_of_charge, units=pyo.units.dimensionless,
+            doc="state of charge s0 at the start of the flight")
         block.state_of_charge_from_energy = pyo.Expression(
             flight.nodes, doc="s = s0 - E_used / E_pack (set once the chain exists)")
         build_electric_propulsion(block, flight.nodes, self.battery, self.esc, self.motor,
@@ -326,7 +330,7 @@ class PolarAircraft:
         block.reference_area = pyo.Expression(expr=block.aero.reference_area)
         block.thrust = pyo.Reference(block.propulsion.thrust)
         block.battery_power = pyo.Reference(block.propulsion.battery_power)
-        for optional in ("battery_current", "battery_energy_capacity"):
+        for optional in ("battery_current", "battery_energy_capacity", "initial_state_of_charge"):
             component = block.propulsion.component(optional)
             if component is not None and component.is_indexed():
                 block.add_component(optional, pyo.Reference(component))

@@ -74,7 +74,8 @@ class PathLimits:
     enforce_max_lift_coefficient : bool
         CL <= CL_max at every node (when the aircraft provides them).
     min_state_of_charge : float
-        1 - E_used / capacity >= this, in [0, 1) (when the aircraft provides the capacity).
+        s0 - E_used / capacity >= this, in [0, 1) (when the aircraft provides the capacity; s0
+        is the aircraft's ``initial_state_of_charge``, 1 when it gives none).
     max_battery_current_A : float or None
         Battery current limit (A, when the aircraft provides the current); None disables.
     """
@@ -309,13 +310,15 @@ class Phase:
                 points, rule=lambda _, n: craft.battery_current[n] <= limits.max_battery_current_A * u.A,
                 doc="I_batt <= I_max")
         if has("battery_energy_capacity") is not None:
-            usable = 1.0 - limits.min_state_of_charge
+            # s0 is mission data, fixed when the phase is built
+            start = pyo.value(craft.initial_state_of_charge) if has("initial_state_of_charge") is not None else 1.0
             # as a fraction of the capacity: an O(1) row, whose slack (up to the usable fraction)
             # times its multiplier is the complementarity IPOPT and the certificate see; in joules
             # an inactive limit's slack of 1e5-1e6 J turned a multiplier of 1e-11 into 1e-6
             b.state_of_charge_limit = pyo.Constraint(
-                points, rule=lambda _, n: b.battery_energy_used[n] / craft.battery_energy_capacity <= usable,
-                doc="state of charge 1 - E_used / capacity >= minimum")
+                points, rule=lambda _, n: b.battery_energy_used[n] / craft.battery_energy_capacity
+                <= start - limits.min_state_of_charge,
+                doc="state of charge s0 - E_used / capacity >= minimum (s0 = 1 unless the aircraft gives it)")
 
     # ------------------------------------------------------------------ access
     def state(self, name: str):

@@ -896,9 +896,9 @@ class AirframePerformance:
     """Performance model of a phase on the airframe (see the module docstring).
 
     Outputs per node: ``lift``, ``drag`` (Vars, N; tied to the aerostructure by
-    :meth:`Airframe.finalize`), ``thrust``, ``battery_power``, ``battery_current`` and
-    ``battery_energy_capacity`` of the electric chain (sub-block ``propulsion``) and ``mass`` (the
-    airframe's total mass).
+    :meth:`Airframe.finalize`), ``thrust``, ``battery_power``, ``battery_current``,
+    ``battery_energy_capacity`` and ``initial_state_of_charge`` of the electric chain (sub-block
+    ``propulsion``) and ``mass`` (the airframe's total mass).
     """
 
     def __init__(self, airframe: Airframe):
@@ -917,6 +917,7 @@ class AirframePerformance:
         block.battery_power = pyo.Reference(prop.battery_power)
         block.battery_current = pyo.Reference(prop.battery_current)
         block.battery_energy_capacity = pyo.Expression(expr=prop.battery_energy_capacity)
+        block.initial_state_of_charge = pyo.Expression(expr=prop.initial_state_of_charge)
         block.mass = pyo.Expression(expr=design.mass.total_mass, doc="total mass (kg)")
         block.battery_mass_link = pyo.Constraint(
             expr=prop.battery.battery_mass == design.mass.battery_mass,

@@ -60,6 +60,12 @@ from uav_pyomo.scenarios.airframe import SIZING
 #: the rounding of their states times the 1 / element-length factor (3e-8 J/s in the energy equations of the last
 #: element of the range tests' 30-element cruise: 3.6e4 J, an element of 0.13 % of the phase).
 TRIMMED_FLIGHT_TOLERANCE = 1e-6
+#: IPOPT iterations the trimmed flight's square solve may take. Where a square solution exists near
+#: the held path, the solve is Newton's method and takes 4 to 6 iterations (the scenario tests'
+#: climbs); where none does (the held polar path of the tests' 10 Wh cruise on 30 elements), IPOPT
+#: enters its restoration phase within 2 iterations and wanders: 200 iterations took 80-130 s
+#: there (wing 2 x 7) before the stage gave up and kept its start anyway (benchmarks/TUNING.md).
+TRIMMED_FLIGHT_MAX_ITERATIONS = 30
 STAGES = ("design", "polar", "requirements", "polar trajectory", "propulsion", "aerostructure", "nlp",
           "trimmed flight", "scaling")
 COARSE_START_STAGES = ("coarse solve", "design", "polar", "requirements", "coarse trajectory", "propulsion",
@@ -369,7 +375,7 @@ def _solve_trimmed_flight(scenario, square) -> None:
     from uav_pyomo.solver import constraint_violations, solve
 
     results = solve(scenario.model, nlp=square,
-                    options={"tol": 1e-8, "max_iter": 200, "bound_push": 1e-8})
+                    options={"tol": 1e-8, "max_iter": TRIMMED_FLIGHT_MAX_ITERATIONS, "bound_push": 1e-8})
     if check_optimal_termination(results):
         return
     for var, value in results.final_point.items():

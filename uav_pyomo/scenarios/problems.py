@@ -286,9 +286,7 @@ class Scenario:
             phase.fix_initial("airspeed", mission.baseline_trajectory.cruise_airspeed_m_per_s)
             if mission.cruise.on_usable_battery:
                 # The battery block's state_of_charge_minimum (s0 - E / E_pack >= s_min at every
-                # node) limits the energy; the phase's own limit, written for a full start
-                # (E <= (1 - s_min) E_pack), is the same constraint from a full battery and looser
-                # otherwise: not posed twice.
+                # node) limits the energy; the phase's own limit is the same row: not posed twice.
                 phase.block.state_of_charge_limit.deactivate()
             else:
                 phase.final("battery_energy_used").setub(mission.cruise.energy_budget_Wh * 3600.0)
