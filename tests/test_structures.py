@@ -17,9 +17,11 @@ from scipy.optimize import brentq
 import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.blocks.block_tools import DomainError
 from uav_pyomo.blocks.structures import (
+    ClampedSpar,
     SparMaterial,
     TubeSparConfig,
     build_tube_spar,
+    global_stiffness,
     initialize_tube_spar,
     ks_aggregate,
     solve_clamped_spar,
@@ -423,3 +425,25 @@ def test_materials_of_the_project_data_file_are_valid_spar_materials():
     sections = tomllib.loads(path.read_text())
     materials = {name: SparMaterial(**values) for name, values in sections.items()}
     assert materials["aluminium"] == ALUMINIUM
+
+
+def test_factorised_spar_solves_many_load_cases_as_the_assembled_system():
+    """One factorisation, several load cases: each equals a dense solve of the assembled
+    stiffness with the root's six DOFs clamped, and the root reaction balances the loads."""
+    nodes = np.column_stack([np.zeros(6), np.linspace(-1.2, 0.0, 6), np.zeros(6)])
+    radius, walls = np.linspace(0.01, 0.02, 5), np.full(5, 1e-3)
+    spar = ClampedSpar(nodes, radius, walls, ALUMINIUM)
+    stiffness = global_stiffness(nodes, radius, walls, ALUMINIUM)
+    free = slice(0, 6 * 5)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        forces, moments = rng.normal(0.0, 50.0, (6, 3)), rng.normal(0.0, 5.0, (6, 3))
+        displacement, rotation, reaction_force, reaction_moment = spar.solve(forces, moments)
+        load = np.hstack([forces, moments]).reshape(-1)
+        expected = np.linalg.solve(stiffness[free, free], load[free]).reshape(5, 6)
+        scale = np.abs(expected).max()
+        assert np.abs(displacement[:5] - expected[:, :3]).max() <= 1e-12 * scale
+        assert np.abs(rotation[:5] - expected[:, 3:]).max() <= 1e-12 * scale
+        assert not displacement[5].any() and not rotation[5].any()
+        # the clamp carries the whole load: sum of forces plus the root reaction is zero
+        assert np.abs(forces.sum(axis=0) + reaction_force).max() <= 1e-9 * np.abs(forces).sum()

@@ -241,21 +241,54 @@ def global_stiffness(nodes, radius, thickness, material: SparMaterial) -> np.nda
     return K
 
 
+class ClampedSpar:
+    """The static solution of a tube spar with its last (root) node clamped, at one design.
+
+    The stiffness is assembled and LU-factorised once; each load case is then two triangular
+    solves. An aeroelastic fixed point solves the same spar at every pass (the airframe's numpy
+    twin: 20 solves per force evaluation of a re-simulation), where assembling it again took
+    40 % of the re-simulation's time.
+
+    Parameters
+    ----------
+    nodes : ndarray
+        Spar node positions [n, 3] (m), the root last.
+    radius, thickness : ndarray
+        Element outer radii and wall thicknesses [n - 1] (m).
+    material : SparMaterial
+    """
+
+    def __init__(self, nodes, radius, thickness, material: SparMaterial):
+        from scipy.linalg import lu_factor
+
+        self.stiffness = global_stiffness(nodes, radius, thickness, material)
+        self.num_nodes = len(nodes)
+        free = 6 * (self.num_nodes - 1)
+        self._free_factor = lu_factor(self.stiffness[:free, :free])
+
+    def solve(self, forces, moments):
+        """Displacement[n, 3], rotation[n, 3], root reaction force[3] and moment[3] such that
+        K q = [forces, moments] + reaction at the root."""
+        from scipy.linalg import lu_solve
+
+        n = self.num_nodes
+        load = np.hstack([np.asarray(forces, float), np.asarray(moments, float)]).reshape(-1)
+        free = 6 * (n - 1)
+        q = np.zeros(6 * n)
+        q[:free] = lu_solve(self._free_factor, load[:free])
+        reaction = self.stiffness[free:, :] @ q - load[free:]
+        q = q.reshape(n, 6)
+        return q[:, :3], q[:, 3:], reaction[:3], reaction[3:]
+
+
 def solve_clamped_spar(nodes, radius, thickness, material: SparMaterial, forces, moments):
-    """Static solution with the last (root) node clamped.
+    """Static solution with the last (root) node clamped, for one load case (see
+    :class:`ClampedSpar`, which keeps the factorised stiffness for many).
 
     Returns displacement[n, 3], rotation[n, 3], root reaction force[3] and moment[3] such that
     K q = [forces, moments] + reaction at the root.
     """
-    K = global_stiffness(nodes, radius, thickness, material)
-    n = len(nodes)
-    load = np.hstack([np.asarray(forces, float), np.asarray(moments, float)]).reshape(-1)
-    free = slice(0, 6 * (n - 1))
-    q = np.zeros(6 * n)
-    q[free] = np.linalg.solve(K[free, free], load[free])
-    reaction = K[6 * (n - 1):, :] @ q - load[6 * (n - 1):]
-    q = q.reshape(n, 6)
-    return q[:, :3], q[:, 3:], reaction[:3], reaction[3:]
+    return ClampedSpar(nodes, radius, thickness, material).solve(forces, moments)
 
 
 def von_mises_stress(nodes, radius, displacement, rotation, material: SparMaterial,

@@ -84,7 +84,7 @@ from uav_pyomo.blocks.block_tools import DomainError, OutOfDomainError
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig, initialize_lifting_surface, mesh_values, panel_geometry
 from uav_pyomo.blocks.mass_balance import build_mass_balance, initialize_mass_balance
 from uav_pyomo.blocks.section_polar import build_section_polar, section_cd_numpy
-from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig, solve_clamped_spar, spar_arrays
+from uav_pyomo.blocks.structures import ClampedSpar, SparMaterial, TubeSparConfig, spar_arrays
 from uav_pyomo.blocks.transfer import load_transfer
 from uav_pyomo.blocks.vlm import influence_matrices, rotate_panel_vectors, solve_vlm_numpy, wake_leg_direction
 from uav_pyomo.config import Bound, ConfigError, UavConfig
@@ -823,9 +823,11 @@ class AirframeTwin:
         self.meshes = [mesh_values(aero.wing), mesh_values(aero.tail)]
         self.geometries = [panel_geometry(m) for m in self.meshes]
         self.influence = influence_matrices(self.meshes, wake_leg_direction("body_fixed", 0.0))
-        #: per surface (wing, tail): spar nodes, element radii and wall thicknesses, material
-        self.spars = [spar_arrays(spar) + (spar.config.material,)
-                      for _, _, spar, _ in surface_structures(aero)]
+        #: per surface (wing, tail): spar nodes and the spar's factorised static solution
+        self.spars = []
+        for _, _, spar, _ in surface_structures(aero):
+            nodes, radius, thickness = spar_arrays(spar)
+            self.spars.append((nodes, ClampedSpar(nodes, radius, thickness, spar.config.material)))
         self.moment_reference = tuple(pyo.value(aero.vlm.moment_reference[k]) for k in range(3))
         self.cd0 = pyo.value(aero.vlm.cd0)
         self.polars = [airframe.section_polars[name] for name in SURFACES]
@@ -856,7 +858,7 @@ class AirframeTwin:
                                    "m/s: the airframe's aerodynamics are those of subsonic forward flight")
         rho = float(state.density_kg_m3)
         incidences = (None, incidence_rad)  # wing, tail
-        rotations = [np.zeros((len(nodes), 3)) for nodes, *_ in self.spars]
+        rotations = [np.zeros((len(nodes), 3)) for nodes, _ in self.spars]
 
         def turned(key):
             vectors = []
@@ -872,11 +874,10 @@ class AirframeTwin:
                 moment_reference=self.moment_reference, influence=self.influence,
                 normals=turned("normals"), bound_vectors=turned("bound_vectors"))
             change = 0.0
-            for s, (nodes, radius, thickness, material) in enumerate(self.spars):
+            for s, (nodes, spar) in enumerate(self.spars):
                 nodal_forces, nodal_moments = load_transfer(self.meshes[s], nodes, result["forces"][s],
                                                             self.moment_arm_points)
-                _, rotation, _, _ = solve_clamped_spar(nodes, radius, thickness, material,
-                                                       nodal_forces, nodal_moments)
+                _, rotation, _, _ = spar.solve(nodal_forces, nodal_moments)
                 change = max(change, float(np.max(np.abs(rotation - rotations[s]))))
                 rotations[s] = rotation
             if change <= self.tol:

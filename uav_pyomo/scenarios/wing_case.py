@@ -44,7 +44,7 @@ from uav_pyomo.blocks.geometry import (SPANWISE_SPACINGS, LiftingSurfaceConfig, 
                                       bspline_basis, bspline_matrix, build_lifting_surface, initialize_lifting_surface,
                                       mesh_spanwise_coordinates, panel_geometry, planform_mesh, surface_mesh,
                                       twist_mesh)
-from uav_pyomo.blocks.structures import (FAILURE_MODES, SparMaterial, TubeSparConfig, solve_clamped_spar,
+from uav_pyomo.blocks.structures import (FAILURE_MODES, ClampedSpar, SparMaterial, TubeSparConfig,
                                          tube_section_properties, element_frames, von_mises_stress)
 from uav_pyomo.blocks.transfer import displacement_transfer, load_transfer
 from uav_pyomo.blocks.viscous import viscous_drag_coefficient
@@ -454,6 +454,7 @@ def analyze(surface: WingSurface, points, empty_mass_kg: float | None = None, to
     spar_nodes = (1.0 - surface.fem_origin) * jig[0] + surface.fem_origin * jig[-1]
     radius, thickness = _spar_sizes(surface, ny)
     mass = _spar_mass(surface, spar_nodes, radius, thickness) if surface.structure else 0.0
+    spar = ClampedSpar(spar_nodes, radius, thickness, surface.material) if surface.structure else None
     arrays, iterations = {}, {}
     for k, point in enumerate(points):
         name = POINT_NAMES.format(k)
@@ -469,8 +470,7 @@ def analyze(surface: WingSurface, points, empty_mass_kg: float | None = None, to
             new_disp, new_rot, change = disp, rot, 0.0
             if surface.structure:
                 forces, moments = load_transfer(mesh, spar_nodes + disp, vlm["forces"][0])
-                new_disp, new_rot, _, _ = solve_clamped_spar(spar_nodes, radius, thickness, surface.material,
-                                                             forces, moments)
+                new_disp, new_rot, _, _ = spar.solve(forces, moments)
                 change = float(np.abs(new_disp - disp).max() / max(np.abs(new_disp).max(), 1e-300))
             new_alpha = alpha
             if target is not None:
