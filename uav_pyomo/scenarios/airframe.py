@@ -918,7 +918,8 @@ class AirframePerformance:
         block.battery_power = pyo.Reference(prop.battery_power)
         block.battery_current = pyo.Reference(prop.battery_current)
         block.battery_energy_capacity = pyo.Expression(expr=prop.battery_energy_capacity)
-        block.initial_state_of_charge = pyo.Expression(expr=prop.initial_state_of_charge)
+        block.initial_state_of_charge = pyo.Expression(expr=prop.initial_state_of_charge,
+                                                       doc="state of charge s0 at the start (-)")
         block.mass = pyo.Expression(expr=design.mass.total_mass, doc="total mass (kg)")
         block.battery_mass_link = pyo.Constraint(
             expr=prop.battery.battery_mass == design.mass.battery_mass,

@@ -62,9 +62,10 @@ from uav_pyomo.scenarios.airframe import SIZING
 TRIMMED_FLIGHT_TOLERANCE = 1e-6
 #: IPOPT iterations the trimmed flight's square solve may take. Where a square solution exists near
 #: the held path, the solve is Newton's method and takes 4 to 6 iterations (the scenario tests'
-#: climbs); where none does (the held polar path of the tests' 10 Wh cruise on 30 elements), IPOPT
-#: enters its restoration phase within 2 iterations and wanders: 200 iterations took 80-130 s
-#: there (wing 2 x 7) before the stage gave up and kept its start anyway (benchmarks/TUNING.md).
+#: climbs); where it fails (the tests' 10 Wh cruise on 30 elements, likely because the trajectory
+#: is scaled only after this stage), IPOPT enters its restoration phase within 2 iterations and
+#: wanders: 200 iterations took 80-130 s there (wing 2 x 7) before the stage gave up and kept its
+#: start anyway (benchmarks/TUNING.md).
 TRIMMED_FLIGHT_MAX_ITERATIONS = 30
 STAGES = ("design", "polar", "requirements", "polar trajectory", "propulsion", "aerostructure", "nlp",
           "trimmed flight", "scaling")
