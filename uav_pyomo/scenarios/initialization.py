@@ -13,11 +13,13 @@
    block's own initialization), trimmed to the lift the dynamics needs there.
 6. ``nlp``: the full NLP converted to CasADi with its exact derivatives, once: the next stage
    and the final solve share it (:class:`uav_pyomo.solver.FeasibilityProblem`).
-7. ``trimmed flight``: a square solve of all equality constraints with the design, the airspeed
+7. ``scaling``: scaling factors of the trajectory's variables and equations. The blocks' own
+   factors switch IPOPT to user scaling, so the trajectory's must be there before the next stage's
+   solve (unscaled, its energies of 1e4-1e5 J made that solve fail on the tests' cruise).
+8. ``trimmed flight``: a square solve of all equality constraints with the design, the airspeed
    and flight-path-angle histories and (unless the final altitude fixes it) the duration held:
    alpha, throttle and tail incidence at every node and the sizing point follow (inequalities
    are inactive in this stage only).
-8. ``scaling``: scaling factors of the trajectory's variables and equations.
 
 Started from a solved scenario (``start``: the same problem and objective at another mesh and
 grid; :data:`COARSE_START_STAGES`), stage 1 starts from that optimum's design, stage 3
@@ -61,16 +63,16 @@ from uav_pyomo.scenarios.airframe import SIZING
 #: element of the range tests' 30-element cruise: 3.6e4 J, an element of 0.13 % of the phase).
 TRIMMED_FLIGHT_TOLERANCE = 1e-6
 #: IPOPT iterations the trimmed flight's square solve may take. Where a square solution exists near
-#: the held path, the solve is Newton's method and takes 4 to 6 iterations (the scenario tests'
-#: climbs); where it fails (the tests' 10 Wh cruise on 30 elements, likely because the trajectory
-#: is scaled only after this stage), IPOPT enters its restoration phase within 2 iterations and
-#: wanders: 200 iterations took 80-130 s there (wing 2 x 7) before the stage gave up and kept its
-#: start anyway (benchmarks/TUNING.md).
+#: the held path, the solve is Newton's method and takes 4 to 8 iterations (the scenario tests'
+#: climbs and cruises); where it fails, IPOPT enters its restoration phase within 2 iterations and
+#: wanders: 200 iterations took 80-130 s (the tests' 10 Wh cruise, wing 2 x 7, when the trajectory
+#: was scaled only after this stage) before the stage gave up and kept its start anyway
+#: (benchmarks/TUNING.md).
 TRIMMED_FLIGHT_MAX_ITERATIONS = 30
 STAGES = ("design", "polar", "requirements", "polar trajectory", "propulsion", "aerostructure", "nlp",
-          "trimmed flight", "scaling")
+          "scaling", "trimmed flight")
 COARSE_START_STAGES = ("coarse solve", "design", "polar", "requirements", "coarse trajectory", "propulsion",
-                       "aerostructure", "nlp", "trimmed flight", "scaling")
+                       "aerostructure", "nlp", "scaling", "trimmed flight")
 
 
 class InitializationError(RuntimeError):
@@ -436,7 +438,7 @@ def fit_energy_budget(phase, budget: float | None = None) -> bool:
 
 def _scale_trajectory(scenario) -> None:
     """Scaling factors of the phase's states, controls, ODEs and collocation equations (from the
-    trimmed-flight point): the blocks bring their own scaling factors, which switches IPOPT to user
+    trajectory stage's point, before the trimmed flight's solve): the blocks bring their own scaling factors, which switches IPOPT to user
     scaling, so the trajectory's (a 5e4 m range, a 3.6e5 J energy) must be given too. The
     objective keeps its physical size, so that IPOPT's tolerance on the scaled stationarity is
     also tight in physical terms (the independent KKT certificate checks it unscaled)."""
@@ -502,8 +504,8 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
     _stage("aerostructure", timings, aerostructure, log)
     nlp_log = None if log is None else (lambda step, seconds: log(f"nlp {step}", seconds))
     scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(scenario.model, log=nlp_log), log)
-    _stage("trimmed flight", timings, lambda: _trimmed_flight_or_keep(scenario), log)
     _stage("scaling", timings, lambda: _scale_trajectory(scenario), log)
+    _stage("trimmed flight", timings, lambda: _trimmed_flight_or_keep(scenario), log)
     timings["initialization"] = sum(timings.values())
     # the split of the nlp stage (the final solve reuses that NLP: it reports no conversion)
     timings["nlp_conversion"] = scenario.nlp.times.conversion
