@@ -12,6 +12,7 @@ from uav_pyomo.solver.cyipopt_solver import (
     CyipoptCasadiSolver,
     Multipliers,
     solve,
+    termination_text,
 )
 from uav_pyomo.solver.diagnostics import (
     StructuralReport,
@@ -43,4 +44,5 @@ __all__ = [
     "solve",
     "stop_when",
     "structural_analysis",
+    "termination_text",
 ]

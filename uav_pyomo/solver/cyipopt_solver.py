@@ -46,6 +46,8 @@ DEFAULT_OPTIONS = {"linear_solver": "mumps", "sb": "yes"}
 # IPOPT's default of constr_viol_tol: the largest unscaled violation it accepts at an optimum.
 IPOPT_CONSTRAINT_VIOLATION_TOLERANCE = 1e-4
 
+#: IPOPT's ApplicationReturnStatus Solved_To_Acceptable_Level.
+ACCEPTABLE_STATUS = 1
 # IPOPT ApplicationReturnStatus -> (termination condition, solver status, load the point?)
 _STATUS_MAP = {
     0: (TerminationCondition.optimal, SolverStatus.ok, True),
@@ -112,6 +114,14 @@ class CyipoptCasadiResults(SolverResults):
         constraint's own units (IPOPT's constraints as solved; NaN if IPOPT was not run).
     solution_loaded : bool
         Whether primal values (and multipliers) were written into the model.
+    final_residuals : dict
+        IPOPT's own optimality residuals at its last iterate, unscaled (as its final log
+        prints them): ``primal_infeasibility`` (largest constraint or bound violation),
+        ``dual_infeasibility`` (largest entry of the gradient of the Lagrangian) and
+        ``complementarity`` (largest multiplier times slack); empty if IPOPT was not run.
+    acceptable : bool
+        Whether IPOPT stopped at its acceptable level (``Solved_To_Acceptable_Level``:
+        termination ``feasible``, the point loaded) instead of its tolerance.
     """
 
     def __init__(self):
@@ -123,6 +133,7 @@ class CyipoptCasadiResults(SolverResults):
         self._ipopt_status = None
         self._constraint_violation = float("nan")
         self._solution_loaded = False
+        self._final_residuals = {}
 
     timing = property(lambda self: self._timing)
     history = property(lambda self: self._history)
@@ -131,6 +142,22 @@ class CyipoptCasadiResults(SolverResults):
     ipopt_status = property(lambda self: self._ipopt_status)
     constraint_violation = property(lambda self: self._constraint_violation)
     solution_loaded = property(lambda self: self._solution_loaded)
+    final_residuals = property(lambda self: self._final_residuals)
+    acceptable = property(lambda self: self._ipopt_status == ACCEPTABLE_STATUS)
+
+
+def termination_text(results) -> str:
+    """One line on how a solve ended: ``optimal``, ``solved to acceptable level`` with IPOPT's
+    final residuals, or IPOPT's message and termination condition."""
+    residuals = getattr(results, "final_residuals", {})
+    measured = ", ".join(f"{name.replace('_', ' ')} {value:.3e}" for name, value in residuals.items())
+    if getattr(results, "acceptable", False):
+        return f"solved to acceptable level (not to tol; final residuals: {measured})"
+    if pyo.check_optimal_termination(results):
+        return "optimal"
+    return (f"IPOPT ended with '{results.solver.message}' (termination "
+            f"{results.solver.termination_condition})" + (f"; final residuals: {measured}"
+                                                           if measured else ""))
 
 
 class _Callbacks:
@@ -144,6 +171,8 @@ class _Callbacks:
         self._nlp = nlp
         self._history = history
         self._progress = progress
+        self.problem = None  # the cyipopt problem, set once it exists
+        self.residuals = {}
         self._last_x = None
         self._f = 0.0
         self._g = np.zeros(nlp.m)
@@ -182,9 +211,26 @@ class _Callbacks:
             regularization_size, alpha_du, alpha_pr, ls_trials, bool(alg_mod),
         )
         self._history.append(row)
+        self._record_residuals()
         if self._progress is not None:
             self._progress(dict(zip(HISTORY_COLUMNS, row)))
         return not stop_requested()  # False: IPOPT stops after this iteration
+
+
+    def _record_residuals(self) -> None:
+        """IPOPT's unscaled residuals at this iterate (the last call's are the final ones)."""
+        violations = self.problem.get_current_violations(scaled=False)
+        if violations is None:
+            return
+
+        def largest(*keys):
+            return max((float(np.max(np.abs(violations[key]), initial=0.0)) for key in keys))
+
+        self.residuals = {
+            "primal_infeasibility": largest("g_violation", "x_L_violation", "x_U_violation"),
+            "dual_infeasibility": largest("grad_lag_x"),
+            "complementarity": largest("compl_x_L", "compl_x_U", "compl_g"),
+        }
 
 
 class _CallbacksWithHessian(_Callbacks):
@@ -332,6 +378,7 @@ def solve(
             lam0, zl0, zu0 = multipliers0
             x, info = problem.solve(nlp.initial_point(), lagrange=lam0, zl=zl0, zu=zu0)
     results._timing["ipopt"] = time.perf_counter() - start
+    results._final_residuals = dict(callbacks.residuals)
 
     loadable = _record_outcome(results, nlp, x, info, history)
     if load_solutions and loadable:
@@ -361,6 +408,7 @@ def _ipopt_problem(model, nlp, callbacks, ipopt_options: dict, warm: bool) -> cy
         n=nlp.n, m=nlp.m, problem_obj=callbacks,
         lb=nlp.x_lower, ub=nlp.x_upper, cl=nlp.g_lower, cu=nlp.g_upper,
     )
+    callbacks.problem = problem
     scaling = _scaling(model, nlp)
     if scaling is not None:
         ipopt_options.setdefault("nlp_scaling_method", "user-scaling")
