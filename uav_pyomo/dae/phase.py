@@ -54,30 +54,41 @@ _ODE_DOCS = {"distance": "dx/dt = V cos(gamma)", "altitude": "dh/dt = V sin(gamm
 class PathLimits:
     """Path constraints of a phase (bounds hold at every point of the phase).
 
+    Angles are in degrees here, at the user interface (the ``_deg`` fields); the model's Vars
+    are in radians. The defaults are limits of a small electric UAV, not of the problem: each
+    limit beyond the state and control bounds is switched off by ``None`` (or ``False``), and
+    :meth:`Phase.path_limits` (printed by :meth:`TrajectoryProblem.summary`) lists every limit a
+    built phase enforces, with its value and unit.
+
     Attributes
     ----------
     altitude_min_m, altitude_max_m : float
-        Altitude range (m), within the atmosphere model's ``ALTITUDE_DOMAIN`` [-500, 11000] m (the
-        ISA troposphere); the ceiling defaults to its top, so any altitude the configuration
-        accepts is within the limits.
+        Altitude range (m, bounds of the ``altitude`` state), within the atmosphere model's
+        ``ALTITUDE_DOMAIN`` [-500, 11000] m (the ISA troposphere); the ceiling defaults to its
+        top, so any altitude the configuration accepts is within the limits.
     airspeed_min_m_s, airspeed_max_m_s : float
-        Airspeed range (m/s), minimum > 0 (thrust = eta P / V).
+        Airspeed range (m/s, bounds of the ``airspeed`` state), minimum > 0 (thrust = eta P / V).
     flight_path_angle_min_deg, flight_path_angle_max_deg : float
-        Within [-89, 89] deg.
+        Flight-path angle range in degrees (bounds of the ``flight_path_angle`` state, in
+        radians), within [-89, 89] deg.
     angle_of_attack_min_deg, angle_of_attack_max_deg : float
-        Within [-30, 30] deg.
-    load_factor_min, load_factor_max : float
-        L / (m g) range.
+        Angle-of-attack range in degrees (bounds of the ``angle_of_attack`` control, in
+        radians), within [-30, 30] deg.
+    load_factor_min, load_factor_max : float or None
+        L / (m g) range (default [-1, 3]), each within [-20, 20]; None drops that side.
     stall_speed_margin : float or None
-        V >= margin * V_stall(1 g) = margin sqrt(2 m g / (rho S CL_max)), margin in [1, 3];
-        needs the aircraft's ``reference_area`` and ``lift_coefficient_max``; None disables.
+        V >= margin * V_stall(1 g) = margin sqrt(2 m g / (rho S CL_max)), margin in [1, 3]
+        (default 1.2); needs the aircraft's ``reference_area`` and ``lift_coefficient_max``;
+        None disables.
     enforce_max_lift_coefficient : bool
-        CL <= CL_max at every node (when the aircraft provides them).
-    min_state_of_charge : float
-        s0 - E_used / capacity >= this, in [0, 1) (when the aircraft provides the capacity; s0
-        is the aircraft's ``initial_state_of_charge``, 1 when it gives none).
+        CL <= CL_max at every node (when the aircraft provides them); default True.
+    min_state_of_charge : float or None
+        s0 - E_used / capacity >= this, in [0, 1) (default 0.2; when the aircraft provides the
+        capacity; s0 is the aircraft's ``initial_state_of_charge``, 1 when it gives none); None
+        disables.
     max_battery_current_A : float or None
-        Battery current limit (A, when the aircraft provides the current); None disables.
+        Battery current limit (A, > 0, default 50; when the aircraft provides the current);
+        None disables.
     """
 
     altitude_min_m: float = 0.0
@@ -88,11 +99,11 @@ class PathLimits:
     flight_path_angle_max_deg: float = 45.0
     angle_of_attack_min_deg: float = -10.0
     angle_of_attack_max_deg: float = 15.0
-    load_factor_min: float = -1.0
-    load_factor_max: float = 3.0
+    load_factor_min: float | None = -1.0
+    load_factor_max: float | None = 3.0
     stall_speed_margin: float | None = 1.2
     enforce_max_lift_coefficient: bool = True
-    min_state_of_charge: float = 0.2
+    min_state_of_charge: float | None = 0.2
     max_battery_current_A: float | None = 50.0
 
     def __post_init__(self):
@@ -110,10 +121,17 @@ class PathLimits:
         require_in_range("angle_of_attack_max_deg", self.angle_of_attack_max_deg, -30.0, 30.0)
         require_ordered("angle_of_attack_min_deg", self.angle_of_attack_min_deg,
                         "angle_of_attack_max_deg", self.angle_of_attack_max_deg)
-        require_ordered("load_factor_min", self.load_factor_min, "load_factor_max", self.load_factor_max)
+        for name in ("load_factor_min", "load_factor_max"):
+            if getattr(self, name) is not None:
+                require_in_range(name, getattr(self, name), -20.0, 20.0)
+        if self.load_factor_min is not None and self.load_factor_max is not None:
+            require_ordered("load_factor_min", self.load_factor_min,
+                            "load_factor_max", self.load_factor_max)
         if self.stall_speed_margin is not None:
             require_in_range("stall_speed_margin", self.stall_speed_margin, 1.0, 3.0)
-        require_in_range("min_state_of_charge", self.min_state_of_charge, 0.0, 1.0, high_open=True)
+        if self.min_state_of_charge is not None:
+            require_in_range("min_state_of_charge", self.min_state_of_charge, 0.0, 1.0,
+                             high_open=True)
         if self.max_battery_current_A is not None:
             require_in_range("max_battery_current_A", self.max_battery_current_A, 0.0, low_open=True)
 
@@ -299,17 +317,19 @@ class Phase:
                 * craft.reference_area * craft.lift_coefficient_max >= margin_squared * weight,
                 doc="V >= margin V_stall(1 g): q S CL_max >= margin^2 m g")
         points = b.aircraft_points
-        b.load_factor_max_limit = pyo.Constraint(
-            points, rule=lambda _, n: craft.lift[n] <= limits.load_factor_max * weight,
-            doc="L <= n_max m g")
-        b.load_factor_min_limit = pyo.Constraint(
-            points, rule=lambda _, n: craft.lift[n] >= limits.load_factor_min * weight,
-            doc="L >= n_min m g")
+        if limits.load_factor_max is not None:
+            b.load_factor_max_limit = pyo.Constraint(
+                points, rule=lambda _, n: craft.lift[n] <= limits.load_factor_max * weight,
+                doc="L <= n_max m g")
+        if limits.load_factor_min is not None:
+            b.load_factor_min_limit = pyo.Constraint(
+                points, rule=lambda _, n: craft.lift[n] >= limits.load_factor_min * weight,
+                doc="L >= n_min m g")
         if limits.max_battery_current_A is not None and has("battery_current") is not None:
             b.battery_current_limit = pyo.Constraint(
                 points, rule=lambda _, n: craft.battery_current[n] <= limits.max_battery_current_A * u.A,
                 doc="I_batt <= I_max")
-        if has("battery_energy_capacity") is not None:
+        if limits.min_state_of_charge is not None and has("battery_energy_capacity") is not None:
             # s0 is mission data, fixed when the phase is built
             start = pyo.value(craft.initial_state_of_charge) if has("initial_state_of_charge") is not None else 1.0
             # as a fraction of the capacity: an O(1) row, whose slack (up to the usable fraction)
@@ -319,6 +339,56 @@ class Phase:
                 points, rule=lambda _, n: b.battery_energy_used[n] / craft.battery_energy_capacity
                 <= start - limits.min_state_of_charge,
                 doc="state of charge s0 - E_used / capacity >= minimum (s0 = 1 unless the aircraft gives it)")
+
+    def path_limits(self) -> pd.DataFrame:
+        """Every limit the phase enforces at its points, as built (deactivated ones left out).
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per limit: ``limit`` (what is bounded), ``lower`` and ``upper`` (NaN: none),
+            ``unit`` (angles in degrees, the unit of :class:`PathLimits`), ``component`` (the
+            bounded Var or the constraint), ``source`` (the :class:`PathLimits` field or where
+            the bound comes from). The state and control bounds come first, then the limits
+            :class:`PathLimits` adds as constraints when the aircraft provides what they need.
+        """
+        b = self.block
+        craft = b.aircraft
+        limits = self.config.limits
+        rows = []
+
+        def add(limit, lower, upper, unit, component, source):
+            if component is not None and component.active:
+                rows.append((limit, math.nan if lower is None else float(lower),
+                             math.nan if upper is None else float(upper), unit,
+                             component.local_name, source))
+
+        add("altitude", limits.altitude_min_m, limits.altitude_max_m, "m", b.altitude,
+            "altitude_min_m, altitude_max_m")
+        add("airspeed", limits.airspeed_min_m_s, limits.airspeed_max_m_s, "m/s", b.airspeed,
+            "airspeed_min_m_s, airspeed_max_m_s")
+        add("flight-path angle", limits.flight_path_angle_min_deg, limits.flight_path_angle_max_deg,
+            "deg", b.flight_path_angle, "flight_path_angle_min_deg, flight_path_angle_max_deg")
+        add("angle of attack", limits.angle_of_attack_min_deg, limits.angle_of_attack_max_deg,
+            "deg", b.angle_of_attack, "angle_of_attack_min_deg, angle_of_attack_max_deg")
+        if self.config.throttle_fixed is None:
+            add("throttle", b.throttle[b.tau.first()].lb, b.throttle[b.tau.first()].ub, "-",
+                b.throttle, "the throttle's range")
+        add("battery energy used", 0.0, None, "J", b.battery_energy_used, "energy is not recharged")
+        add("load factor L / (m g)", None, limits.load_factor_max, "-",
+            b.component("load_factor_max_limit"), "load_factor_max")
+        add("load factor L / (m g)", limits.load_factor_min, None, "-",
+            b.component("load_factor_min_limit"), "load_factor_min")
+        if b.component("lift_coefficient_limit") is not None:
+            add("lift coefficient CL", None, pyo.value(craft.lift_coefficient_max), "-",
+                b.lift_coefficient_limit, "enforce_max_lift_coefficient; CL_max of the aircraft")
+        add("airspeed / stall speed V / V_stall(1 g)", limits.stall_speed_margin, None, "-",
+            b.component("stall_speed_margin"), "stall_speed_margin")
+        add("state of charge", limits.min_state_of_charge, None, "-",
+            b.component("state_of_charge_limit"), "min_state_of_charge")
+        add("battery current", None, limits.max_battery_current_A, "A",
+            b.component("battery_current_limit"), "max_battery_current_A")
+        return pd.DataFrame(rows, columns=["limit", "lower", "upper", "unit", "component", "source"])
 
     # ------------------------------------------------------------------ access
     def state(self, name: str):
@@ -355,6 +425,110 @@ class Phase:
 
     def fix_final(self, name: str, value: float) -> None:
         self.final(name).fix(value)
+
+    def require_initial(self, quantity, *, equal: float | None = None, lower: float | None = None,
+                        upper: float | None = None, label: str | None = None) -> pyo.Constraint:
+        """Constrain ``quantity`` at tau = 0; see :meth:`require_final`. An aircraft output there
+        needs the aircraft evaluated at tau = 0 (``PhaseConfig.steady_initial``)."""
+        return self._require_at(self.block.tau.first(), "initial", quantity, equal, lower, upper,
+                                label)
+
+    def require_final(self, quantity, *, equal: float | None = None, lower: float | None = None,
+                      upper: float | None = None, label: str | None = None) -> pyo.Constraint:
+        """Constrain ``quantity`` at tau = 1: ``== equal``, or ``lower <= . <= upper``.
+
+        Parameters
+        ----------
+        quantity : str or callable
+            A state or control name (:meth:`state`), the name of an output of the aircraft block
+            or the atmosphere block indexed by the aircraft points (``lift_coefficient``,
+            ``battery_current``, ``speed_of_sound``...), or ``rule(block, t)`` returning a
+            Pyomo expression of the phase block at point ``t`` (the final Mach number:
+            ``lambda b, t: b.airspeed[t] / b.atmosphere.speed_of_sound[t]``).
+        equal, lower, upper : float, optional
+            Values in the quantity's SI units (angles in radians, as in the model); give
+            ``equal`` or at least one of ``lower`` and ``upper``.
+        label : str, optional
+            Name of the constraint, ``final_<label>`` on the phase block; default the quantity's
+            name (required for a callable).
+
+        Returns
+        -------
+        pyomo Constraint
+            The new constraint (listed by :meth:`boundary_requirements`). Fixing a state
+            (:meth:`fix_final`) is the cheaper way to prescribe its value.
+        """
+        return self._require_at(self.block.tau.last(), "final", quantity, equal, lower, upper, label)
+
+    def _require_at(self, t, end: str, quantity, equal, lower, upper, label) -> pyo.Constraint:
+        if equal is not None and (lower is not None or upper is not None):
+            raise ValueError(f"require_{end}: give equal or lower/upper, not both")
+        if equal is None and lower is None and upper is None:
+            raise ValueError(f"require_{end}: give equal, lower or upper")
+        if lower is not None and upper is not None:
+            require_ordered("lower", lower, "upper", upper)
+        if callable(quantity):
+            if label is None:
+                raise ValueError(f"require_{end}: a callable quantity needs a label")
+            expr = quantity(self.block, t)
+        else:
+            label = label or quantity
+            expr = self._quantity_at(quantity, t, end)
+        name = f"{end}_{label}"
+        if self.block.component(name) is not None:
+            raise ValueError(f"{self.block.name} already has a constraint {name!r}; give another label")
+        units = u.get_units(expr)
+
+        def bounded(value):
+            return None if value is None else value * units
+
+        if equal is not None:
+            rule, doc = expr == bounded(equal), f"{label} = {equal:g} at the {end} point"
+        else:
+            rule = pyo.inequality(bounded(lower), expr, bounded(upper))
+            doc = f"{label} in [{_text(lower, '-inf')}, {_text(upper, 'inf')}] at the {end} point"
+        self.block.add_component(name, pyo.Constraint(expr=rule, doc=f"{doc} (SI units)"))
+        return self.block.component(name)
+
+    def _quantity_at(self, name: str, t, end: str):
+        b = self.block
+        if name in STATE_NAMES + CONTROL_NAMES:
+            return self.state(name)[t]
+        for owner in (b.aircraft, b.atmosphere):
+            component = owner.component(name)
+            if component is not None and component.is_indexed() and \
+                    set(component.index_set()) >= set(b.aircraft_points):
+                if t not in b.aircraft_points:
+                    raise ValueError(f"{name!r} is evaluated at the aircraft points only; at the "
+                                     f"{end} point it needs PhaseConfig(steady_initial=True)")
+                return component[t]
+        raise ValueError(f"{name!r} is neither a state or control {STATE_NAMES + CONTROL_NAMES} "
+                         f"nor an output of {b.name}'s aircraft or atmosphere at its points")
+
+    def boundary_requirements(self) -> pd.DataFrame:
+        """The constraints :meth:`require_initial` and :meth:`require_final` added and the states
+        fixed at either end: columns ``end``, ``quantity``, ``requirement`` (text, SI units)."""
+        b = self.block
+        rows = []
+        for name in STATE_NAMES:
+            units = STATE_UNITS[name]
+            if all(self.state(name)[t].fixed for t in b.tau):
+                rows.append(("every point", name, f"= {self.values(name)[0]:g} {units} (held)"))
+                continue
+            for end, var in (("initial", self.initial(name)), ("final", self.final(name))):
+                if var.fixed:
+                    rows.append((end, name, f"= {var.value:g} {units} (fixed)"))
+        for con in b.component_objects(pyo.Constraint, descend_into=False):
+            if con.active and con.local_name.startswith(("initial_", "final_")):
+                end, quantity = con.local_name.split("_", 1)
+                if con.is_indexed():
+                    requirement = con.doc
+                elif con.equality:
+                    requirement = f"= {con.ub:g}"
+                else:
+                    requirement = f"in [{_text(con.lb, '-inf')}, {_text(con.ub, 'inf')}]"
+                rows.append((end, quantity, requirement))
+        return pd.DataFrame(rows, columns=["end", "quantity", "requirement"])
 
     def hold(self, name: str, value: float) -> None:
         """Fix ``name`` to ``value`` at every point (for example a level cruise: gamma = 0)."""
@@ -474,3 +648,7 @@ class Phase:
                     if component is not None:
                         for con in component.values():
                             b.scaling_factor[con] = scale
+
+
+def _text(value, missing: str) -> str:
+    return missing if value is None else f"{value:g}"

@@ -1,6 +1,8 @@
 """Phases linked into a trajectory, boundary conditions, objectives and ready-made problems.
 
 :class:`Trajectory` adds named phases to a model and links them by state continuity.
+:func:`set_objective` states a problem's objective and :meth:`TrajectoryProblem.assemble` makes
+a problem of any trajectory (README, "Your own trajectory problem").
 :func:`build_climb_problem` (minimum time or minimum battery energy to climb to a target altitude,
 with target airspeed and flight-path angle if given) and :func:`build_range_problem` (maximum range
 of a level cruise, optionally followed by a glide descent, on a battery energy budget) pose the
@@ -26,6 +28,10 @@ from uav_pyomo.dae.transcription import TranscriptionConfig
 
 OBJECTIVES = ("min_time", "min_energy", "max_range")
 OBJECTIVE_UNITS = {"min_time": "s", "min_energy": "J", "max_range": "m"}
+#: Names of the model components :func:`set_objective` declares: the objective in its physical
+#: units (a named Expression) and the Objective IPOPT sees.
+OBJECTIVE_EXPRESSION, OBJECTIVE_COMPONENT = "objective_physical", "objective"
+_SENSES = {"minimize": pyo.minimize, "maximize": pyo.maximize}
 # Adaptive barrier updates halve the iteration count on these problems (measured: 19-23 vs 30-69).
 DEFAULT_IPOPT_OPTIONS = {"tol": 1e-9, "mu_strategy": "adaptive", "bound_relax_factor": 0.0}
 
@@ -66,52 +72,139 @@ class Trajectory:
         return list(self.phases.values())[0]
 
 
+def set_objective(model: pyo.Block, expr, sense: str = "minimize", doc: str | None = None) -> None:
+    """State the objective of a trajectory problem on ``model`` (replacing any set before).
+
+    Declares ``model.objective_physical`` (:data:`OBJECTIVE_EXPRESSION`), a named Expression of
+    ``expr`` in its physical units, which :meth:`TrajectoryProblem.objective_value` and the
+    results report, and ``model.objective`` (:data:`OBJECTIVE_COMPONENT`), the Objective on it.
+
+    Parameters
+    ----------
+    model : pyomo Block
+        The trajectory's model, with no other active Objective.
+    expr : pyomo expression
+        The objective, e.g. ``phase.block.duration``, ``phase.final("battery_energy_used")`` or
+        any expression of the model's Vars, in SI units.
+    sense : {"minimize", "maximize"}
+    doc : str, optional
+        Description of the objective (default: its units).
+    """
+    if sense not in _SENSES:
+        raise ValueError(f"sense = {sense!r} is not one of {tuple(_SENSES)}")
+    for name in (OBJECTIVE_COMPONENT, OBJECTIVE_EXPRESSION):
+        if model.component(name) is not None:
+            model.del_component(name)
+    others = [obj.name for obj in model.component_data_objects(pyo.Objective, active=True)]
+    if others:
+        raise ValueError(f"model {model.name!r} already has the active objective(s) {others}: "
+                         "deactivate them (IPOPT takes one objective)")
+    model.add_component(OBJECTIVE_EXPRESSION, pyo.Expression(
+        expr=expr, doc=doc or f"objective in {pyo.units.get_units(expr)}"))
+    model.add_component(OBJECTIVE_COMPONENT, pyo.Objective(
+        expr=model.component(OBJECTIVE_EXPRESSION), sense=_SENSES[sense]))
+
+
 @dataclass
 class SolveReport:
     """Outcome of :meth:`TrajectoryProblem.solve`.
 
-    ``optimal`` is True on IPOPT's optimal termination. Otherwise the model holds IPOPT's last
-    iterate and ``message`` names the most violated constraints and bounds.
+    ``optimal`` is True on IPOPT's optimal termination. ``acceptable`` is True when IPOPT stopped
+    at its acceptable level instead (its point is loaded and ``objective_value`` is its
+    objective; ``message`` says "solved to acceptable level" with IPOPT's final primal, dual
+    and complementarity residuals, ``results.final_residuals``). Otherwise the model holds
+    IPOPT's last iterate and ``message`` names the most violated constraints and bounds.
     """
 
     results: object
     optimal: bool
     objective_value: float
     message: str
+    acceptable: bool = False
 
 
 @dataclass
 class TrajectoryProblem:
     """A trajectory problem on its own model.
 
+    The ready-made problems (:func:`build_climb_problem`, :func:`build_range_problem`) return
+    one; :meth:`assemble` makes one of any :class:`Trajectory` and objective expression.
+
     Attributes
     ----------
     trajectory : Trajectory
+        Its model must hold the objective :func:`set_objective` declares (``objective_physical``).
     objective : str
-        One of ``OBJECTIVES``.
-    rebuild : callable
-        ``rebuild(nfe_factor)`` poses the same problem with every phase's nfe multiplied.
+        Name of the objective: one of ``OBJECTIVES`` for the ready-made problems, any name for
+        one of your own.
+    rebuild : callable or None
+        ``rebuild(nfe_factor)`` poses the same problem with every phase's nfe multiplied (used
+        by :func:`~uav_pyomo.dae.simulate.refine_grid` only); None: no refinement.
     """
 
     trajectory: Trajectory
     objective: str
-    rebuild: Callable[[int], "TrajectoryProblem"]
+    rebuild: Callable[[int], "TrajectoryProblem"] | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.model.component(OBJECTIVE_EXPRESSION), pyo.Expression):
+            raise ValueError(f"model {self.model.name!r} has no {OBJECTIVE_EXPRESSION!r} "
+                             "Expression: state the objective with set_objective(model, expr, "
+                             "sense) or use TrajectoryProblem.assemble")
+
+    @classmethod
+    def assemble(cls, trajectory: Trajectory, objective_expr, sense: str = "minimize",
+                 name: str = "custom",
+                 rebuild: Callable[[int], "TrajectoryProblem"] | None = None) -> "TrajectoryProblem":
+        """A problem of your own: ``trajectory`` (phases added, linked, bounded and initialised)
+        with the objective ``objective_expr`` (SI units) minimised or maximised (``sense``);
+        see :func:`set_objective` and the class attributes for ``name`` and ``rebuild``."""
+        set_objective(trajectory.model, objective_expr, sense)
+        return cls(trajectory, name, rebuild)
 
     @property
     def model(self) -> pyo.ConcreteModel:
         return self.trajectory.model
 
     def objective_value(self) -> float:
-        """Objective in SI units (s, J or m; see ``OBJECTIVE_UNITS``)."""
-        return float(pyo.value(self.model.objective_physical))
+        """Objective in SI units (s, J or m for the ready-made problems; see ``OBJECTIVE_UNITS``)."""
+        return float(pyo.value(self.model.component(OBJECTIVE_EXPRESSION)))
+
+    def summary(self) -> str:
+        """What the problem is, as built: the objective and, per phase, its grid and duration
+        bounds, every boundary condition (:meth:`Phase.boundary_requirements`) and every path
+        limit with its value and unit (:meth:`Phase.path_limits`, the defaults of
+        :class:`PathLimits` included)."""
+        objective = self.model.component(OBJECTIVE_COMPONENT)
+        sense = "minimize" if objective.sense == pyo.minimize else "maximize"
+        units = pyo.units.get_units(self.model.component(OBJECTIVE_EXPRESSION))
+        lines = [f"trajectory problem {self.model.name!r}: {sense} {self.objective} ({units})"]
+        for name, phase in self.trajectory.phases.items():
+            grid, duration = phase.grid, phase.block.duration
+            lines.append(f"phase {name!r}: {grid.nfe} elements x {grid.ncp} collocation points, "
+                         f"duration in [{duration.lb:g}, {duration.ub:g}] s")
+            requirements = phase.boundary_requirements()
+            lines.append("  boundary conditions:")
+            lines += [f"    {row.end} {row.quantity} {row.requirement}"
+                      for row in requirements.itertuples()] or ["    none"]
+            lines.append("  path limits (at every point):")
+            lines += [f"    {_limit_text(row)}" for row in phase.path_limits().itertuples()]
+        links = [c.doc for c in self.model.component_objects(pyo.Constraint, descend_into=False)
+                 if c.local_name.endswith("_continuity") and c.active]
+        lines += [f"link: {doc}" for doc in links]
+        return "\n".join(lines)
 
     def solve(self, options: dict | None = None, tee: bool = False) -> SolveReport:
-        """Solve with IPOPT; a failed solve returns a report naming the violated constraints."""
-        from uav_pyomo.solver import solve
+        """Solve with IPOPT; a failed solve returns a report naming the violated constraints, an
+        acceptable one the residuals IPOPT stopped at."""
+        from uav_pyomo.solver import solve, termination_text
 
         results = solve(self.model, tee=tee, options={**DEFAULT_IPOPT_OPTIONS, **(options or {})})
         if check_optimal_termination(results):
             return SolveReport(results, True, self.objective_value(), "optimal")
+        if results.acceptable:
+            return SolveReport(results, False, self.objective_value(), termination_text(results),
+                               acceptable=True)
         for var, value in results.final_point.items():
             var.set_value(value, skip_validation=True)
         message = infeasibility_report(self.model, results)
@@ -145,6 +238,18 @@ def infeasibility_report(model: pyo.Block, results, count: int = 5, tol: float =
 
 def _bound_text(bound, missing: float) -> str:
     return f"{missing if bound is None or pd.isna(bound) else bound:.6g}"
+
+
+def _limit_text(row) -> str:
+    """``lower <= limit <= upper unit (source)`` of a row of :meth:`Phase.path_limits`."""
+    if pd.isna(row.lower):
+        bounds = f"{row.limit} <= {row.upper:g}"
+    elif pd.isna(row.upper):
+        bounds = f"{row.limit} >= {row.lower:g}"
+    else:
+        bounds = f"{row.lower:g} <= {row.limit} <= {row.upper:g}"
+    unit = "" if row.unit == "-" else f" {row.unit}"
+    return f"{bounds}{unit}  ({row.source})"
 
 
 # ---------------------------------------------------------------------- requirements
@@ -238,12 +343,6 @@ def _check_altitudes(requirement_field: str, value: float, config: PhaseConfig) 
                          f"limits [{limits.altitude_min_m}, {limits.altitude_max_m}] m")
 
 
-def _set_objective(model, expr, objective: str) -> None:
-    sense = pyo.maximize if objective == "max_range" else pyo.minimize
-    model.objective_physical = pyo.Expression(expr=expr, doc=f"objective in {OBJECTIVE_UNITS[objective]}")
-    model.objective = pyo.Objective(expr=model.objective_physical, sense=sense)
-
-
 def _scaled(config: PhaseConfig, factor: int) -> PhaseConfig:
     return replace(config, transcription=config.transcription.refined(factor))
 
@@ -287,7 +386,7 @@ def build_climb_problem(aircraft, requirement: ClimbRequirement | None = None,
                                                    math.asin(climb_rate / r.initial_airspeed_m_s)))
     climb.initialize_aircraft()
     final_expr = climb.block.duration if objective == "min_time" else climb.final("battery_energy_used")
-    _set_objective(model, final_expr, objective)
+    set_objective(model, final_expr, "minimize")
     return TrajectoryProblem(trajectory, objective, lambda factor: build_climb_problem(
         aircraft, requirement, objective, _scaled(config, factor)))
 
@@ -379,7 +478,7 @@ def build_range_problem(aircraft, requirement: RangeRequirement | None = None,
         descent.initialize_aircraft()
         last = descent
     last.final("battery_energy_used").setub(budget)
-    _set_objective(model, last.final("distance"), "max_range")
+    set_objective(model, last.final("distance"), "maximize")
     return TrajectoryProblem(trajectory, "max_range", lambda factor: build_range_problem(
         aircraft, requirement, _scaled(cruise_config, factor), _scaled(descent_config, factor)))
 

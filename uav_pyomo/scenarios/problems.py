@@ -41,7 +41,7 @@ import pyomo.environ as pyo
 
 from uav_pyomo.config import ConfigError, UavConfig
 from uav_pyomo.dae.phase import PathLimits, PhaseConfig
-from uav_pyomo.dae.trajectory import Trajectory
+from uav_pyomo.dae.trajectory import Trajectory, set_objective
 from uav_pyomo.dae.transcription import TranscriptionConfig
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, Airframe, AirframeOptions
 from uav_pyomo.scenarios.initialization import StageLog, initialize_scenario
@@ -341,15 +341,14 @@ class Scenario:
             phase.hold("airspeed", path.cruise_airspeed_m_per_s)
 
     def _objective(self) -> None:
-        m, phase = self.model, self.phase
+        phase = self.phase
         if self.objective == "min_energy":
-            expr, sense = phase.final("battery_energy_used"), pyo.minimize
+            expr, sense = phase.final("battery_energy_used"), "minimize"
         elif self.objective == "min_time":
-            expr, sense = phase.block.duration, pyo.minimize
+            expr, sense = phase.block.duration, "minimize"
         else:
-            expr, sense = phase.final("distance"), pyo.maximize
-        m.objective_physical = pyo.Expression(expr=expr, doc=f"objective ({OBJECTIVE_UNITS[self.objective]})")
-        m.objective = pyo.Objective(expr=m.objective_physical, sense=sense)
+            expr, sense = phase.final("distance"), "maximize"
+        set_objective(self.model, expr, sense, doc=f"objective ({OBJECTIVE_UNITS[self.objective]})")
 
     # ------------------------------------------------------------------ solve
     def solve(self, progress=None, options: dict | None = None):
