@@ -8,7 +8,8 @@ battery-energy state at every evaluation (protocol in :mod:`uav_pyomo.dae.perfor
 it with piecewise-linear controls instead gives errors one to three orders of magnitude larger.
 Polynomial controls can leave their bounds between nodes (a throttle slightly above 1); the report
 gives the largest such excursion rather than clipping, since clipping would integrate different
-dynamics from the ones collocated. Integration restarts at every element boundary, where the
+dynamics from the ones collocated, and a :class:`ControlBoundWarning` names every control whose
+excursion exceeds 1 % of its bounds' range. Integration restarts at every element boundary, where the
 control polynomials may jump, and element k's polynomials drive it on all of [t_k, t_k+1]; with
 ``per_element=True`` each element restarts from its collocated start state instead (the error of
 each element alone). An integrator's trial stage may probe states far from the path (a negative
@@ -21,16 +22,29 @@ dynamics about a point of the path (its eigenvalues tell whether small differenc
 
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+import pyomo.environ as pyo
 from scipy.integrate import solve_ivp
 
-from uav_pyomo.blocks.block_tools import OutOfDomainError
+from uav_pyomo.blocks.block_tools import OutOfDomainError, require_in_range
 from uav_pyomo.dae.dynamics import CONTROL_NAMES, STANDARD_GRAVITY_M_PER_S2, STATE_NAMES, point_mass_rates
 from uav_pyomo.dae.performance import has_numpy_forces, numpy_forces_function
 from uav_pyomo.dae.transcription import lagrange_weights
+
+
+#: Fraction of a control's bounds' range beyond which :func:`resimulate` warns that its
+#: collocation polynomial leaves the bounds between nodes.
+CONTROL_EXCURSION_WARNING_FRACTION = 0.01
+
+
+class ControlBoundWarning(UserWarning):
+    """A control's collocation polynomial leaves its bounds between nodes (:func:`resimulate`):
+    the NLP bounds the node values only, and the aircraft flies the polynomial."""
 
 
 def exact_tau(phase) -> np.ndarray:
@@ -213,7 +227,8 @@ class ResimulationResult:
     control_bound_excursion: dict
 
 
-def resimulate(phase, rtol: float = 1e-10, per_element: bool = False) -> ResimulationResult:
+def resimulate(phase, rtol: float = 1e-10, per_element: bool = False,
+               warn_fraction: float = CONTROL_EXCURSION_WARNING_FRACTION) -> ResimulationResult:
     """Re-integrate ``phase`` with its collocated controls and compare with its collocated states.
 
     Parameters
@@ -230,11 +245,22 @@ def resimulate(phase, rtol: float = 1e-10, per_element: bool = False) -> Resimul
         element alone (the standard accuracy check of a transcription). Use it where the path is
         an open-loop unstable equilibrium (see :func:`state_jacobian`), on which the full run
         amplifies any small difference without saying more about the collocation.
+    warn_fraction : float
+        A :class:`ControlBoundWarning` names each control whose polynomial leaves its bounds
+        between nodes by more than this fraction of its bounds' range (default
+        :data:`CONTROL_EXCURSION_WARNING_FRACTION`: 0.01 of the throttle, 0.25 deg of a
+        [-10, 15] deg angle of attack); in (0, 1].
 
     Returns
     -------
     ResimulationResult
+
+    Warns
+    -----
+    ControlBoundWarning
+        Naming the phase, the control, the bound, the excursion and where it is worst.
     """
+    require_in_range("warn_fraction", warn_fraction, 0.0, 1.0, low_open=True)
     collocated = np.column_stack([phase.values(name) for name in STATE_NAMES])
     controls = {name: phase.node_values(name) for name in phase.control_names()}
     taus = exact_tau(phase)
@@ -254,6 +280,14 @@ def resimulate(phase, rtol: float = 1e-10, per_element: bool = False) -> Resimul
         varies = state_range > 1e-6 * max(1.0, float(np.max(np.abs(collocated[:, i]))))
         rows.append({"state": name, "max_abs_difference": max_difference, "state_range": state_range,
                      "relative_difference": max_difference / state_range if varies else np.nan})
+    excursion = _control_bound_excursions(phase, controls, warn_fraction)
+    return ResimulationResult(pd.DataFrame(table), pd.DataFrame(rows).set_index("state"), excursion)
+
+
+def _control_bound_excursions(phase, controls: dict, warn_fraction: float) -> dict:
+    """Largest excursion of each control polynomial beyond its bounds (its units), sampled 20
+    times per node interval; a :class:`ControlBoundWarning` for each above ``warn_fraction`` of
+    its bounds' range (of 1 in its units if bounded on one side only)."""
     fine = np.linspace(0.0, 1.0, 20 * phase.grid.nfe * phase.grid.ncp + 1)
     excursion = {}
     for name, values in controls.items():
@@ -262,8 +296,25 @@ def resimulate(phase, rtol: float = 1e-10, per_element: bool = False) -> Resimul
         low = getattr(first, "lb", None)
         high = getattr(first, "ub", None)
         low, high = -np.inf if low is None else low, np.inf if high is None else high
-        excursion[name] = float(max(np.max(low - curve), np.max(curve - high), 0.0))
-    return ResimulationResult(pd.DataFrame(table), pd.DataFrame(rows).set_index("state"), excursion)
+        below, above = low - curve, curve - high
+        excursion[name] = float(max(np.max(below), np.max(above), 0.0))
+        span = high - low
+        threshold = warn_fraction * (span if np.isfinite(span) else 1.0)
+        if excursion[name] > threshold:
+            side, worst = ("upper", int(np.argmax(above))) if np.max(above) >= np.max(below) \
+                else ("lower", int(np.argmax(below)))
+            units = str(pyo.units.get_units(first))
+            amount = f"{excursion[name]:.3g} {units}" + (
+                f" ({math.degrees(excursion[name]):.3g} deg)" if units == "rad" else "")
+            element = int(phase.grid.element_of(fine[worst:worst + 1])[0])
+            warnings.warn(
+                f"{phase.block.name}: the collocation polynomial of control {name!r} leaves its "
+                f"{side} bound {high if side == 'upper' else low:g} by {amount} between nodes, "
+                f"worst at t = {fine[worst] * phase.duration_value():.4g} s (tau = "
+                f"{fine[worst]:.4f}, element {element}); above {warn_fraction:g} of its range. The "
+                "NLP bounds the node values only: a finer grid there or a lower control order "
+                "keeps the flown control within its bounds", ControlBoundWarning, stacklevel=3)
+    return excursion
 
 
 def initialize_from_simulation(phase, initial_state: dict, duration_s: float, controls: dict) -> None:
@@ -328,6 +379,9 @@ class RefinementResult:
 def refine_grid(problem, factor: int = 2, options: dict | None = None) -> RefinementResult:
     """Re-solve ``problem`` (already solved) with every phase's nfe times ``factor``, starting from
     its solution, and report the change of the objective."""
+    if problem.rebuild is None:
+        raise ValueError(f"problem {problem.objective!r} has no rebuild(nfe_factor): give one to "
+                         "TrajectoryProblem (or assemble) to refine its grid")
     coarse = problem.objective_value()
     fine = problem.rebuild(factor)
     for name, phase in fine.trajectory.phases.items():
