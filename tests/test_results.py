@@ -292,6 +292,10 @@ def test_run_summary_fields(solved):
     solver_stages = [seconds for name, seconds in timings.items() if name.startswith("solver_")]
     assert sum(solver_stages) == pytest.approx(results.timing["total"], rel=1e-12)
     assert summary["status"]["optimal"] and summary["status"]["termination_condition"] == "optimal"
+    assert summary["status"]["description"] == "optimal" and not summary["status"]["acceptable"]
+    assert summary["status"]["final_residuals"] == results.final_residuals
+    assert set(results.final_residuals) == {"primal_infeasibility", "dual_infeasibility",
+                                            "complementarity"}
     assert summary["objective"] == {"name": "cost", "sense": "minimize",
                                     "value": pyo.value(m.cost), "units": "m**2/s**2"}
     assert summary["configuration_hash"] == config_hash({"a": 1})

@@ -188,7 +188,7 @@ def _print_summary(record, printer: _Printer) -> None:
     if record.outcome == "optimal":
         state = "optimal"
     elif record.outcome == "not optimal":
-        state = f"NOT optimal: {status['termination_condition']} ({status['message']})"
+        state = f"NOT optimal: {status.get('description') or status['termination_condition']}"
     elif record.outcome == "failed":
         state = f"FAILED in stage '{status['stage']}': {status['message']}"
     else:

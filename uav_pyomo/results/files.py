@@ -481,6 +481,12 @@ def run_summary(
     """The JSON summary of a run: status, objective with units, stage times, options as used,
     versions, configuration hash.
 
+    The status holds IPOPT's termination and message, ``acceptable`` (IPOPT stopped at its
+    acceptable level), ``final_residuals`` (IPOPT's unscaled primal, dual and complementarity
+    residuals at its last iterate) and ``description``
+    (:func:`uav_pyomo.solver.termination_text`: "optimal", "solved to acceptable level" with
+    the residuals, or IPOPT's message).
+
     Parameters
     ----------
     model : pyomo Block
@@ -519,6 +525,7 @@ def run_summary(
     import pyomo.environ as pyo
 
     from uav_pyomo.results.tables import units_text
+    from uav_pyomo.solver import termination_text
 
     objectives = list(model.component_data_objects(pyo.Objective, active=True, descend_into=True))
     objective = None
@@ -539,6 +546,9 @@ def run_summary(
         "ipopt_status": getattr(results, "ipopt_status", None),
         "iterations": int(solver.iterations) if solver.iterations is not None else None,
         "solution_loaded": bool(getattr(results, "solution_loaded", False)),
+        "acceptable": bool(getattr(results, "acceptable", False)),
+        "final_residuals": dict(getattr(results, "final_residuals", {})),
+        "description": termination_text(results),
     }
     solver_times = getattr(results, "timing", {})
     solver_stages = {"solver_ipopt": solver_times.get("ipopt", 0.0)}
