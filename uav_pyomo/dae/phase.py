@@ -176,6 +176,10 @@ class Phase:
     ``nodes`` (collocation nodes), sub-blocks ``atmosphere`` and ``aircraft`` built on ``nodes``, the
     ODE constraints and the path constraints. The aircraft model may add extra per-node controls
     (:meth:`control_names`; protocol in :mod:`uav_pyomo.dae.performance`).
+
+    Units: every Var is in SI units with angles in radians, and so are the values the methods
+    take (:meth:`fix_final`, :meth:`require_final`, :meth:`guess_linear`); only
+    :class:`PathLimits` (``_deg`` fields) and the tables (``_deg`` columns) use degrees.
     """
 
     def __init__(self, block: pyo.Block, aircraft, config: PhaseConfig | None = None):
@@ -421,9 +425,13 @@ class Phase:
         return self.state(name)[self.block.tau.last()]
 
     def fix_initial(self, name: str, value: float) -> None:
+        """Fix state or control ``name`` at tau = 0 to ``value`` in its SI units (angles in
+        radians, the model's convention; degrees are for :class:`PathLimits` and tables)."""
         self.initial(name).fix(value)
 
     def fix_final(self, name: str, value: float) -> None:
+        """Fix state or control ``name`` at tau = 1 to ``value`` in its SI units (angles in
+        radians)."""
         self.final(name).fix(value)
 
     def require_initial(self, quantity, *, equal: float | None = None, lower: float | None = None,
@@ -531,7 +539,8 @@ class Phase:
         return pd.DataFrame(rows, columns=["end", "quantity", "requirement"])
 
     def hold(self, name: str, value: float) -> None:
-        """Fix ``name`` to ``value`` at every point (for example a level cruise: gamma = 0)."""
+        """Fix ``name`` to ``value`` (SI units, angles in radians) at every point (for example a
+        level cruise: gamma = 0)."""
         for t in self.block.tau:
             self.state(name)[t].fix(value)
 

@@ -255,7 +255,11 @@ def _limit_text(row) -> str:
 # ---------------------------------------------------------------------- requirements
 @dataclass(frozen=True)
 class ClimbRequirement:
-    """Boundary conditions of a climb (degrees only here, at the user interface).
+    """Boundary conditions of a climb.
+
+    Angles are in degrees here, at the user interface (the ``_deg`` fields, as in
+    :class:`~uav_pyomo.dae.phase.PathLimits`); the model's Vars, :meth:`Phase.fix_final` and
+    :meth:`Phase.require_final` take radians.
 
     Attributes
     ----------
@@ -266,8 +270,9 @@ class ClimbRequirement:
     final_airspeed_m_s : float or None
         Target airspeed (m/s) or None (free).
     initial_flight_path_angle_deg : float
+        Start flight-path angle in degrees, within [-89, 89].
     final_flight_path_angle_deg : float or None
-        Target flight-path angle or None (free).
+        Target flight-path angle in degrees, within [-89, 89], or None (free).
     energy_budget_kJ : float or None
         Battery energy available for the climb (kJ), > 0, or None (no limit).
     """
@@ -286,6 +291,11 @@ class ClimbRequirement:
         require_in_range("initial_airspeed_m_s", self.initial_airspeed_m_s, 0.0, low_open=True)
         if self.final_airspeed_m_s is not None:
             require_in_range("final_airspeed_m_s", self.final_airspeed_m_s, 0.0, low_open=True)
+        require_in_range("initial_flight_path_angle_deg", self.initial_flight_path_angle_deg,
+                         -89.0, 89.0)
+        if self.final_flight_path_angle_deg is not None:
+            require_in_range("final_flight_path_angle_deg", self.final_flight_path_angle_deg,
+                             -89.0, 89.0)
         if self.energy_budget_kJ is not None:
             require_in_range("energy_budget_kJ", self.energy_budget_kJ, 0.0, low_open=True)
 
