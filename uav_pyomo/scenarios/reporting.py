@@ -290,6 +290,8 @@ def scenario_summary(scenario) -> dict:
         "flight_worthiness": dict(scenario.flight_worthiness().values),
         "flight_worthiness_limits_violated": check_limits(scenario, scenario.flight_worthiness().values),
         "initialization_notes": list(scenario.initialization_notes),
+        # every limit the phase enforces at its points, with value and unit (NaN: no bound)
+        "path_limits": phase.path_limits().to_dict("records"),
     }
     if scenario.coarse_objective is not None:
         summary["coarse_start_objective"] = {"value": scenario.coarse_objective,
