@@ -22,6 +22,7 @@ from uav_pyomo.dae import (ControlBoundWarning, PathLimits, PhaseConfig, PolarAi
                            Trajectory, TrajectoryProblem, build_climb_problem, refine_grid,
                            resimulate, set_objective)
 from uav_pyomo.dae.transcription import TranscriptionConfig
+from uav_pyomo.results.files import run_summary
 from uav_pyomo.solver import assert_kkt, kkt_certificate
 
 AIRCRAFT = PolarAircraft()
@@ -202,6 +203,10 @@ def test_acceptable_termination_is_reported_with_its_residuals(min_time):
     assert residuals["primal_infeasibility"] == pytest.approx(kkt.primal_infeasibility, rel=1e-3)
     assert residuals["dual_infeasibility"] == pytest.approx(kkt.stationarity, rel=1e-3)
     assert report.objective_value == pytest.approx(optimum.objective_value, rel=1e-5)
+    status = run_summary(problem.model, report.results)["status"]
+    assert status["acceptable"] and not status["optimal"]
+    assert status["description"] == report.message
+    assert status["final_residuals"] == residuals
 
 
 # ---------------------------------------------------------------------- control bounds
