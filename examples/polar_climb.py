@@ -13,6 +13,7 @@ requirement = ClimbRequirement(initial_altitude_m=0.0, final_altitude_m=100.0, i
                                final_airspeed_m_s=15.0, final_flight_path_angle_deg=0.0)
 problem = build_climb_problem(aircraft, requirement, objective="min_time",
                               config=PhaseConfig(transcription=TranscriptionConfig(nfe=30, ncp=3)))
+print(problem.summary())  # the boundary conditions and every path limit, defaults included
 report = problem.solve()
 print(report.message if not report.optimal else f"time to climb: {report.objective_value:.3f} s")
 assert_kkt(problem.model, report.results)
