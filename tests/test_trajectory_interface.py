@@ -19,8 +19,8 @@ import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.blocks.atmosphere import isa_troposphere
 from uav_pyomo.blocks.block_tools import DomainError
 from uav_pyomo.dae import (ControlBoundWarning, PathLimits, PhaseConfig, PolarAircraft,
-                           Trajectory, TrajectoryProblem, build_climb_problem, refine_grid,
-                           resimulate, set_objective)
+                           Trajectory, TrajectoryProblem, build_climb_problem,
+                           build_range_problem, refine_grid, resimulate, set_objective)
 from uav_pyomo.dae.transcription import TranscriptionConfig
 from uav_pyomo.results.files import run_summary
 from uav_pyomo.solver import assert_kkt, kkt_certificate
@@ -62,6 +62,19 @@ def test_summary_lists_every_default_limit_with_value_and_unit():
     table = problem.trajectory.phases["climb"].path_limits()
     assert set(EXTRA_LIMIT_COMPONENTS) <= set(table["component"])
     assert table.set_index("component").loc["battery_current_limit", "upper"] == 50.0
+
+
+def test_summary_of_two_phases_lists_the_energy_budget_and_the_link():
+    problem = build_range_problem(AIRCRAFT, cruise_config=PhaseConfig(transcription=COARSE),
+                                  descent_config=PhaseConfig(transcription=COARSE,
+                                                             throttle_fixed=0.0))
+    summary = problem.summary()
+    for line in ("maximize max_range (m)", "every point flight_path_angle = 0 rad (held)",
+                 "final battery_energy_used in [0, 20000] J (bounds)",
+                 "link: states continuous from the end of cruise to the start of descent"):
+        assert line in summary, summary
+    descent = problem.trajectory.phases["descent"].path_limits()
+    assert "throttle" not in set(descent["limit"])  # fixed at 0: no limit to list
 
 
 def test_every_added_limit_switches_off():

@@ -514,18 +514,24 @@ class Phase:
                          f"nor an output of {b.name}'s aircraft or atmosphere at its points")
 
     def boundary_requirements(self) -> pd.DataFrame:
-        """The constraints :meth:`require_initial` and :meth:`require_final` added and the states
-        fixed at either end: columns ``end``, ``quantity``, ``requirement`` (text, SI units)."""
+        """The states fixed or bounded at either end beyond their path bounds (an energy budget)
+        and the constraints :meth:`require_initial` and :meth:`require_final` added: columns
+        ``end``, ``quantity``, ``requirement`` (text, SI units)."""
         b = self.block
+        inside = list(b.tau)[1]  # a point with the path bounds only
         rows = []
         for name in STATE_NAMES:
             units = STATE_UNITS[name]
             if all(self.state(name)[t].fixed for t in b.tau):
                 rows.append(("every point", name, f"= {self.values(name)[0]:g} {units} (held)"))
                 continue
+            path_bounds = self.state(name)[inside].bounds
             for end, var in (("initial", self.initial(name)), ("final", self.final(name))):
                 if var.fixed:
                     rows.append((end, name, f"= {var.value:g} {units} (fixed)"))
+                elif var.bounds != path_bounds:
+                    rows.append((end, name, f"in [{_text(var.lb, '-inf')}, "
+                                            f"{_text(var.ub, 'inf')}] {units} (bounds)"))
         for con in b.component_objects(pyo.Constraint, descend_into=False):
             if con.active and con.local_name.startswith(("initial_", "final_")):
                 end, quantity = con.local_name.split("_", 1)
