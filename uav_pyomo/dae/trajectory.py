@@ -220,12 +220,22 @@ class TrajectoryProblem:
 
 
 def infeasibility_report(model: pyo.Block, results, count: int = 5, tol: float = 1e-6) -> str:
-    """Text naming the ``count`` most violated constraints and bounds at the current point."""
-    from uav_pyomo.solver import constraint_violations
+    """How IPOPT ended (:func:`~uav_pyomo.solver.termination_text`, with its final residuals)
+    and the ``count`` most violated constraints and bounds at the current point (beyond
+    ``tol``). "Probably infeasible" only when IPOPT says so (it converged to a point of least
+    infeasibility); any other failure names whether its last point is feasible."""
+    from uav_pyomo.solver import constraint_violations, termination_text
 
     table = constraint_violations(model, top=count, tol=tol)
-    lines = [f"IPOPT ended with '{results.solver.message}' (termination "
-             f"{results.solver.termination_condition}); the problem is probably infeasible."]
+    if results.solver.termination_condition == pyo.TerminationCondition.infeasible:
+        verdict = "the problem is probably infeasible."
+    elif len(table):
+        verdict = ("its last point is infeasible: the problem may be infeasible, or IPOPT needs "
+                   "more iterations or a better start.")
+    else:
+        verdict = (f"its last point is feasible (no violation above {tol:g}) but not optimal: "
+                   "IPOPT needs more iterations or other options.")
+    lines = [f"{termination_text(results)}; {verdict}"]
     if len(table):
         lines.append("Most violated constraints and bounds at IPOPT's last point:")
         lines += [
