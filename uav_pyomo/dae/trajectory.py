@@ -27,7 +27,6 @@ from uav_pyomo.dae.phase import Phase, PhaseConfig
 from uav_pyomo.dae.transcription import TranscriptionConfig
 
 OBJECTIVES = ("min_time", "min_energy", "max_range")
-OBJECTIVE_UNITS = {"min_time": "s", "min_energy": "J", "max_range": "m"}
 #: Names of the model components :func:`set_objective` declares: the objective in its physical
 #: units (a named Expression) and the Objective IPOPT sees.
 OBJECTIVE_EXPRESSION, OBJECTIVE_COMPONENT = "objective_physical", "objective"
@@ -167,7 +166,7 @@ class TrajectoryProblem:
         return self.trajectory.model
 
     def objective_value(self) -> float:
-        """Objective in SI units (s, J or m for the ready-made problems; see ``OBJECTIVE_UNITS``)."""
+        """Objective in its SI units (s, J or m for the ready-made problems)."""
         return float(pyo.value(self.model.component(OBJECTIVE_EXPRESSION)))
 
     def summary(self) -> str:
