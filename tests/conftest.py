@@ -45,7 +45,7 @@ KINDS = {
                   "test_row_templates.py",
                   "test_template_declarations.py", "test_jacobian.py", "test_diagnostics.py",
                   "test_dynamics.py", "test_sensitivity.py", "test_resimulation.py",
-                  "test_trajectory.py", "test_results.py", "test_wing_case.py", "test_tail_structure.py"),
+                  "test_trajectory.py", "test_mass_state.py", "test_results.py", "test_wing_case.py", "test_tail_structure.py"),
     "integration": ("test_scenarios.py", "test_cli.py", "test_interruption.py",
                     "test_packaging.py", "test_studies.py", "test_examples.py",
                     "test_requirements_check.py", "test_free_altitude_cruise.py"),

@@ -11,14 +11,26 @@ component                units      meaning
 ``drag[n]``              N          opposite to the airspeed
 ``thrust[n]``            N          along the body axis (at alpha to the airspeed)
 ``battery_power[n]``     W          power drawn from the battery
-``mass``                 kg         scalar (Param, Var or Expression)
+``mass``                 kg         scalar (Param, Var or Expression); for an
+                                    aircraft that burns fuel, the mass at the start
+                                    of the mission (the problems fix the initial mass
+                                    state to it)
 =======================  =========  ==================================================
 
 and optionally ``battery_current[n]`` (A; enables the current limit), ``battery_energy_capacity``
 (J, scalar; enables the state-of-charge limit, from a full battery unless the block also has a
 scalar ``initial_state_of_charge``, -), ``lift_coefficient[n]`` and
 ``lift_coefficient_max`` (enable CL <= CL_max) and ``reference_area`` (m^2; with CL_max enables the
-stall-speed margin). Each may be a Var or a named Expression. The block may declare further
+stall-speed margin). Each may be a Var or a named Expression.
+
+*Fuel-burning aircraft.* A model whose attribute ``burns_fuel`` is True (absent means False)
+must also supply ``fuel_flow[n]`` (kg/s, the fuel mass burnt per second). The phase then has a
+sixth state ``mass`` (kg, :data:`~uav_pyomo.dae.dynamics.MASS_STATE`) with
+``dm/dt = -fuel_flow``, and the point-mass dynamics and the path limits use that state instead of
+the block's scalar ``mass``. The model's forces must not depend on the mass (they are evaluated
+from the flight conditions alone). A model without the attribute (the electric aircraft) keeps
+the five states, and a block with a ``fuel_flow`` but no ``burns_fuel`` is an error (the fuel
+would silently not be burnt). The block may declare further
 per-node Vars and Constraints of its own (circulations, displacements, a horizontal-tail incidence
 with a pitching-moment trim constraint); they join the NLP as they are. An optional
 ``initialize(block)`` method is called once the phase holds its initial guess. This is the hook
@@ -55,8 +67,9 @@ argument                   units      meaning
 =========================  =========  ==================================================
 
 It returns a :class:`Forces` (``lift_N``, ``drag_N``, ``thrust_N`` along the body axis,
-``battery_power_W`` = dE/dt, ``mass_kg``) equal to the Pyomo block's ``lift``, ``drag``,
-``thrust``, ``battery_power`` and ``mass`` at the same inputs, to the accuracy of the block's own
+``battery_power_W`` = dE/dt, ``mass_kg``, and for a fuel-burning model ``fuel_flow_kg_s``)
+equal to the Pyomo block's ``lift``, ``drag``,
+``thrust``, ``battery_power``, ``mass`` (and ``fuel_flow``) at the same inputs, to the accuracy of the block's own
 equations (solve implicit parts such as an operating point or a circulation system, do not fit).
 
 Who calls it, and with what:
@@ -114,7 +127,7 @@ from uav_pyomo.blocks.polar import PolarConfig, build_polar
 from uav_pyomo.blocks.propulsion import (INITIAL_STATE_OF_CHARGE_DOMAIN, ChainConstants, build_electric_propulsion,
                                          initialize_electric_propulsion, operating_point)
 from uav_pyomo.blocks.simple_propulsion import SimplePropulsionConfig, build_simple_propulsion
-from uav_pyomo.dae.dynamics import CONTROL_NAMES, STATE_NAMES
+from uav_pyomo.dae.dynamics import CONTROL_NAMES, MASS_STATE, STATE_NAMES
 
 u = pyo.units
 
@@ -147,6 +160,7 @@ class Forces:
     thrust_N: np.ndarray
     battery_power_W: np.ndarray
     mass_kg: float
+    fuel_flow_kg_s: np.ndarray | None = None
 
 
 @runtime_checkable
@@ -355,6 +369,12 @@ class PolarAircraft:
                       thrust, power, self.mass_kg)
 
 
+def burns_fuel(aircraft) -> bool:
+    """Whether ``aircraft`` declares a fuel flow (``burns_fuel``; module docstring), so its
+    phases carry the mass state."""
+    return bool(getattr(aircraft, "burns_fuel", False))
+
+
 def has_numpy_forces(aircraft) -> bool:
     """Whether ``aircraft.numpy_forces`` can evaluate forces at arbitrary states."""
     return callable(getattr(aircraft, "numpy_forces", None)) and getattr(aircraft, "supports_numpy", True)
@@ -367,7 +387,7 @@ def extra_controls(aircraft, block: pyo.Block) -> dict[str, Mapping]:
     if declare is None:
         return {}
     controls = dict(declare(block))
-    reserved = set(STATE_NAMES) | set(CONTROL_NAMES)
+    reserved = set(STATE_NAMES) | {MASS_STATE} | set(CONTROL_NAMES)
     for name in controls:
         if not isinstance(name, str) or name in reserved:
             raise ValueError(f"extra control name {name!r} of {type(aircraft).__name__} must be a "
@@ -395,13 +415,18 @@ def numpy_forces_function(aircraft, extra_control_names) -> Callable[..., Forces
     return forces
 
 
-def check_performance_block(block: pyo.Block, nodes) -> None:
-    """Raise ``ValueError`` naming what is missing or has wrong units in a performance block."""
-    for name, units in REQUIRED_OUTPUTS.items():
+def check_performance_block(block: pyo.Block, nodes, fuel: bool = False) -> None:
+    """Raise ``ValueError`` naming what is missing or has wrong units in a performance block
+    (with ``fuel``, of a fuel-burning aircraft: ``fuel_flow`` in kg/s too)."""
+    if block.component("fuel_flow") is not None and not fuel:
+        raise ValueError(f"aircraft performance block {block.name} has a 'fuel_flow' but its model "
+                         "does not declare burns_fuel = True: the fuel would not be burnt")
+    required = {**REQUIRED_OUTPUTS, "fuel_flow": u.kg / u.s} if fuel else REQUIRED_OUTPUTS
+    for name, units in required.items():
         component = block.component(name)
         if component is None:
             raise ValueError(f"aircraft performance block {block.name} has no output '{name}' "
-                             f"(required: {sorted(REQUIRED_OUTPUTS)} indexed by the nodes, and 'mass')")
+                             f"(required: {sorted(required)} indexed by the nodes, and 'mass')")
         first = next(iter(nodes))
         try:
             assert_units_equivalent(component[first], units)

@@ -25,29 +25,31 @@ import pandas as pd
 import pyomo.dae as dae
 import pyomo.environ as pyo
 
-from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN, build_atmosphere
+from uav_pyomo.blocks.atmosphere import (ALTITUDE_DOMAIN, US1976_ALTITUDE_DOMAIN, AtmosphereConfig,
+                                         build_atmosphere)
 from uav_pyomo.blocks.block_tools import require_in_range, require_ordered
-from uav_pyomo.dae.dynamics import (CONTROL_NAMES, STANDARD_GRAVITY_M_PER_S2, STATE_NAMES,
-                                    point_mass_rates)
-from uav_pyomo.dae.performance import FlightConditions, check_performance_block, extra_controls
+from uav_pyomo.dae.dynamics import (CONTROL_NAMES, MASS_STATE, STANDARD_GRAVITY_M_PER_S2, STATE_NAMES,
+                                    point_mass_rates, state_names)
+from uav_pyomo.dae.performance import (FlightConditions, burns_fuel, check_performance_block,
+                                       extra_controls)
 from uav_pyomo.dae.transcription import (ElementGrid, TranscriptionConfig, add_control_structure,
                                          discretize, normalised_time_set)
 
 u = pyo.units
 
 STATE_UNITS = {"distance": u.m, "altitude": u.m, "airspeed": u.m / u.s,
-               "flight_path_angle": u.rad, "battery_energy_used": u.J}
+               "flight_path_angle": u.rad, "battery_energy_used": u.J, MASS_STATE: u.kg}
 CONTROL_UNITS = {"angle_of_attack": u.rad, "throttle": u.dimensionless}
 #: States whose rates vanish at a steady phase end.
 STEADY_STATES = ("airspeed", "flight_path_angle")
 _ODE_NAMES = {"distance": "distance_kinematics", "altitude": "altitude_kinematics",
               "airspeed": "tangential_equation_of_motion",
               "flight_path_angle": "normal_equation_of_motion",
-              "battery_energy_used": "battery_energy_balance"}
+              "battery_energy_used": "battery_energy_balance", MASS_STATE: "fuel_mass_balance"}
 _ODE_DOCS = {"distance": "dx/dt = V cos(gamma)", "altitude": "dh/dt = V sin(gamma)",
              "airspeed": "m dV/dt = T cos(alpha) - D - m g sin(gamma)",
              "flight_path_angle": "m V dgamma/dt = L + T sin(alpha) - m g cos(gamma)",
-             "battery_energy_used": "dE/dt = P_batt"}
+             "battery_energy_used": "dE/dt = P_batt", MASS_STATE: "dm/dt = -fuel flow"}
 
 
 @dataclass(frozen=True)
@@ -57,11 +59,14 @@ class PathLimits:
     Attributes
     ----------
     altitude_min_m, altitude_max_m : float
-        Altitude range (m), within the atmosphere model's ``ALTITUDE_DOMAIN`` [-500, 11000] m (the
-        ISA troposphere); the ceiling defaults to its top, so any altitude the configuration
-        accepts is within the limits.
+        Altitude range (m), within [-500, 32000] m (the widest atmosphere model, the 1976 US
+        standard; :class:`PhaseConfig` checks them against its own model); the ceiling defaults
+        to the top of the ISA troposphere, 11000 m, so any altitude the configuration accepts is
+        within the limits.
     airspeed_min_m_s, airspeed_max_m_s : float
-        Airspeed range (m/s), minimum > 0 (thrust = eta P / V).
+        Airspeed range (m/s), minimum in (0, 1000] (thrust = eta P / V): up to 1000 m/s, Mach 3
+        at sea level, so that supersonic aircraft fit (the F-4 example flies Mach 1.8 at 11 km,
+        531 m/s, at the end of its tables).
     flight_path_angle_min_deg, flight_path_angle_max_deg : float
         Within [-89, 89] deg.
     angle_of_attack_min_deg, angle_of_attack_max_deg : float
@@ -96,10 +101,11 @@ class PathLimits:
     max_battery_current_A: float | None = 50.0
 
     def __post_init__(self):
-        require_in_range("altitude_min_m", self.altitude_min_m, ALTITUDE_DOMAIN.low, ALTITUDE_DOMAIN.high)
-        require_in_range("altitude_max_m", self.altitude_max_m, ALTITUDE_DOMAIN.low, ALTITUDE_DOMAIN.high)
+        for name in ("altitude_min_m", "altitude_max_m"):
+            require_in_range(name, getattr(self, name), US1976_ALTITUDE_DOMAIN.low,
+                             US1976_ALTITUDE_DOMAIN.high)
         require_ordered("altitude_min_m", self.altitude_min_m, "altitude_max_m", self.altitude_max_m)
-        require_in_range("airspeed_min_m_s", self.airspeed_min_m_s, 0.0, 400.0, low_open=True)
+        require_in_range("airspeed_min_m_s", self.airspeed_min_m_s, 0.0, 1000.0, low_open=True)
         require_ordered("airspeed_min_m_s", self.airspeed_min_m_s,
                         "airspeed_max_m_s", self.airspeed_max_m_s)
         require_in_range("flight_path_angle_min_deg", self.flight_path_angle_min_deg, -89.0, 89.0)
@@ -133,6 +139,9 @@ class PhaseConfig:
     steady_initial : bool
         Evaluate the aircraft at tau = 0 too and require dV/dt = 0 and dgamma/dt = 0 there
         (steady, trimmed flight at the phase start); default False.
+    atmosphere : AtmosphereConfig
+        The atmosphere model at the phase's points (default the ISA troposphere; 'us1976' to
+        32 km); the altitude limits must lie within its range.
     """
 
     transcription: TranscriptionConfig = field(default_factory=TranscriptionConfig)
@@ -141,9 +150,13 @@ class PhaseConfig:
     duration_max_s: float = 7200.0
     throttle_fixed: float | None = None
     steady_initial: bool = False
+    atmosphere: AtmosphereConfig = field(default_factory=AtmosphereConfig)
 
     def __post_init__(self):
         require_in_range("duration_min_s", self.duration_min_s, 0.0, low_open=True)
+        domain = self.atmosphere.altitude_domain
+        for name in ("altitude_min_m", "altitude_max_m"):
+            require_in_range(f"limits.{name}", getattr(self.limits, name), domain.low, domain.high)
         require_ordered("duration_min_s", self.duration_min_s, "duration_max_s", self.duration_max_s)
         if self.throttle_fixed is not None:
             require_in_range("throttle_fixed", self.throttle_fixed, 0.0, 1.0)
@@ -153,8 +166,8 @@ class Phase:
     """One flight phase built on ``block`` (an empty Block) for ``aircraft``.
 
     After construction the block holds: ``tau``, ``duration`` (s), the state Vars of
-    ``STATE_NAMES`` indexed by tau with DerivativeVars ``d_<state>`` (derivative w.r.t. tau, so in
-    the state's units), the control Vars ``angle_of_attack`` and ``throttle``, the node set
+    :attr:`state_names` (``STATE_NAMES``, and ``mass`` for an aircraft that burns fuel) indexed
+    by tau with DerivativeVars ``d_<state>`` (derivative w.r.t. tau, so in the state's units), the control Vars ``angle_of_attack`` and ``throttle``, the node set
     ``nodes`` (collocation nodes), sub-blocks ``atmosphere`` and ``aircraft`` built on ``nodes``, the
     ODE constraints and the path constraints. The aircraft model may add extra per-node controls
     (:meth:`control_names`; protocol in :mod:`uav_pyomo.dae.performance`).
@@ -164,6 +177,9 @@ class Phase:
         self.block = block
         self.aircraft = aircraft
         self.config = config or PhaseConfig()
+        #: Whether the aircraft burns fuel (then the mass is a state; see uav_pyomo.dae.performance).
+        self.burns_fuel = burns_fuel(aircraft)
+        self.state_names = state_names(self.burns_fuel)
         limits = self.config.limits
         b = block
         b.tau = normalised_time_set(self.config.transcription)
@@ -177,8 +193,9 @@ class Phase:
             "flight_path_angle": (math.radians(limits.flight_path_angle_min_deg),
                                   math.radians(limits.flight_path_angle_max_deg)),
             "battery_energy_used": (0.0, None),
+            MASS_STATE: (0.0, None),
         }
-        for name in STATE_NAMES:
+        for name in self.state_names:
             low, high = state_bounds[name]
             start = 0.0 if low is None else (low if high is None else 0.5 * (low + high))
             b.add_component(name, pyo.Var(b.tau, units=STATE_UNITS[name], bounds=state_bounds[name],
@@ -210,7 +227,8 @@ class Phase:
                     b.component(name).deactivate()
         b.gravity = pyo.Param(initialize=STANDARD_GRAVITY_M_PER_S2, units=u.m / u.s**2)
         b.atmosphere = pyo.Block()
-        build_atmosphere(b.atmosphere, b.aircraft_points, altitude=b.altitude)
+        build_atmosphere(b.atmosphere, b.aircraft_points, altitude=b.altitude,
+                         config=self.config.atmosphere)
         b.aircraft = pyo.Block()
         atmosphere = b.atmosphere
         aircraft.build(b.aircraft, FlightConditions(
@@ -219,24 +237,33 @@ class Phase:
             battery_energy_used=b.battery_energy_used, density=atmosphere.density,
             temperature=atmosphere.temperature, speed_of_sound=atmosphere.speed_of_sound,
             dynamic_viscosity=atmosphere.dynamic_viscosity))
-        check_performance_block(b.aircraft, b.aircraft_points)
+        check_performance_block(b.aircraft, b.aircraft_points, fuel=self.burns_fuel)
+        if self.burns_fuel:  # a start away from zero, where the dynamics divide by the mass
+            for t in b.tau:
+                b.mass[t].set_value(pyo.value(b.aircraft.mass))
         self._build_equations_of_motion()
         self._build_path_constraints()
 
     # ------------------------------------------------------------------ model
+    def mass(self, n):
+        """The aircraft's mass at aircraft point ``n`` (kg): the mass state of a fuel-burning
+        aircraft, else the aircraft block's scalar ``mass``."""
+        return self.block.mass[n] if self.burns_fuel else self.block.aircraft.mass
+
     def rates(self, n):
-        """Point-mass time derivatives (Pyomo expressions, order of ``STATE_NAMES``) at aircraft
-        point ``n``."""
+        """Point-mass time derivatives (Pyomo expressions, order of :attr:`state_names`) at
+        aircraft point ``n``."""
         b = self.block
         craft = b.aircraft
         return point_mass_rates(b.airspeed[n], b.flight_path_angle[n], b.angle_of_attack[n],
                                 craft.lift[n], craft.drag[n], craft.thrust[n],
-                                craft.battery_power[n], craft.mass, b.gravity, pyo.cos, pyo.sin)
+                                craft.battery_power[n], self.mass(n), b.gravity, pyo.cos, pyo.sin,
+                                fuel_flow=craft.fuel_flow[n] if self.burns_fuel else None)
 
     def _build_equations_of_motion(self) -> None:
         b = self.block
         rates = self.rates
-        for index, name in enumerate(STATE_NAMES):
+        for index, name in enumerate(self.state_names):
             derivative = b.component(f"d_{name}")
             b.add_component(_ODE_NAMES[name], pyo.Constraint(
                 b.nodes, rule=lambda _, n, i=index, d=derivative: d[n] == b.duration * rates(n)[i],
@@ -284,7 +311,7 @@ class Phase:
         b = self.block
         craft = b.aircraft
         limits = self.config.limits
-        weight = craft.mass * b.gravity
+        gravity = b.gravity
         has = craft.component
         if limits.enforce_max_lift_coefficient and has("lift_coefficient") is not None \
                 and has("lift_coefficient_max") is not None:
@@ -296,14 +323,14 @@ class Phase:
             margin_squared = limits.stall_speed_margin**2
             b.stall_speed_margin = pyo.Constraint(
                 b.aircraft_points, rule=lambda _, n: 0.5 * b.atmosphere.density[n] * b.airspeed[n] ** 2
-                * craft.reference_area * craft.lift_coefficient_max >= margin_squared * weight,
+                * craft.reference_area * craft.lift_coefficient_max >= margin_squared * self.mass(n) * gravity,
                 doc="V >= margin V_stall(1 g): q S CL_max >= margin^2 m g")
         points = b.aircraft_points
         b.load_factor_max_limit = pyo.Constraint(
-            points, rule=lambda _, n: craft.lift[n] <= limits.load_factor_max * weight,
+            points, rule=lambda _, n: craft.lift[n] <= limits.load_factor_max * self.mass(n) * gravity,
             doc="L <= n_max m g")
         b.load_factor_min_limit = pyo.Constraint(
-            points, rule=lambda _, n: craft.lift[n] >= limits.load_factor_min * weight,
+            points, rule=lambda _, n: craft.lift[n] >= limits.load_factor_min * self.mass(n) * gravity,
             doc="L >= n_min m g")
         if limits.max_battery_current_A is not None and has("battery_current") is not None:
             b.battery_current_limit = pyo.Constraint(
@@ -323,8 +350,9 @@ class Phase:
     # ------------------------------------------------------------------ access
     def state(self, name: str):
         """State or control Var (indexed by tau)."""
-        if name not in STATE_NAMES + CONTROL_NAMES:
-            raise ValueError(f"{name!r} is not a state or control; choose from {STATE_NAMES + CONTROL_NAMES}")
+        if name not in self.state_names + CONTROL_NAMES:
+            raise ValueError(f"{name!r} is not a state or control; choose from "
+                             f"{self.state_names + CONTROL_NAMES}")
         return self.block.component(name)
 
     def control_names(self) -> tuple[str, ...]:
@@ -372,7 +400,7 @@ class Phase:
     def node_values(self, name: str) -> np.ndarray:
         """Values of a state or control (extra controls included) at the collocation nodes, shape
         (nfe, ncp) (a control polynomial's data); None -> nan."""
-        var = self.state(name) if name in STATE_NAMES else self.control(name)
+        var = self.state(name) if name in self.state_names else self.control(name)
         return np.array([[var[key].value for key in element] for element in self.grid.node_keys],
                         dtype=float)
 
@@ -395,7 +423,7 @@ class Phase:
         """
         tau = self.grid.exact_points()
         table = {"time_s": tau * self.duration_value()}
-        for name in STATE_NAMES:
+        for name in self.state_names:
             table[name] = self.values(name)
         for name in CONTROL_NAMES:
             table[name] = self.grid.evaluate(self.node_values(name), tau)
@@ -423,7 +451,7 @@ class Phase:
         if not b.duration.fixed:
             b.duration.set_value(duration_s)
         tau = self.tau_values()
-        for name in STATE_NAMES:
+        for name in self.state_names:
             start = initial.get(name, 0.0)
             end = final.get(name, start)
             self._set_profile(name, start + (end - start) * tau)
@@ -440,7 +468,7 @@ class Phase:
         for t, value in zip(self.block.tau, values):
             if not var[t].fixed:
                 var[t].set_value(float(value), skip_validation=True)
-        if name in STATE_NAMES:
+        if name in self.state_names:
             actual = self.values(name)
             slope = np.gradient(actual, self.tau_values())
             derivative = self.block.component(f"d_{name}")
@@ -461,14 +489,16 @@ class Phase:
             b.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
         typical = {"distance": 100.0, "altitude": 10.0, "airspeed": 10.0, "flight_path_angle": 0.1,
                    "battery_energy_used": 1000.0, "angle_of_attack": 0.05, "throttle": 0.5}
+        if self.burns_fuel:
+            typical[MASS_STATE] = 1.0
         for name, floor in typical.items():
             magnitude = max(float(np.nanmax(np.abs(self.values(name)))), floor)
             b.scaling_factor[self.state(name)] = 1.0 / magnitude
-            if name in STATE_NAMES:
+            if name in self.state_names:
                 b.scaling_factor[b.component(f"d_{name}")] = 1.0 / magnitude
         b.scaling_factor[b.duration] = 1.0 / max(pyo.value(b.duration), 1.0)
         if equations:
-            for name in STATE_NAMES:
+            for name in self.state_names:
                 scale = b.scaling_factor[self.state(name)]
                 for component in (b.component(_ODE_NAMES[name]), b.component(f"d_{name}_disc_eq")):
                     if component is not None:

@@ -4,7 +4,9 @@ The re-simulation integrates the same equations of motion (:func:`point_mass_rat
 ``scipy.integrate.solve_ivp`` from the phase's collocated initial state, driven by the controls'
 collocation polynomials (degree ncp - 1 through each element's collocation nodes: the values the
 ODE saw) -- alpha, throttle and the aircraft's extra per-node controls alike -- and given the
-battery-energy state at every evaluation (protocol in :mod:`uav_pyomo.dae.performance`). Driving
+battery-energy state at every evaluation (protocol in :mod:`uav_pyomo.dae.performance`); the
+mass state of a fuel-burning aircraft is integrated with the others, from the aircraft's numpy
+fuel flow. Driving
 it with piecewise-linear controls instead gives errors one to three orders of magnitude larger.
 Polynomial controls can leave their bounds between nodes (a throttle slightly above 1); the report
 gives the largest such excursion rather than clipping, since clipping would integrate different
@@ -28,7 +30,7 @@ import pandas as pd
 from scipy.integrate import solve_ivp
 
 from uav_pyomo.blocks.block_tools import OutOfDomainError
-from uav_pyomo.dae.dynamics import CONTROL_NAMES, STANDARD_GRAVITY_M_PER_S2, STATE_NAMES, point_mass_rates
+from uav_pyomo.dae.dynamics import CONTROL_NAMES, STANDARD_GRAVITY_M_PER_S2, point_mass_rates
 from uav_pyomo.dae.performance import has_numpy_forces, numpy_forces_function
 from uav_pyomo.dae.transcription import lagrange_weights
 
@@ -58,10 +60,17 @@ def _element_rates(phase, forces, extra_names, element, node_values, tau, y):
     start, end = grid.boundaries[element], grid.boundaries[element + 1]
     controls = node_values @ lagrange_weights(grid.local_nodes, (tau - start) / (end - start))[0]
     alpha, throttle = controls[0], controls[1]
-    _, altitude, airspeed, gamma, energy = y
+    _, altitude, airspeed, gamma, energy = y[:5]
     f = forces(altitude, airspeed, alpha, throttle, energy, dict(zip(extra_names, controls[2:])))
+    mass, fuel_flow = f.mass_kg, None
+    if phase.burns_fuel:
+        if f.fuel_flow_kg_s is None:
+            raise ValueError(f"{type(phase.aircraft).__name__} burns fuel but its numpy_forces "
+                             "returns no fuel_flow_kg_s")
+        mass, fuel_flow = y[5], f.fuel_flow_kg_s
     rates = point_mass_rates(airspeed, gamma, alpha, f.lift_N, f.drag_N, f.thrust_N,
-                             f.battery_power_W, f.mass_kg, STANDARD_GRAVITY_M_PER_S2, np.cos, np.sin)
+                             f.battery_power_W, mass, STANDARD_GRAVITY_M_PER_S2, np.cos, np.sin,
+                             fuel_flow=fuel_flow)
     return phase.duration_value() * np.array(rates, dtype=float)
 
 
@@ -74,7 +83,7 @@ def integrate_phase(phase, initial_state: np.ndarray, controls: dict, rtol: floa
     phase : Phase
         A discretised phase whose aircraft has ``numpy_forces``.
     initial_state : ndarray (n_states,)
-        State at tau = 0, in the order of ``STATE_NAMES``.
+        State at tau = 0, in the order of ``phase.state_names``.
     controls : dict
         Node values ``controls[name]`` of shape (nfe, ncp), one for every name of
         ``phase.control_names()`` (alpha, throttle and the extra controls).
@@ -98,10 +107,10 @@ def integrate_phase(phase, initial_state: np.ndarray, controls: dict, rtol: floa
                          f"needs exactly {sorted(names)}")
     if element_starts is not None:
         element_starts = np.asarray(element_starts, dtype=float)
-        if element_starts.shape != (phase.grid.nfe, len(STATE_NAMES)):
+        if element_starts.shape != (phase.grid.nfe, len(phase.state_names)):
             raise ValueError(f"element_starts has shape {element_starts.shape}; the phase "
                              f"{phase.block.name} needs (nfe, n_states) = "
-                             f"{(phase.grid.nfe, len(STATE_NAMES))}")
+                             f"{(phase.grid.nfe, len(phase.state_names))}")
         if not np.array_equal(element_starts[0], np.asarray(initial_state, dtype=float)):
             raise ValueError("element_starts[0] must equal initial_state (both are the state at "
                              "tau = 0)")
@@ -109,7 +118,7 @@ def integrate_phase(phase, initial_state: np.ndarray, controls: dict, rtol: floa
     stacked = np.stack([np.asarray(controls[name], dtype=float) for name in names])  # (c, nfe, ncp)
     taus = exact_tau(phase)
     boundaries = phase.grid.boundaries
-    states = np.empty((taus.size, len(STATE_NAMES)))
+    states = np.empty((taus.size, len(phase.state_names)))
     states[0] = initial_state
     y = np.asarray(initial_state, dtype=float)
     outside = []  # the last OutOfDomainError of the element's evaluations
@@ -119,7 +128,7 @@ def integrate_phase(phase, initial_state: np.ndarray, controls: dict, rtol: floa
             return _element_rates(phase, forces, extra_names, k, stacked[:, k], t, z)
         except OutOfDomainError as error:
             outside[:] = [error]
-            return np.full(len(STATE_NAMES), np.nan)
+            return np.full(len(phase.state_names), np.nan)
 
     for k in range(phase.grid.nfe):
         if element_starts is not None:
@@ -155,7 +164,7 @@ def state_jacobian(phase, tau: float, state: np.ndarray | None = None,
         (t_k, t_k+1] holds it (element 0 at tau = 0): at a collocation node, the values the ODE
         saw there.
     state : ndarray (n_states,), optional
-        State to linearise about (order ``STATE_NAMES``); default the collocated state at
+        State to linearise about (order ``phase.state_names``); default the collocated state at
         ``tau``, which must then be a point of the discretised set.
     relative_step : float
         Central-difference step of state i: ``relative_step`` times max(|state_i|, 1).
@@ -173,7 +182,7 @@ def state_jacobian(phase, tau: float, state: np.ndarray | None = None,
         if abs(taus[point] - tau) > 1e-9:
             raise ValueError(f"tau = {tau!r} is no point of {phase.block.name}: give the state "
                              "to linearise about")
-        state = np.array([phase.values(name)[point] for name in STATE_NAMES])
+        state = np.array([phase.values(name)[point] for name in phase.state_names])
     state = np.asarray(state, dtype=float)
     extra_names, forces = _phase_forces(phase)
     node_values = np.stack([phase.node_values(name) for name in phase.control_names()])
@@ -235,7 +244,7 @@ def resimulate(phase, rtol: float = 1e-10, per_element: bool = False) -> Resimul
     -------
     ResimulationResult
     """
-    collocated = np.column_stack([phase.values(name) for name in STATE_NAMES])
+    collocated = np.column_stack([phase.values(name) for name in phase.state_names])
     controls = {name: phase.node_values(name) for name in phase.control_names()}
     taus = exact_tau(phase)
     starts = None
@@ -244,7 +253,7 @@ def resimulate(phase, rtol: float = 1e-10, per_element: bool = False) -> Resimul
     simulated = integrate_phase(phase, collocated[0], controls, rtol, element_starts=starts)
     table = {"time_s": taus * phase.duration_value()}
     rows = []
-    for i, name in enumerate(STATE_NAMES):
+    for i, name in enumerate(phase.state_names):
         difference = simulated[:, i] - collocated[:, i]
         table[name] = collocated[:, i]
         table[f"{name}_simulated"] = simulated[:, i]
@@ -278,7 +287,8 @@ def initialize_from_simulation(phase, initial_state: dict, duration_s: float, co
         raise ValueError(f"controls = {controls!r} lacks {missing} (constant values to simulate with)")
     if not phase.block.duration.fixed:
         phase.block.duration.set_value(duration_s)
-    start = np.array([initial_state.get(name, phase.initial(name).value or 0.0) for name in STATE_NAMES])
+    start = np.array([initial_state.get(name, phase.initial(name).value or 0.0)
+                      for name in phase.state_names])
     shape = (phase.grid.nfe, phase.grid.ncp)
     node_controls = {name: np.full(shape, float(controls[name])) if name in controls
                      else phase.node_values(name) for name in phase.control_names()}
@@ -287,7 +297,7 @@ def initialize_from_simulation(phase, initial_state: dict, duration_s: float, co
         raise ValueError(f"extra controls {unset} of {phase.block.name} have no values: give "
                          "constants for them in controls")
     states = integrate_phase(phase, start, node_controls, rtol=1e-8)
-    for i, name in enumerate(STATE_NAMES):
+    for i, name in enumerate(phase.state_names):
         phase.set_profile(name, states[:, i])
     for name in CONTROL_NAMES:
         phase.set_profile(name, np.full(states.shape[0], float(controls[name])))
@@ -304,7 +314,7 @@ def transfer_solution(source, target) -> None:
     if not target.block.duration.fixed:
         target.block.duration.set_value(source.duration_value())
     source_tau, target_tau = exact_tau(source), exact_tau(target)
-    for name in STATE_NAMES:
+    for name in target.state_names:
         target.set_profile(name, np.interp(target_tau, source_tau, source.values(name)))
     for name in CONTROL_NAMES:
         target.set_profile(name, source.grid.evaluate(source.node_values(name), target_tau))

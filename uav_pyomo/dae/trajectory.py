@@ -19,7 +19,7 @@ import pyomo.environ as pyo
 from pyomo.opt import check_optimal_termination
 
 from uav_pyomo.blocks.block_tools import require_in_range, require_ordered
-from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2, STATE_NAMES
+from uav_pyomo.dae.dynamics import MASS_STATE, STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.performance import has_numpy_forces
 from uav_pyomo.dae.phase import Phase, PhaseConfig
 from uav_pyomo.dae.transcription import TranscriptionConfig
@@ -47,9 +47,11 @@ class Trajectory:
         self.phases[name] = phase
         return phase
 
-    def link(self, first: str, second: str, states=STATE_NAMES) -> None:
-        """Continuity of ``states`` from the end of phase ``first`` to the start of ``second``."""
+    def link(self, first: str, second: str, states=None) -> None:
+        """Continuity of ``states`` (default: every state of the phases) from the end of phase
+        ``first`` to the start of ``second``."""
         a, b = self.phases[first], self.phases[second]
+        states = a.state_names if states is None else states
         self.model.add_component(f"{first}_to_{second}_continuity", pyo.Constraint(
             list(states), rule=lambda _, s: b.initial(s) == a.final(s),
             doc=f"states continuous from the end of {first} to the start of {second}"))
@@ -117,7 +119,7 @@ class TrajectoryProblem:
         message = infeasibility_report(self.model, results)
         limiting = [f"  {var.name} = {var.value:.6g} at its {side} bound"
                     for phase in self.trajectory.phases.values()
-                    for var in [phase.block.duration] + [phase.final(n) for n in STATE_NAMES]
+                    for var in [phase.block.duration] + [phase.final(n) for n in phase.state_names]
                     for side, bound in (("lower", var.lb), ("upper", var.ub))
                     if not var.fixed and bound is not None and var.value is not None
                     and abs(var.value - bound) <= 1e-6 * max(1.0, abs(bound))]
@@ -266,6 +268,8 @@ def build_climb_problem(aircraft, requirement: ClimbRequirement | None = None,
     initial = {"distance": 0.0, "altitude": r.initial_altitude_m, "airspeed": r.initial_airspeed_m_s,
                "flight_path_angle": math.radians(r.initial_flight_path_angle_deg),
                "battery_energy_used": 0.0}
+    if climb.burns_fuel:  # the take-off mass (module performance: the block's scalar mass)
+        initial[MASS_STATE] = pyo.value(climb.block.aircraft.mass)
     for name, value in initial.items():
         climb.fix_initial(name, value)
     climb.fix_final("altitude", r.final_altitude_m)
