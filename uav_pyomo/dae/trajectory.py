@@ -282,7 +282,8 @@ def build_climb_problem(aircraft, requirement: ClimbRequirement | None = None,
         climb.final("battery_energy_used").setub(r.energy_budget_kJ * 1e3)
 
     climb_rate, alpha, power = _climb_guess(aircraft, r)
-    duration = (r.final_altitude_m - r.initial_altitude_m) / climb_rate
+    duration = min(max((r.final_altitude_m - r.initial_altitude_m) / climb_rate, config.duration_min_s),
+                   config.duration_max_s)
     final = {"distance": r.initial_airspeed_m_s * duration, "altitude": r.final_altitude_m,
              "airspeed": r.final_airspeed_m_s or r.initial_airspeed_m_s,
              "battery_energy_used": power * duration}
