@@ -18,11 +18,14 @@ and IPOPT), every state re-simulated by scipy within 0.5 % of its range (nfe = 4
 =====  ============  ==========  =========  =====================
 nfe    time (s)      iterations  solve (s)  fuel burnt (kg)
 =====  ============  ==========  =========  =====================
-20     321.929       97          5.7        2104.8
-40     321.974       61          8.1        2103.6
+20     321.929       97          5.4        2104.8
+40     321.974       61          7.8        2103.6
 =====  ============  ==========  =========  =====================
 
-The path is Bryson's: an acceleration along the ground (h >= 0 active for the first 16 s), a
+(30 and 50 elements: 321.971 s in 80 iterations, 321.966 s in 65.)
+
+The path has the shape known for this problem: an acceleration along the ground (h >= 0 active
+over the first seconds), a
 subsonic climb to 9.5 km, a dive to 7.9 km through the transonic drag rise, an accelerating climb
 to Mach 1.7 at 9.6 km and a zoom climb to 20 km.
 """
@@ -49,9 +52,8 @@ ATMOSPHERE = AtmosphereConfig(model="us1976")
 AERO_TABLES = {"lift_curve_slope_per_rad": 1 / pyo.units.rad, "zero_lift_drag_coefficient": pyo.units.dimensionless,
                "induced_drag_factor": pyo.units.dimensionless}
 u = pyo.units
-# Measured from the straight-line guess at nfe = 20 / 40: the layer's adaptive barrier takes 50 /
-# 231 iterations (the latter through restoration), a monotone one from IPOPT's mu_init = 0.1 more
-# than 3000 at nfe = 20; from mu_init = 0.01 96 / 61.
+# Measured from the straight-line guess at nfe = 20 / 40: the trajectory layer's adaptive barrier
+# takes 50 / 231 iterations (the latter through restoration); a monotone one from mu = 0.01, 97 / 61.
 IPOPT_OPTIONS = {"mu_strategy": "monotone", "mu_init": 0.01}
 
 
@@ -145,8 +147,8 @@ class F4Aircraft:
                       thrust, np.zeros_like(thrust), self.mass_kg, thrust / self.exhaust_speed_m_s)
 
 
-def main(nfe: int = 20, tee: bool = False):
-    """Pose, solve and certify the climb on ``nfe`` elements; print the optimum and the re-simulation."""
+def build_problem(nfe: int = 20):
+    """Bryson's climb on ``nfe`` elements of 3 Radau points, with its initial guess and scaling."""
     aircraft = F4Aircraft()
     mission = aircraft.data["mission"]
     h0, hf = mission["initial_altitude_m"], mission["final_altitude_m"]
@@ -170,12 +172,24 @@ def main(nfe: int = 20, tee: bool = False):
                        320.0, {"angle_of_attack": 0.02})
     climb.initialize_aircraft()
     # No battery: its energy state stays 0, pinned by the collocation equations; its lower bound
-    # 0, active at every node too, makes the problem degenerate (199 IPOPT iterations, not 50).
+    # 0, active at every node as well, makes the problem degenerate (at nfe = 30 IPOPT then fails).
     for energy in climb.state("battery_energy_used").values():
         energy.setlb(None)
     # The table blocks bring scaling factors, so IPOPT scales by the user's: the phase's states
     # and equations need theirs (unscaled, the O(1e5) ODE rows stop at "acceptable").
     climb.set_scaling(equations=True)
+    return problem
+
+
+def main(nfe: int = 20, tee: bool = False):
+    """Solve and certify the climb on ``nfe`` elements; print the optimum and the re-simulation.
+
+    Returns
+    -------
+    (TrajectoryProblem, SolveReport, ResimulationResult)
+    """
+    problem = build_problem(nfe)
+    climb = problem.trajectory.phases["climb"]
     report = problem.solve(IPOPT_OPTIONS, tee=tee)
     solver = report.results.solver
     print(report.message if not report.optimal else f"time to climb: {report.objective_value:.3f} s "

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pyomo.environ as pyo
 import pytest
+from pyomo.util.check_units import assert_units_consistent
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 OPTIMUM = json.loads((Path(__file__).parent / "data" / "oas_optimization.json").read_text())["optimum"]
@@ -31,13 +32,12 @@ def test_oas_wing_optimization_finds_the_oas_optimum(capsys):
 
 
 def test_f4_min_time_to_climb_reaches_the_published_optimum(capsys):
-    """Bryson's F-4 on 20 elements: certified (main asserts the KKT certificate), units consistent,
-    time within 1 % of the published 321 s (Dymos: 321 s; Bryson's and GPOPS-II's 321-324 s), the
-    end at 20 km, Mach 1, level, and the fuel burnt equal to the scipy re-integration of the fuel
-    flow along the optimal controls (every state within 0.5 % of its range)."""
-    from pyomo.util.check_units import assert_units_consistent
-
-    problem, report, result = load_example("f4_min_time_to_climb").main(nfe=20)
+    """Bryson's F-4 on 30 elements (on 20 the open-loop re-simulation of gamma is at 0.48 %):
+    certified (main asserts the KKT certificate), units consistent, time within 1 % of the
+    321 s of Dymos's reference solution (published values 321-324 s), the end at 20 km, Mach 1,
+    level, and the fuel burnt equal to the scipy re-integration of the fuel flow along the optimal
+    controls (every state within 0.5 % of its range)."""
+    problem, report, result = load_example("f4_min_time_to_climb").main(nfe=30)
     assert "time to climb" in capsys.readouterr().out
     assert report.optimal
     assert_units_consistent(problem.model)
