@@ -1,4 +1,6 @@
-"""Bryson's F-4 minimum time to climb, with a user-defined aircraft (run: python examples/f4_min_time_to_climb.py [nfe]).
+"""Bryson's F-4 minimum time to climb, flown by a user-defined aircraft model.
+
+Run: ``python examples/f4_min_time_to_climb.py [nfe]`` (default 20 elements).
 
 The classic problem of A. E. Bryson Jr., M. N. Desai and W. C. Hoffman, "Energy-state
 approximation in performance optimization of supersonic aircraft", J. Aircraft 6(6), 1969 (also
@@ -49,9 +51,9 @@ from uav_pyomo.solver import assert_kkt
 
 FOOT_M, POUND_KG, POUND_FORCE_N = 0.3048, 0.45359237, 0.45359237 * G  # exact definitions
 ATMOSPHERE = AtmosphereConfig(model="us1976")
-AERO_TABLES = {"lift_curve_slope_per_rad": 1 / pyo.units.rad, "zero_lift_drag_coefficient": pyo.units.dimensionless,
-               "induced_drag_factor": pyo.units.dimensionless}
 u = pyo.units
+AERO_TABLES = {"lift_curve_slope_per_rad": 1 / u.rad, "zero_lift_drag_coefficient": u.dimensionless,
+               "induced_drag_factor": u.dimensionless}
 # Measured from the straight-line guess at nfe = 20 / 40: the trajectory layer's adaptive barrier
 # takes 50 / 231 iterations (the latter through restoration); a monotone one from mu = 0.01, 97 / 61.
 IPOPT_OPTIONS = {"mu_strategy": "monotone", "mu_init": 0.01}
@@ -65,7 +67,8 @@ def fill_blanks_along_mach(mach: np.ndarray, table: np.ndarray) -> np.ndarray:
         known = np.flatnonzero(~np.isnan(column))
         for (a, b), blanks in (((known[0], known[1]), np.arange(known[0])),
                                ((known[-2], known[-1]), np.arange(known[-1] + 1, mach.size))):
-            column[blanks] = column[a] + (column[b] - column[a]) / (mach[b] - mach[a]) * (mach[blanks] - mach[a])
+            slope = (column[b] - column[a]) / (mach[b] - mach[a])
+            column[blanks] = column[a] + slope * (mach[blanks] - mach[a])
     return filled
 
 
@@ -91,10 +94,12 @@ class F4Aircraft:
 
     @property
     def mass_kg(self) -> float:
+        """Take-off mass (kg)."""
         return self.data["aircraft"]["weight_lb"] * POUND_KG
 
     @property
     def wing_area_m2(self) -> float:
+        """Wing reference area (m^2)."""
         return self.data["aircraft"]["wing_area_ft2"] * FOOT_M**2
 
     @property
@@ -103,15 +108,18 @@ class F4Aircraft:
         return G * self.data["aircraft"]["specific_impulse_s"]
 
     def build(self, block, flight):
+        """Populate ``block`` with the outputs of the performance protocol and ``fuel_flow``."""
         nodes, alpha = flight.nodes, flight.angle_of_attack
         block.mass = pyo.Param(initialize=self.mass_kg, units=u.kg, doc="Take-off mass (kg)")
-        block.wing_area = pyo.Param(initialize=self.wing_area_m2, units=u.m**2, doc="Wing reference area (m^2)")
+        block.wing_area = pyo.Param(initialize=self.wing_area_m2, units=u.m**2, doc="Wing area (m^2)")
         block.exhaust_speed = pyo.Param(initialize=self.exhaust_speed_m_s, units=u.m / u.s, doc="g Isp (m/s)")
         block.mach = pyo.Var(nodes, units=u.dimensionless, initialize=0.5, doc="Mach number")
-        block.mach_of_state = pyo.Expression(nodes, rule=lambda b, n: flight.airspeed[n] / flight.speed_of_sound[n],
-                                             doc="V / a (the value initialize gives the Mach number)")
+        block.mach_of_state = pyo.Expression(
+            nodes, rule=lambda b, n: flight.airspeed[n] / flight.speed_of_sound[n],
+            doc="V / a (the value initialize gives the Mach number)")
         block.mach_definition = pyo.Constraint(
-            nodes, rule=lambda b, n: b.mach[n] * flight.speed_of_sound[n] == flight.airspeed[n], doc="M a = V")
+            nodes, rule=lambda b, n: b.mach[n] * flight.speed_of_sound[n] == flight.airspeed[n],
+            doc="M a = V")
         for name, units in AERO_TABLES.items():
             block.add_component(name, pyo.Block())
             build_table(block.component(name), nodes, self.tables[name], units, u.dimensionless,
@@ -121,23 +129,27 @@ class F4Aircraft:
                     arguments=(block.mach, flight.altitude), doc="maximum thrust T(M, h)")
         slope, cd0, eta = (block.component(name).value for name in AERO_TABLES)
         block.dynamic_pressure_area = pyo.Expression(
-            nodes, rule=lambda b, n: 0.5 * flight.density[n] * flight.airspeed[n] ** 2 * b.wing_area, doc="q S (N)")
+            nodes, rule=lambda b, n: 0.5 * flight.density[n] * flight.airspeed[n] ** 2 * b.wing_area,
+            doc="q S (N)")
         block.lift = pyo.Expression(nodes, rule=lambda b, n: b.dynamic_pressure_area[n] * slope[n] * alpha[n],
                                     doc="L = q S CL_a alpha")
         block.drag = pyo.Expression(nodes, rule=lambda b, n: b.dynamic_pressure_area[n] * (
-            cd0[n] + eta[n] * slope[n] * alpha[n] ** 2 / u.rad), doc="D = q S (CD0 + eta CL_a alpha^2), alpha in rad")
+            cd0[n] + eta[n] * slope[n] * alpha[n] ** 2 / u.rad), doc="D = q S (CD0 + eta CL_a alpha^2)")
         block.thrust = pyo.Expression(nodes, rule=lambda b, n: flight.throttle[n] * b.max_thrust.value[n],
                                       doc="T = throttle T_max(M, h)")
-        block.fuel_flow = pyo.Expression(nodes, rule=lambda b, n: b.thrust[n] / b.exhaust_speed, doc="T / (g Isp)")
+        block.fuel_flow = pyo.Expression(nodes, rule=lambda b, n: b.thrust[n] / b.exhaust_speed,
+                                         doc="T / (g Isp) (kg/s)")
         block.battery_power = pyo.Expression(nodes, rule=lambda b, n: 0.0 * u.W, doc="no battery")
 
     def initialize(self, block):
+        """Mach numbers and table arguments from the phase's current guess."""
         for n, mach in block.mach.items():
             mach.set_value(pyo.value(block.mach_of_state[n]))
         for name in self.tables:
             initialize_table(block.component(name))
 
     def numpy_forces(self, altitude_m, airspeed_m_s, alpha_rad, throttle, **_) -> Forces:
+        """The numpy twin of :meth:`build` (battery state and extra controls: none, ignored)."""
         air = us_standard_atmosphere(altitude_m, ATMOSPHERE.layer_blend_m)
         mach = airspeed_m_s / air.speed_of_sound_m_s
         slope, cd0, eta = (self.tables[name].evaluate(mach) for name in AERO_TABLES)
@@ -152,13 +164,14 @@ def build_problem(nfe: int = 20):
     aircraft = F4Aircraft()
     mission = aircraft.data["mission"]
     h0, hf = mission["initial_altitude_m"], mission["final_altitude_m"]
-    v0, vf = (mission[f"{end}_mach"] * float(us_standard_atmosphere(h, ATMOSPHERE.layer_blend_m).speed_of_sound_m_s)
-              for end, h in (("initial", h0), ("final", hf)))
+    sound = us_standard_atmosphere(np.array([h0, hf]), ATMOSPHERE.layer_blend_m).speed_of_sound_m_s
+    v0, vf = mission["initial_mach"] * float(sound[0]), mission["final_mach"] * float(sound[1])
     requirement = ClimbRequirement(initial_altitude_m=h0, final_altitude_m=hf, initial_airspeed_m_s=v0,
                                    final_airspeed_m_s=vf, initial_flight_path_angle_deg=0.0,
                                    final_flight_path_angle_deg=0.0)
     # the ground (active at the start); the others wide enough not to act (Mach 2 in the stratosphere)
-    limits = PathLimits(altitude_min_m=0.0, altitude_max_m=22000.0, airspeed_min_m_s=50.0, airspeed_max_m_s=600.0,
+    limits = PathLimits(altitude_min_m=0.0, altitude_max_m=22000.0, airspeed_min_m_s=50.0,
+                        airspeed_max_m_s=600.0,
                         flight_path_angle_min_deg=-80.0, flight_path_angle_max_deg=80.0,
                         angle_of_attack_min_deg=-20.0, angle_of_attack_max_deg=20.0,
                         load_factor_min=-10.0, load_factor_max=10.0)
@@ -168,8 +181,8 @@ def build_problem(nfe: int = 20):
     climb = problem.trajectory.phases["climb"]
     # straight lines between the ends over 320 s, 10 % of the mass burnt
     start = {"distance": 0.0, "altitude": h0, "airspeed": v0, "mass": aircraft.mass_kg}
-    climb.guess_linear(start, {"distance": 100e3, "altitude": hf, "airspeed": vf, "mass": 0.9 * aircraft.mass_kg},
-                       320.0, {"angle_of_attack": 0.02})
+    end = {"distance": 100e3, "altitude": hf, "airspeed": vf, "mass": 0.9 * aircraft.mass_kg}
+    climb.guess_linear(start, end, 320.0, {"angle_of_attack": 0.02})
     climb.initialize_aircraft()
     # No battery: its energy state stays 0, pinned by the collocation equations; its lower bound
     # 0, active at every node as well, makes the problem degenerate (at nfe = 30 IPOPT then fails).

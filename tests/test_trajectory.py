@@ -15,6 +15,7 @@ from pyomo.opt import check_optimal_termination
 from pyomo.util.check_units import assert_units_consistent
 
 import uav_pyomo  # noqa: F401  (registers the solver)
+from uav_pyomo.blocks.atmosphere import AtmosphereConfig
 from uav_pyomo.blocks.propulsion import BatteryConfig, EscConfig, MotorConfig, PropellerConfig
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2 as G
 from uav_pyomo.dae.dynamics import STATE_NAMES
@@ -311,6 +312,14 @@ def test_default_ceiling_is_the_atmosphere_models():
     problem = build_climb_problem(AIRCRAFT, ClimbRequirement(final_altitude_m=5000.0),
                                   config=PhaseConfig(transcription=TranscriptionConfig(nfe=2)))
     assert problem.trajectory.phases["climb"] is not None
+
+
+def test_altitude_limits_must_lie_in_the_phase_atmosphere():
+    """A 20 km ceiling needs the 1976 standard atmosphere (to 32 km); the troposphere stops at 11 km."""
+    limits = PathLimits(altitude_max_m=20000.0)
+    with pytest.raises(ValueError, match=r"limits.altitude_max_m.*11000"):
+        PhaseConfig(limits=limits)
+    assert PhaseConfig(limits=limits, atmosphere=AtmosphereConfig(model="us1976")).limits is limits
 
 
 def test_energy_budget_below_the_mechanical_energy_is_rejected():

@@ -167,9 +167,9 @@ class Phase:
 
     After construction the block holds: ``tau``, ``duration`` (s), the state Vars of
     :attr:`state_names` (``STATE_NAMES``, and ``mass`` for an aircraft that burns fuel) indexed
-    by tau with DerivativeVars ``d_<state>`` (derivative w.r.t. tau, so in the state's units), the control Vars ``angle_of_attack`` and ``throttle``, the node set
-    ``nodes`` (collocation nodes), sub-blocks ``atmosphere`` and ``aircraft`` built on ``nodes``, the
-    ODE constraints and the path constraints. The aircraft model may add extra per-node controls
+    by tau with DerivativeVars ``d_<state>`` (derivative w.r.t. tau, so in the state's units),
+    the control Vars ``angle_of_attack`` and ``throttle``, the node set ``nodes`` (collocation
+    nodes), sub-blocks ``atmosphere`` and ``aircraft`` built on ``nodes``, the ODE constraints and the path constraints. The aircraft model may add extra per-node controls
     (:meth:`control_names`; protocol in :mod:`uav_pyomo.dae.performance`).
     """
 
@@ -250,6 +250,10 @@ class Phase:
         aircraft, else the aircraft block's scalar ``mass``."""
         return self.block.mass[n] if self.burns_fuel else self.block.aircraft.mass
 
+    def weight(self, n):
+        """m g at aircraft point ``n`` (N)."""
+        return self.mass(n) * self.block.gravity
+
     def rates(self, n):
         """Point-mass time derivatives (Pyomo expressions, order of :attr:`state_names`) at
         aircraft point ``n``."""
@@ -311,7 +315,7 @@ class Phase:
         b = self.block
         craft = b.aircraft
         limits = self.config.limits
-        gravity = b.gravity
+        weight = self.weight
         has = craft.component
         if limits.enforce_max_lift_coefficient and has("lift_coefficient") is not None \
                 and has("lift_coefficient_max") is not None:
@@ -323,14 +327,14 @@ class Phase:
             margin_squared = limits.stall_speed_margin**2
             b.stall_speed_margin = pyo.Constraint(
                 b.aircraft_points, rule=lambda _, n: 0.5 * b.atmosphere.density[n] * b.airspeed[n] ** 2
-                * craft.reference_area * craft.lift_coefficient_max >= margin_squared * self.mass(n) * gravity,
+                * craft.reference_area * craft.lift_coefficient_max >= margin_squared * weight(n),
                 doc="V >= margin V_stall(1 g): q S CL_max >= margin^2 m g")
         points = b.aircraft_points
         b.load_factor_max_limit = pyo.Constraint(
-            points, rule=lambda _, n: craft.lift[n] <= limits.load_factor_max * self.mass(n) * gravity,
+            points, rule=lambda _, n: craft.lift[n] <= limits.load_factor_max * weight(n),
             doc="L <= n_max m g")
         b.load_factor_min_limit = pyo.Constraint(
-            points, rule=lambda _, n: craft.lift[n] >= limits.load_factor_min * self.mass(n) * gravity,
+            points, rule=lambda _, n: craft.lift[n] >= limits.load_factor_min * weight(n),
             doc="L >= n_min m g")
         if limits.max_battery_current_A is not None and has("battery_current") is not None:
             b.battery_current_limit = pyo.Constraint(
