@@ -20,7 +20,7 @@ import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.dae.dynamics import MASS_STATE, STANDARD_GRAVITY_M_PER_S2, STATE_NAMES
 from uav_pyomo.dae.performance import PolarAircraft
 from uav_pyomo.dae.phase import Phase, PhaseConfig
-from uav_pyomo.dae.simulate import resimulate
+from uav_pyomo.dae.simulate import initialize_from_simulation, refine_grid, resimulate
 from uav_pyomo.dae.trajectory import build_climb_problem
 from uav_pyomo.solver import assert_kkt
 
@@ -111,3 +111,28 @@ def test_fuel_flow_without_the_declaration_is_rejected():
     model.phase = pyo.Block()
     with pytest.raises(ValueError, match="does not declare burns_fuel"):
         Phase(model.phase, Undeclared(), CONFIG)
+
+
+def test_refinement_carries_the_mass_state(fuel_climb):
+    """refine_grid re-poses the climb on twice the elements from the coarse optimum (mass
+    included): certified, and the time to climb changes by less than 0.1 %."""
+    problem, _ = fuel_climb
+    refinement = refine_grid(problem)
+    assert refinement.fine_report.optimal, refinement.fine_report.message
+    assert_kkt(refinement.fine_problem.model, refinement.fine_report.results)
+    assert refinement.relative_change < 1e-3
+
+
+def test_simulated_guess_burns_the_fuel_of_its_controls():
+    """initialize_from_simulation integrates the mass too: at full throttle and constant alpha the
+    mass falls by the fuel flow the thrust implies, to the integrator's accuracy."""
+    aircraft = FuelPolarAircraft()
+    problem = build_climb_problem(aircraft, objective="min_time", config=CONFIG)
+    climb = problem.trajectory.phases["climb"]
+    initialize_from_simulation(climb, {}, 10.0, {"angle_of_attack": 0.05, "throttle": 1.0})
+    table = climb.timeseries()
+    forces = aircraft.numpy_forces(table["altitude"].to_numpy(), table["airspeed"].to_numpy(), 0.05, 1.0)
+    burnt = np.trapezoid(forces.fuel_flow_kg_s, table["time_s"].to_numpy())
+    mass = climb.values(MASS_STATE)
+    assert mass[0] == aircraft.base.mass_kg
+    assert mass[0] - mass[-1] == pytest.approx(burnt, rel=1e-3)
