@@ -30,9 +30,11 @@ sixth state ``mass`` (kg, :data:`~uav_pyomo.dae.dynamics.MASS_STATE`) with
 the block's scalar ``mass``. The model's forces must not depend on the mass (they are evaluated
 from the flight conditions alone). A model without the attribute (the electric aircraft) keeps
 the five states, and a block with a ``fuel_flow`` but no ``burns_fuel`` is an error (the fuel
-would silently not be burnt). The block may declare further
-per-node Vars and Constraints of its own (circulations, displacements, a horizontal-tail incidence
-with a pitching-moment trim constraint); they join the NLP as they are. An optional
+would silently not be burnt).
+
+The block may declare further per-node Vars and Constraints of its own (circulations,
+displacements, a horizontal-tail incidence with a pitching-moment trim constraint); they join
+the NLP as they are. An optional
 ``initialize(block)`` method is called once the phase holds its initial guess. This is the hook
 through which the scenario layer plugs in the aerostructural aircraft (any object with
 ``build(block, flight)``), and
@@ -68,9 +70,9 @@ argument                   units      meaning
 
 It returns a :class:`Forces` (``lift_N``, ``drag_N``, ``thrust_N`` along the body axis,
 ``battery_power_W`` = dE/dt, ``mass_kg``, and for a fuel-burning model ``fuel_flow_kg_s``)
-equal to the Pyomo block's ``lift``, ``drag``,
-``thrust``, ``battery_power``, ``mass`` (and ``fuel_flow``) at the same inputs, to the accuracy of the block's own
-equations (solve implicit parts such as an operating point or a circulation system, do not fit).
+equal to the Pyomo block's ``lift``, ``drag``, ``thrust``, ``battery_power``, ``mass`` (and
+``fuel_flow``) at the same inputs, to the accuracy of the block's own equations (solve implicit
+parts such as an operating point or a circulation system, do not fit).
 
 Who calls it, and with what:
 

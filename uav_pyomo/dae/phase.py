@@ -65,8 +65,8 @@ class PathLimits:
         within the limits.
     airspeed_min_m_s, airspeed_max_m_s : float
         Airspeed range (m/s), minimum in (0, 1000] (thrust = eta P / V): up to 1000 m/s, Mach 3
-        at sea level, so that supersonic aircraft fit (the F-4 example flies Mach 1.8 at 11 km,
-        531 m/s, at the end of its tables).
+        at sea level, so that supersonic aircraft fit (the F-4 example reaches 516 m/s, Mach 1.7;
+        its tables end at Mach 1.8).
     flight_path_angle_min_deg, flight_path_angle_max_deg : float
         Within [-89, 89] deg.
     angle_of_attack_min_deg, angle_of_attack_max_deg : float
@@ -169,7 +169,8 @@ class Phase:
     :attr:`state_names` (``STATE_NAMES``, and ``mass`` for an aircraft that burns fuel) indexed
     by tau with DerivativeVars ``d_<state>`` (derivative w.r.t. tau, so in the state's units),
     the control Vars ``angle_of_attack`` and ``throttle``, the node set ``nodes`` (collocation
-    nodes), sub-blocks ``atmosphere`` and ``aircraft`` built on ``nodes``, the ODE constraints and the path constraints. The aircraft model may add extra per-node controls
+    nodes), sub-blocks ``atmosphere`` and ``aircraft`` built on ``nodes``, the ODE constraints and
+    the path constraints. The aircraft model may add extra per-node controls
     (:meth:`control_names`; protocol in :mod:`uav_pyomo.dae.performance`).
     """
 

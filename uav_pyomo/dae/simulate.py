@@ -6,8 +6,8 @@ collocation polynomials (degree ncp - 1 through each element's collocation nodes
 ODE saw) -- alpha, throttle and the aircraft's extra per-node controls alike -- and given the
 battery-energy state at every evaluation (protocol in :mod:`uav_pyomo.dae.performance`); the
 mass state of a fuel-burning aircraft is integrated with the others, from the aircraft's numpy
-fuel flow. Driving
-it with piecewise-linear controls instead gives errors one to three orders of magnitude larger.
+fuel flow. Driving it with piecewise-linear controls instead gives errors one to three orders of
+magnitude larger.
 Polynomial controls can leave their bounds between nodes (a throttle slightly above 1); the report
 gives the largest such excursion rather than clipping, since clipping would integrate different
 dynamics from the ones collocated. Integration restarts at every element boundary, where the
