@@ -48,7 +48,8 @@ KINDS = {
                   "test_trajectory.py", "test_results.py", "test_wing_case.py", "test_tail_structure.py"),
     "integration": ("test_scenarios.py", "test_cli.py", "test_interruption.py",
                     "test_packaging.py", "test_studies.py", "test_examples.py",
-                    "test_requirements_check.py", "test_free_altitude_cruise.py"),
+                    "test_requirements_check.py", "test_free_altitude_cruise.py",
+                    "test_airframe_components.py"),
 }
 KIND_OF_FILE = {name: kind for kind, names in KINDS.items() for name in names}
 #: The scenario tests of the cruise (range) objective: their own worker group.

@@ -109,6 +109,7 @@ import pyomo.environ as pyo
 from pyomo.util.check_units import assert_units_equivalent
 
 from uav_pyomo.blocks.atmosphere import isa_troposphere
+from uav_pyomo.blocks.block_tools import Domain, DomainError
 from uav_pyomo.blocks.mass_balance import FLIGHT_MASS_DOMAIN
 from uav_pyomo.blocks.polar import PolarConfig, build_polar
 from uav_pyomo.blocks.propulsion import (INITIAL_STATE_OF_CHARGE_DOMAIN, ChainConstants, build_electric_propulsion,
@@ -120,6 +121,10 @@ u = pyo.units
 
 REQUIRED_OUTPUTS = {"lift": u.N, "drag": u.N, "thrust": u.N, "battery_power": u.W}
 NUMPY_FORCES_KEYWORDS = ("battery_energy_used_J", "controls")
+#: Thrust bounds of :class:`ThrustControlPropulsion` (N).
+THRUST_DOMAIN = Domain(-1e4, 1e4, unit="N")
+#: Overall efficiency of :class:`ThrustControlPropulsion` (-).
+EFFICIENCY_DOMAIN = Domain(0.0, 1.0, low_open=True, unit="-")
 
 
 @dataclass(frozen=True)
@@ -184,6 +189,80 @@ class SimplePropulsion:
     def numpy_thrust_and_power(self, throttle, airspeed_m_s, altitude_m, battery_energy_used_J=0.0):
         """Thrust (N) and battery power (W); independent of altitude and battery state."""
         return (self.config.thrust(throttle, airspeed_m_s), self.config.battery_power(throttle))
+
+
+#: Smoothing thrust (N) of :class:`ThrustControlPropulsion`'s braking branch (below).
+BRAKING_SMOOTHING_N = 0.01
+
+
+@dataclass(frozen=True)
+class ThrustControlPropulsion:
+    """Thrust as a control: an ideal propulsor of constant overall efficiency, as a PropulsionModel.
+
+    The phase's throttle control ``s`` in [0, 1] is the thrust setting between the bounds,
+    ``T = T_min + s (T_max - T_min)`` (N, along the body axis), and the battery power is the
+    propulsive power over the overall efficiency (battery to thrust power: ESC, motor and
+    propeller together, a constant; no momentum-theory or actuator-disk loss model):
+    ``P = T V / eta`` (W). There is no battery model: no pack voltage, current or state-of-charge
+    limit, the energy is the integral of ``P``.
+
+    With a negative lower bound (braking), ``P = V (T + sqrt(T^2 + e^2)) / (2 eta)`` with
+    ``e`` = :data:`BRAKING_SMOOTHING_N`, a smooth ``max(T, 0) V / eta``: braking (a drag device
+    or a windmilling propeller) costs no energy and recovers none (no regeneration), and the
+    smoothing adds at most ``e V / (2 eta)`` (about 0.3 W at 30 m/s) near T = 0. With
+    ``T_min >= 0`` the power is exactly ``T V / eta``.
+
+    Attributes
+    ----------
+    thrust_min_N, thrust_max_N : float
+        Thrust bounds (N), ``T_min < T_max``, ``T_max > 0``, both in [-1e4, 1e4].
+    efficiency : float
+        Overall efficiency eta (-), in (0, 1].
+    """
+
+    thrust_min_N: float = 0.0
+    thrust_max_N: float = 50.0
+    efficiency: float = 0.6
+
+    def __post_init__(self):
+        THRUST_DOMAIN.check("thrust_min_N", self.thrust_min_N)
+        THRUST_DOMAIN.check("thrust_max_N", self.thrust_max_N)
+        if not (self.thrust_max_N > 0.0 and self.thrust_min_N < self.thrust_max_N):
+            raise DomainError("thrust_max_N", self.thrust_max_N,
+                              f"must be positive and above thrust_min_N = {self.thrust_min_N:g} N")
+        EFFICIENCY_DOMAIN.check("efficiency", self.efficiency)
+
+    @property
+    def braking(self) -> bool:
+        """Whether the thrust may be negative (the smoothed power of the class docstring)."""
+        return self.thrust_min_N < 0.0
+
+    def thrust(self, setting, newton=1.0):
+        """Thrust at the setting in [0, 1]: N as a float (numpy), or times ``newton`` (Pyomo's
+        ``u.N`` for an expression with units)."""
+        return (self.thrust_min_N + setting * (self.thrust_max_N - self.thrust_min_N)) * newton
+
+    def power(self, thrust, airspeed, sqrt=np.sqrt, newton=1.0):
+        """Battery power (W) at thrust (N) and airspeed (m/s); ``sqrt`` and ``newton``: numpy's
+        and 1.0, or ``pyo.sqrt`` and ``u.N`` for a Pyomo expression."""
+        if not self.braking:
+            return thrust * airspeed / self.efficiency
+        smoothing = BRAKING_SMOOTHING_N * newton
+        return airspeed * (thrust + sqrt(thrust**2 + smoothing**2)) / (2.0 * self.efficiency)
+
+    def build(self, block: pyo.Block, flight: FlightConditions) -> None:
+        """``thrust[n]`` (N) and ``battery_power[n]`` (W), Expressions of the throttle (the
+        thrust setting) and the airspeed."""
+        block.thrust = pyo.Expression(flight.nodes, rule=lambda b, n: self.thrust(flight.throttle[n], u.N),
+                                      doc="thrust along the body axis (N): the setting between the bounds")
+        block.battery_power = pyo.Expression(
+            flight.nodes, rule=lambda b, n: self.power(b.thrust[n], flight.airspeed[n], pyo.sqrt, u.N),
+            doc="battery power T V / eta (W; braking free)")
+
+    def numpy_thrust_and_power(self, throttle, airspeed_m_s, altitude_m, battery_energy_used_J=0.0):
+        """Thrust (N) and battery power (W); independent of altitude and battery state."""
+        thrust = self.thrust(np.asarray(throttle, dtype=float))
+        return thrust, self.power(thrust, np.asarray(airspeed_m_s, dtype=float))
 
 
 @dataclass(frozen=True)

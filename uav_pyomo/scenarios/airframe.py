@@ -88,7 +88,7 @@ from uav_pyomo.blocks.structures import ClampedSpar, SparMaterial, TubeSparConfi
 from uav_pyomo.blocks.transfer import load_transfer
 from uav_pyomo.blocks.vlm import influence_matrices, rotate_panel_vectors, solve_vlm_numpy, wake_leg_direction
 from uav_pyomo.config import Bound, ConfigError, UavConfig
-from uav_pyomo.dae.performance import ElectricPropulsion, FlightConditions, Forces
+from uav_pyomo.dae.performance import ElectricPropulsion, FlightConditions, Forces, ThrustControlPropulsion
 from uav_pyomo.blocks.mass_balance import FLIGHT_MASS_DOMAIN
 from uav_pyomo.scenarios.resolution import (DEFAULT_FREE_DESIGN, DESIGN_VARIABLE_FAMILIES, check_design_bounds,
                                             check_free_design, check_wing_mesh)
@@ -99,6 +99,10 @@ SIZING = "sizing"
 #: Suffix of a static-margin twin condition's name.
 TWIN_SUFFIX = "_np"
 SURFACES = ("wing", "tail")
+#: The propulsion models of :attr:`AirframeOptions.propulsion`.
+PROPULSION_CHOICES = ("electric", "thrust_control")
+#: The design-variable families of the tail (not with ``AirframeOptions.tail = False``).
+TAIL_FAMILIES = ("tail_span", "tail_root_chord", "tail_spar_radius_cp", "tail_spar_thickness_cp")
 
 
 def strip_sectional_cl(result, geometries, alpha: float, dynamic_pressure: float) -> list:
@@ -169,6 +173,28 @@ class AirframeOptions:
         ``design_bounds`` (its units: m, deg, kg; every control point of a family alike; the
         root twist point may differ from the others); stored as sorted ``(name, lower,
         upper)`` triples. ``battery_mass`` has no configured bound.
+    tail : bool
+        Build the horizontal tail (default True). False: a wing-only aircraft, no tail surface,
+        tail spar or tail spar mass, no per-node tail incidence, trim, trim margin or static
+        margin: pitch trim is not modelled (the aircraft is assumed trimmed by means outside
+        the model, at no drag cost); the tail families cannot be freed (the default design
+        list leaves them out). The mass balance keeps the configured empty mass.
+    sizing : bool
+        Build the n-g structural sizing pull-up (default True). False: no sizing condition;
+        the stress limits then hold only at the flown conditions.
+    propulsion : str
+        ``'electric'`` (default): the electric chain (battery, ESC, motor, propeller) of the
+        configuration, throttle in [0, 1]. ``'thrust_control'``: thrust is the control
+        (:class:`~uav_pyomo.dae.performance.ThrustControlPropulsion`: the phase's throttle is
+        the thrust setting between ``thrust_control``'s bounds, battery power T V / eta, no
+        battery model).
+    thrust_control : ThrustControlPropulsion
+        Bounds (N) and overall efficiency (-) of the thrust-control model (with
+        ``propulsion='thrust_control'`` only).
+    fixed_mass_kg : float or None
+        None (default): the dynamics, the sizing pull-up and the lift the initialization aims
+        at use the computed total mass. A value (kg, in (0, 1000)): they use it instead; the
+        mass balance still gives the CG.
     """
 
     wing_mesh: tuple[int, int] = DEFAULT_WING_MESH
@@ -179,8 +205,26 @@ class AirframeOptions:
     static_margin_at: str = "start_and_sizing"
     free_design: tuple[str, ...] | None = None
     free_design_bounds: tuple[tuple[str, float, float], ...] = ()
+    tail: bool = True
+    sizing: bool = True
+    propulsion: str = "electric"
+    thrust_control: ThrustControlPropulsion = dataclasses.field(default_factory=ThrustControlPropulsion)
+    fixed_mass_kg: float | None = None
 
     def __post_init__(self):
+        for name in ("tail", "sizing", "design_sweep", "design_battery"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(name, getattr(self, name), "allowed: True, False")
+        if self.propulsion not in PROPULSION_CHOICES:
+            raise ConfigError("propulsion", self.propulsion,
+                              "allowed: " + ", ".join(repr(c) for c in PROPULSION_CHOICES))
+        if not isinstance(self.thrust_control, ThrustControlPropulsion):
+            raise ConfigError("thrust_control", self.thrust_control, "must be a ThrustControlPropulsion")
+        if self.fixed_mass_kg is not None:
+            try:
+                FLIGHT_MASS_DOMAIN.check("fixed_mass_kg", self.fixed_mass_kg)
+            except DomainError as err:
+                raise ConfigError("fixed_mass_kg", self.fixed_mass_kg, f"None or a number; {err.allowed}") from None
         if self.static_margin_at not in ("start_and_sizing", "all"):
             raise ConfigError("static_margin_at", self.static_margin_at,
                               "allowed: 'start_and_sizing', 'all'")
@@ -188,6 +232,10 @@ class AirframeOptions:
         if self.coupling not in ("linear", "nonlinear"):
             raise ConfigError("coupling", self.coupling, "allowed: 'linear', 'nonlinear'")
         object.__setattr__(self, "free_design", check_free_design(self.free_design))
+        tail_families = [f for f in self.free_design or () if f in TAIL_FAMILIES]
+        if tail_families and not self.tail:
+            raise ConfigError("free_design", list(self.free_design),
+                              f"names {', '.join(tail_families)}, but the aircraft has no tail (tail=False)")
         object.__setattr__(self, "free_design_bounds",
                            check_design_bounds(self.free_design_bounds, self.free_families))
 
@@ -195,6 +243,7 @@ class AirframeOptions:
     def free_families(self) -> tuple[str, ...]:
         """The design-variable families a design problem frees, in the design table's order."""
         chosen = set(DEFAULT_FREE_DESIGN if self.free_design is None else self.free_design)
+        chosen -= set() if self.tail else set(TAIL_FAMILIES)
         chosen |= {"wing_sweep"} if self.design_sweep else set()
         chosen |= {"battery_mass"} if self.design_battery else set()
         return tuple(name for name in DESIGN_VARIABLE_FAMILIES if name in chosen)
@@ -202,6 +251,11 @@ class AirframeOptions:
     @property
     def resolved_tail_mesh(self) -> tuple[int, int]:
         return self.tail_mesh or tail_mesh_for(self.wing_mesh)
+
+    @property
+    def surfaces(self) -> tuple[str, ...]:
+        """The lifting surfaces built: ``('wing', 'tail')``, or ``('wing',)`` without a tail."""
+        return SURFACES if self.tail else SURFACES[:1]
 
 
 def spar_material(config: UavConfig, surface: str = "wing") -> SparMaterial:
@@ -284,6 +338,11 @@ def electric_propulsion(config: UavConfig) -> ElectricPropulsion:
                               initial_state_of_charge=config.mission.initial_state.state_of_charge)
 
 
+def propulsion_model(config: UavConfig, options: AirframeOptions):
+    """The trajectory propulsion model :attr:`AirframeOptions.propulsion` chooses."""
+    return electric_propulsion(config) if options.propulsion == "electric" else options.thrust_control
+
+
 class Airframe:
     """Design, masses and (after :meth:`finalize`) the aerostructure of all flight conditions.
 
@@ -300,9 +359,11 @@ class Airframe:
         self.model = model
         self.config = config
         self.options = options
+        meshes = {"wing": options.wing_mesh, "tail": options.resolved_tail_mesh}
+        self.surfaces = options.surfaces
         self.surface_meshes = {
-            "wing": LiftingSurfaceConfig(*options.wing_mesh, num_twist_cp=len(config.wing.twist_cp_deg)),
-            "tail": LiftingSurfaceConfig(*options.resolved_tail_mesh, num_twist_cp=len(config.tail.twist_cp_deg))}
+            name: LiftingSurfaceConfig(*meshes[name], num_twist_cp=len(config.get(name).twist_cp_deg))
+            for name in self.surfaces}
         # checked before anything is built: the control points must fit each mesh
         self.spar_configs = {surface: surface_spar_config(config, surface, mesh)
                              for surface, mesh in self.surface_meshes.items()}
@@ -312,9 +373,18 @@ class Airframe:
         model.airframe = pyo.Block()
         block = self.block = model.airframe
         block.mass = pyo.Block()
-        build_mass_balance(block.mass, config.mass, tail_spar=True)
+        build_mass_balance(block.mass, config.mass, tail_spar=options.tail)
         block.mass.battery_mass.setlb(0.05 * config.battery.mass_kg)
         block.mass.battery_mass.fix(config.battery.mass_kg)
+        if options.fixed_mass_kg is None:
+            block.flight_mass = pyo.Expression(expr=block.mass.total_mass,
+                                               doc="mass the dynamics fly (kg): the mass balance's total")
+        else:
+            block.fixed_mass = pyo.Param(initialize=options.fixed_mass_kg, units=u.kg,
+                                         doc="fixed flight mass (AirframeOptions.fixed_mass_kg)")
+            block.flight_mass = pyo.Expression(expr=block.fixed_mass, doc="mass the dynamics fly (kg): fixed")
+        block.flight_weight = pyo.Expression(expr=block.flight_mass * block.mass.gravity,
+                                             doc="weight the dynamics fly (N)")
 
     # ------------------------------------------------------------------ phases
     def performance(self) -> "AirframePerformance":
@@ -344,28 +414,32 @@ class Airframe:
                     self.start_conditions.append(name)
                 names.append(name)
                 self.conditions[name] = (phase, n)
-        names.append(SIZING)
-        #: base condition -> its static-margin twin
-        based = names if opts.static_margin_at == "all" else self.start_conditions + [SIZING]
-        self.twins = {c: c + TWIN_SUFFIX for c in based}
+        if opts.sizing:
+            names.append(SIZING)
+        #: base condition -> its static-margin twin (none without a tail: no pitch model)
+        based = names if opts.static_margin_at == "all" else self.start_conditions + [SIZING] * opts.sizing
+        self.twins = {c: c + TWIN_SUFFIX for c in based} if opts.tail else {}
         names.extend(self.twins.values())
         b.conditions = pyo.Set(initialize=names, ordered=True, doc="flight conditions: nodes + sizing")
         b.aero = pyo.Block()
         build_aerostructure(b.aero, b.conditions, AerostructureConfig(
-            wing=self.surface_meshes["wing"], tail=self.surface_meshes["tail"],
-            spar=self.spar_configs["wing"], tail_spar=self.spar_configs["tail"],
+            wing=self.surface_meshes["wing"], tail=self.surface_meshes.get("tail"),
+            spar=self.spar_configs["wing"], tail_spar=self.spar_configs.get("tail"),
             coupling=opts.coupling, c_max_t=cfg.wing.max_thickness_chord_fraction,
             spar_within_airfoil=True, with_viscous=False))
         self._set_baseline_design()
         self._link_masses()
         self._add_sections()
         self._link_conditions()
-        self._add_sizing_condition(sizing_altitude_m)
-        self._add_static_margin()
+        if opts.sizing:
+            self._add_sizing_condition(sizing_altitude_m)
+        if opts.tail:
+            self._add_static_margin()
 
     @property
     def flown_conditions(self) -> list:
-        """Every condition but the static-margin twins: the nodes, the start(s), the sizing point."""
+        """Every condition but the static-margin twins: the nodes, the start(s), the sizing point
+        (if built)."""
         twins = set(self.twins.values())
         return [c for c in self.block.conditions if c not in twins]
 
@@ -378,7 +452,7 @@ class Airframe:
         b.flown = pyo.Set(initialize=self.flown_conditions, ordered=True,
                           doc="flight conditions flown (nodes, start, sizing): not the twins")
         self.section_polars = {}
-        for name in SURFACES:
+        for name in self.surfaces:
             surface = aero.component(name)
             polar = cfg.section_polar(name)
             self.section_polars[name] = polar
@@ -409,7 +483,7 @@ class Airframe:
             return k2 * cl >= section.cl_min[c, j] + polar.stall_margin
 
         # k = 1 is the sectional stall limit itself, which every condition has already
-        index = [(c, name, j, side) for c in self.start_conditions for name in SURFACES
+        index = [(c, name, j, side) for c in self.start_conditions for name in self.surfaces
                  for j in vlm.surface[name].strips for side in ("max", "min")] if k2 > 1.0 else []
         b.launch_stall_margin = pyo.Constraint(
             index, rule=launch_rule,
@@ -420,10 +494,10 @@ class Airframe:
             return 2.0 * vlm.dynamic_pressure[c] * sum(
                 aero.component(name).strip_chord[j] * aero.component(name).strip_width[j]
                 * b.component(f"{name}_section").profile_drag_coefficient[c, j]
-                for name in SURFACES for j in vlm.surface[name].strips)
+                for name in self.surfaces for j in vlm.surface[name].strips)
 
         b.profile_drag = pyo.Expression(b.flown, rule=profile_drag_rule,
-                                        doc="profile drag of wing and tail, both halves (N)")
+                                        doc="profile drag of the surfaces, both halves (N)")
 
     def _add_static_margin(self) -> None:
         """Twin conditions at alpha + step and the static-margin constraints (module docstring)."""
@@ -478,7 +552,7 @@ class Airframe:
     def _set_baseline_design(self) -> None:
         cfg = self.config
         aero = self.block.aero
-        for surface, data in ((aero.wing, cfg.wing), (aero.tail, cfg.tail)):
+        for surface, data in ((aero.component(name), cfg.get(name)) for name in self.surfaces):
             incidence = math.radians(data.incidence_deg)
             for var, value in ((surface.span, data.span_m), (surface.root_chord, data.root_chord_m),
                                (surface.taper, data.taper), (surface.sweep, math.radians(data.sweep_deg)),
@@ -498,14 +572,22 @@ class Airframe:
                 spar.thickness_cp[k].fix(value)
         vlm = aero.vlm
         vlm.cd0.fix(cfg.drag.fuselage_cd0)
+        for c in self.block.conditions:
+            aero.load_factor[c].fix(cfg.mission.limits.load_factor if c == SIZING else 1.0)
+        if self.options.tail:
+            self._set_trim_margin()
+
+    def _set_trim_margin(self) -> None:
+        """Tail incidence bounds at every condition: ``tail_incidence_margin_deg`` inside the
+        configured limits (the trim margin)."""
+        cfg = self.config
+        aero = self.block.aero
         bounds = cfg.design_bounds.tail_incidence_deg
         margin = cfg.mission.flight_worthiness.tail_incidence_margin_deg
         if not bounds.lower + margin < bounds.upper - margin:
             raise ConfigError("mission.flight_worthiness.tail_incidence_margin_deg", margin,
                               f"leaves no tail incidence inside [{bounds.lower}, {bounds.upper}] deg")
         for c in self.block.conditions:
-            aero.load_factor[c].fix(cfg.mission.limits.load_factor if c == SIZING else 1.0)
-            # the trim margin: the incidence stays `margin` inside its limits
             aero.tail_incidence[c].setlb(math.radians(bounds.lower + margin))
             aero.tail_incidence[c].setub(math.radians(bounds.upper - margin))
             aero.tail_incidence[c].set_value(0.0)
@@ -576,8 +658,9 @@ class Airframe:
                                                  doc="pitching moments about the CG")
         vlm.moment_reference[1].fix(0.0)
         vlm.moment_reference[2].fix(0.0)
-        b.trim = pyo.Constraint(self.flown_conditions, rule=lambda _, c: vlm.pitching_moment[c] == 0.0,
-                                doc="trimmed: pitching moment about the CG is zero (not the twins)")
+        if self.options.tail:
+            b.trim = pyo.Constraint(self.flown_conditions, rule=lambda _, c: vlm.pitching_moment[c] == 0.0,
+                                    doc="trimmed: pitching moment about the CG is zero (not the twins)")
 
     def _link_conditions(self) -> None:
         b = self.block
@@ -633,7 +716,7 @@ class Airframe:
         b.sizing_mach = pyo.Constraint(expr=vlm.mach[SIZING] * sound * (u.m / u.s) == vlm.airspeed[SIZING],
                                        doc="Mach number of the sizing condition")
         b.sizing_lift_balance = pyo.Constraint(
-            expr=vlm.lift[SIZING] == b.sizing_load_factor * b.mass.weight,
+            expr=vlm.lift[SIZING] == b.sizing_load_factor * b.flight_weight,
             doc="sizing manoeuvre: lift = n W")
         b.sizing_airspeed_covers_mission = pyo.Constraint(
             list(self.conditions),
@@ -648,8 +731,8 @@ class Airframe:
     def initialize_design(self) -> None:
         """Geometry scaling, spar mass and CG and the mass balance from the current design."""
         aero, mass = self.block.aero, self.block.mass
-        for surface in (aero.wing, aero.tail):
-            initialize_lifting_surface(surface)
+        for name in self.surfaces:
+            initialize_lifting_surface(aero.component(name))
         for surface, spar, prefix in self.spars():
             for index, var in spar.node_position.items():
                 var.set_value(pyo.value(surface.spar_node[index]))
@@ -671,15 +754,21 @@ class Airframe:
             vlm.density[c].set_value(rho)
             vlm.reynolds_per_length[c].set_value(rho * speed / pyo.value(atm.dynamic_viscosity[n]))
             vlm.mach[c].set_value(speed / pyo.value(atm.speed_of_sound[n]))
-        # Guess: the airspeed at which n W needs CL = 0.6 (no lower than the mission's highest).
+        if self.options.sizing:
+            self._guess_sizing_condition()
+        self.copy_twin_conditions()
+
+    def _guess_sizing_condition(self) -> None:
+        """Guess: the sizing airspeed at which n W needs CL = 0.6 (no lower than the mission's
+        highest), alpha 6 deg."""
+        vlm = self.block.aero.vlm
         state = self.sizing_state
-        weight = pyo.value(self.block.sizing_load_factor * self.block.mass.weight)
-        area = pyo.value(self.block.aero.wing.reference_area + self.block.aero.tail.reference_area)
+        weight = pyo.value(self.block.sizing_load_factor * self.block.flight_weight)
+        area = pyo.value(sum(self.block.aero.component(name).reference_area for name in self.surfaces))
         top = max(max(pyo.value(vlm.airspeed[c]) for c in self.conditions),
                   math.sqrt(2.0 * weight / (float(state.density_kg_m3) * area * 0.6)))
         self.set_sizing_airspeed(min(top, self.config.mission.limits.airspeed_max_m_per_s))
         vlm.alpha[SIZING].set_value(math.radians(6.0))
-        self.copy_twin_conditions()
 
     def copy_twin_conditions(self) -> None:
         """Set each static-margin twin's inputs from its base condition (alpha + step)."""
@@ -713,8 +802,9 @@ class Airframe:
 
     def required_lift(self) -> dict[str, float]:
         """Lift each condition needs (N): the normal equation of motion at the phases' current
-        point, ``L = m g cos(gamma) + m V dgamma/dt - T sin(alpha)``, and n W at the sizing point."""
-        mass = pyo.value(self.block.mass.total_mass)
+        point, ``L = m g cos(gamma) + m V dgamma/dt - T sin(alpha)``, and n W at the sizing point
+        (if built); m the flight mass."""
+        mass = pyo.value(self.block.flight_mass)
         g = pyo.value(self.block.mass.gravity)
         out = {}
         for c, (phase, n) in self.conditions.items():
@@ -728,7 +818,8 @@ class Airframe:
             alpha = pyo.value(pblock.angle_of_attack[n])
             out[c] = mass * (g * math.cos(pyo.value(pblock.flight_path_angle[n])) + speed * gamma_rate) \
                 - thrust * math.sin(alpha)
-        out[SIZING] = pyo.value(self.block.sizing_load_factor) * mass * g
+        if self.options.sizing:
+            out[SIZING] = pyo.value(self.block.sizing_load_factor) * mass * g
         return out
 
     def profile_drag_values(self) -> dict:
@@ -737,16 +828,16 @@ class Airframe:
         aero = self.block.aero
         vlm = aero.vlm
         geometries = []
-        for name in SURFACES:
+        for name in self.surfaces:
             surface = aero.component(name)
             strips = list(vlm.surface[name].strips)
             geometries.append({"strip_chords": np.array([pyo.value(surface.strip_chord[j]) for j in strips]),
                                "widths": np.array([pyo.value(surface.strip_width[j]) for j in strips])})
-        polars = [self.section_polars[name] for name in SURFACES]
+        polars = [self.section_polars[name] for name in self.surfaces]
         out = {}
         for c in self.flown_conditions:
             cls = [np.array([pyo.value(vlm.surface[name].sectional_cl[c, j]) for j in vlm.surface[name].strips])
-                   for name in SURFACES]
+                   for name in self.surfaces]
             out[c] = profile_drag_numpy(polars, geometries, cls, pyo.value(vlm.reynolds_per_length[c]),
                                         pyo.value(vlm.dynamic_pressure[c]))
         return out
@@ -780,7 +871,7 @@ class Airframe:
         if not hasattr(b, "scaling_factor"):
             b.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
         sf = b.scaling_factor
-        weight = pyo.value(b.mass.weight)
+        weight = pyo.value(b.flight_weight)
         for c in b.lift_link:
             sf[b.lift_link[c]] = 1.0 / weight
             sf[b.drag_link[c]] = 10.0 / weight
@@ -789,20 +880,29 @@ class Airframe:
             sf[perf.lift[n]] = 1.0 / weight
             sf[perf.drag[n]] = 10.0 / weight
         chord = pyo.value(b.aero.wing.root_chord)
-        for c in b.trim:
-            sf[b.trim[c]] = 1.0 / (weight * chord)
-        sf[b.sizing_lift_balance] = 1.0 / weight
-        for con in b.static_margin.values():
-            sf[con] = 1.0 / (weight * chord)
-        for (base, quantity), con in b.twin_condition_link.items():
-            speed = pyo.value(b.aero.vlm.airspeed[base])
-            sf[con] = {"airspeed": 1.0 / speed, "reynolds_per_length": 1.0 / pyo.value(b.aero.vlm.reynolds_per_length[base]),
-                       "mach": 1.0 / pyo.value(b.aero.vlm.mach[base])}.get(quantity, 1.0)
+        if self.options.sizing:
+            sf[b.sizing_lift_balance] = 1.0 / weight
+        if self.options.tail:
+            self._scale_pitch(weight * chord)
         vlm = b.aero.vlm
         for (c, quantity), con in b.flight_condition_link.items():
             speed = pyo.value(vlm.airspeed[c])
             sf[con] = {"alpha": 1.0, "airspeed": 1.0 / speed, "density": 1.0,
                        "reynolds": 1.0 / (pyo.value(vlm.density[c]) * speed), "mach": 1.0 / speed}[quantity]
+
+    def _scale_pitch(self, moment: float) -> None:
+        """Scaling of the trim and static-margin rows (``moment``: weight x root chord, N m) and
+        of the twins' links."""
+        b = self.block
+        sf = b.scaling_factor
+        for c in b.trim:
+            sf[b.trim[c]] = 1.0 / moment
+        for con in b.static_margin.values():
+            sf[con] = 1.0 / moment
+        for (base, quantity), con in b.twin_condition_link.items():
+            speed = pyo.value(b.aero.vlm.airspeed[base])
+            sf[con] = {"airspeed": 1.0 / speed, "reynolds_per_length": 1.0 / pyo.value(b.aero.vlm.reynolds_per_length[base]),
+                       "mach": 1.0 / pyo.value(b.aero.vlm.mach[base])}.get(quantity, 1.0)
 
 
 class AirframeTwin:
@@ -815,12 +915,13 @@ class AirframeTwin:
     to a fixed point (an analysis, for the
     re-simulation; the NLP holds the coupling as equations), plus the profile drag of the
     section polars on the strips' sectional cl and the fuselage CD0 -- the same equations as the
-    Pyomo blocks.
+    Pyomo blocks. A wing-only airframe (``AirframeOptions.tail = False``) has the wing alone; the
+    tail incidence is then ignored.
     """
 
     def __init__(self, airframe: "Airframe", tol: float = 1e-12, max_passes: int = 50):
         aero = airframe.block.aero
-        self.meshes = [mesh_values(aero.wing), mesh_values(aero.tail)]
+        self.meshes = [mesh_values(aero.component(name)) for name in airframe.surfaces]
         self.geometries = [panel_geometry(m) for m in self.meshes]
         self.influence = influence_matrices(self.meshes, wake_leg_direction("body_fixed", 0.0))
         #: per surface (wing, tail): spar nodes and the spar's factorised static solution
@@ -830,7 +931,7 @@ class AirframeTwin:
             self.spars.append((nodes, ClampedSpar(nodes, radius, thickness, spar.config.material)))
         self.moment_reference = tuple(pyo.value(aero.vlm.moment_reference[k]) for k in range(3))
         self.cd0 = pyo.value(aero.vlm.cd0)
-        self.polars = [airframe.section_polars[name] for name in SURFACES]
+        self.polars = [airframe.section_polars[name] for name in airframe.surfaces]
         self.mac = float(self.geometries[0]["mac"])
         self.moment_arm_points = aero.config.moment_arm_points
         self.tol, self.max_passes = tol, max_passes
@@ -843,7 +944,7 @@ class AirframeTwin:
 
     def solve(self, altitude_m: float, airspeed_m_s: float, alpha_rad: float, incidence_rad: float) -> dict:
         """The aircraft at one condition: ``lift``, ``drag`` (N), ``pitching_moment`` about the CG
-        (N m), ``sectional_cl`` and ``reynolds`` (one array per surface, wing then tail),
+        (N m), ``sectional_cl`` and ``reynolds`` (one array per surface, wing then tail if any),
         ``profile_drag`` (N), ``dynamic_pressure`` (Pa), ``s_ref`` (m^2), ``mac`` (m).
 
         Raises :class:`~uav_pyomo.blocks.block_tools.OutOfDomainError` for an altitude outside the
@@ -857,7 +958,7 @@ class AirframeTwin:
             raise OutOfDomainError(f"airspeed_m_s = {airspeed_m_s!r} is outside (0, {speed_of_sound:.1f}) "
                                    "m/s: the airframe's aerodynamics are those of subsonic forward flight")
         rho = float(state.density_kg_m3)
-        incidences = (None, incidence_rad)  # wing, tail
+        incidences = (None, incidence_rad)[:len(self.meshes)]  # wing, tail
         rotations = [np.zeros((len(nodes), 3)) for nodes, _ in self.spars]
 
         def turned(key):
@@ -897,14 +998,15 @@ class AirframePerformance:
     """Performance model of a phase on the airframe (see the module docstring).
 
     Outputs per node: ``lift``, ``drag`` (Vars, N; tied to the aerostructure by
-    :meth:`Airframe.finalize`), ``thrust``, ``battery_power``, ``battery_current``,
-    ``battery_energy_capacity`` and ``initial_state_of_charge`` of the electric chain (sub-block
-    ``propulsion``) and ``mass`` (the airframe's total mass).
+    :meth:`Airframe.finalize`), ``thrust`` and ``battery_power`` of the propulsion model
+    (sub-block ``propulsion``, :func:`propulsion_model`); with the electric chain also
+    ``battery_current``, ``battery_energy_capacity`` and ``initial_state_of_charge``; and
+    ``mass`` (the airframe's flight mass: the total, or ``AirframeOptions.fixed_mass_kg``).
     """
 
     def __init__(self, airframe: Airframe):
         self.airframe = airframe
-        self.propulsion = electric_propulsion(airframe.config)
+        self.propulsion = propulsion_model(airframe.config, airframe.options)
         self._twin = None
 
     def build(self, block: pyo.Block, flight: FlightConditions) -> None:
@@ -916,18 +1018,22 @@ class AirframePerformance:
         prop = block.propulsion
         block.thrust = pyo.Reference(prop.thrust)
         block.battery_power = pyo.Reference(prop.battery_power)
-        block.battery_current = pyo.Reference(prop.battery_current)
-        block.battery_energy_capacity = pyo.Expression(expr=prop.battery_energy_capacity)
-        block.initial_state_of_charge = pyo.Expression(expr=prop.initial_state_of_charge,
-                                                       doc="state of charge s0 at the start (-)")
-        block.mass = pyo.Expression(expr=design.mass.total_mass, doc="total mass (kg)")
-        block.battery_mass_link = pyo.Constraint(
-            expr=prop.battery.battery_mass == design.mass.battery_mass,
-            doc="the phase's battery is the aircraft's")
+        block.mass = pyo.Expression(expr=design.flight_mass, doc="flight mass (kg)")
+        if isinstance(self.propulsion, ElectricPropulsion):
+            block.battery_current = pyo.Reference(prop.battery_current)
+            block.battery_energy_capacity = pyo.Expression(expr=prop.battery_energy_capacity)
+            block.initial_state_of_charge = pyo.Expression(expr=prop.initial_state_of_charge,
+                                                           doc="state of charge s0 at the start (-)")
+            block.battery_mass_link = pyo.Constraint(
+                expr=prop.battery.battery_mass == design.mass.battery_mass,
+                doc="the phase's battery is the aircraft's")
         self.airframe.register_phase(block, flight)
 
     def extra_controls(self, block: pyo.Block) -> dict:
-        """The tail incidence of every node of the phase (a per-node control, for re-simulation)."""
+        """The tail incidence of every node of the phase (a per-node control, for re-simulation);
+        none without a tail."""
+        if not self.airframe.options.tail:
+            return {}
         tail = self.airframe.block.aero.tail_incidence
         return {"tail_incidence": {n: tail[c] for c, (phase, n) in self.airframe.conditions.items()
                                    if self.airframe.phases[phase][0] is block}}
@@ -936,7 +1042,8 @@ class AirframePerformance:
                      controls=None) -> Forces:
         """Forces at one state with the current design (numpy; see :class:`AirframeTwin`).
 
-        ``controls["tail_incidence"]`` (rad) sets the tail; without it the tail is at 0.
+        ``controls["tail_incidence"]`` (rad) sets the tail; without it the tail is at 0. The
+        mass is the flight mass (``AirframeOptions.fixed_mass_kg`` when given).
         """
         if self._twin is None:
             self._twin = AirframeTwin(self.airframe)
@@ -944,15 +1051,19 @@ class AirframePerformance:
         lift, drag = self._twin.forces(float(altitude_m), float(airspeed_m_s), float(alpha_rad), float(incidence))
         thrust, power = self.propulsion.numpy_thrust_and_power(
             throttle, airspeed_m_s, altitude_m, battery_energy_used_J=battery_energy_used_J)
-        return Forces(lift, drag, thrust, power, float(pyo.value(self.airframe.block.mass.total_mass)))
+        return Forces(lift, drag, thrust, power, float(pyo.value(self.airframe.block.flight_mass)))
 
     def reset_twin(self) -> None:
         """Forget the numpy twin (call after the design changed, e.g. after a solve)."""
         self._twin = None
 
     def initialize(self, block: pyo.Block) -> None:
+        """The electric chain's operating point at the current inputs (the thrust-control model's
+        outputs are Expressions: nothing to do)."""
         from uav_pyomo.blocks.propulsion import initialize_electric_propulsion
 
+        if not isinstance(self.propulsion, ElectricPropulsion):
+            return
         prop = block.propulsion
         prop.battery.battery_mass.set_value(pyo.value(self.airframe.block.mass.battery_mass))
         initialize_electric_propulsion(prop)

@@ -91,28 +91,30 @@ def fit_polar(airframe, altitude_m: float, airspeed_m_s: float) -> PolarConfig:
     found by the secant rule (the moment is nearly linear in it); CL0 and CL_alpha come from the
     trimmed lifts; the drag, induced plus the section polars' profile drag of wing and tail plus
     the fuselage's CD0 (the airframe's drag), is fitted as CD0 + K CL^2 through both points
-    (the profile drag grows with lift, so K holds more than the induced drag).
+    (the profile drag grows with lift, so K holds more than the induced drag). A wing-only
+    airframe is not trimmed (no pitch model): the wing alone at both alphas.
     """
-    from uav_pyomo.scenarios.airframe import SURFACES, profile_drag_numpy, strip_sectional_cl
+    from uav_pyomo.scenarios.airframe import profile_drag_numpy, strip_sectional_cl
     from uav_pyomo.blocks.geometry import panel_geometry as geometry_of
     from uav_pyomo.blocks.vlm import rotate_panel_vectors
 
     aero = airframe.block.aero
-    meshes = [mesh_values(aero.wing), mesh_values(aero.tail)]
-    tail = geometry_of(meshes[1])
+    meshes = [mesh_values(aero.component(name)) for name in airframe.surfaces]
+    tail = geometry_of(meshes[1]) if airframe.options.tail else None
     state = isa_troposphere(altitude_m)
     rho = float(state.density_kg_m3)
     cg = (pyo.value(airframe.block.mass.cg_x), 0.0, 0.0)
     influence = influence_matrices(meshes, wake_leg_direction("body_fixed", 0.0))
 
     def solve(alpha, incidence):
+        turned = {} if tail is None else {
+            key: [None, rotate_panel_vectors(tail[key], incidence=incidence)] for key in ("normals", "bound_vectors")}
         return solve_vlm_numpy(meshes, alpha, airspeed_m_s, rho, wake="body_fixed", moment_reference=cg,
-                               influence=influence,
-                               normals=[None, rotate_panel_vectors(tail["normals"], incidence=incidence)],
-                               bound_vectors=[None, rotate_panel_vectors(tail["bound_vectors"],
-                                                                         incidence=incidence)])
+                               influence=influence, **turned)
 
     def trimmed(alpha):
+        if tail is None:
+            return solve(alpha, 0.0)
         low, high = 0.0, math.radians(-5.0)
         m_low, m_high = solve(alpha, low)["CM"], solve(alpha, high)["CM"]
         incidence = low - m_low * (high - low) / (m_high - m_low)
@@ -127,7 +129,7 @@ def fit_polar(airframe, altitude_m: float, airspeed_m_s: float) -> PolarConfig:
     reynolds = rho * airspeed_m_s / float(state.dynamic_viscosity_Pa_s)
     config = airframe.config
     geometries = [panel_geometry(mesh) for mesh in meshes]
-    polars = [airframe.section_polars[name] for name in SURFACES]
+    polars = [airframe.section_polars[name] for name in airframe.surfaces]
     cd = np.array([(s["drag"] + profile_drag_numpy(polars, geometries, strip_sectional_cl(s, geometries, a, q),
                                                    reynolds, q)) / q_s + config.drag.fuselage_cd0
                    for s, a in zip(solutions, alphas)])
@@ -148,7 +150,7 @@ def _polar_phase(scenario, polar: PolarConfig):
     cfg = scenario.config
     mission = cfg.mission
     craft = PolarAircraft(polar=polar, propulsion=scenario.airframe.performance().propulsion,
-                          mass_kg=float(pyo.value(scenario.airframe.block.mass.total_mass)))
+                          mass_kg=float(pyo.value(scenario.airframe.block.flight_mass)))
     # One degree of margin on alpha: the elastic wing washes out a little lift the rigid polar has.
     limits = scenario.phase.config.limits
     phase_config = replace(scenario.phase.config, limits=replace(
@@ -280,8 +282,9 @@ def _check_requirements(scenario, polar: PolarConfig) -> None:
     (:func:`~uav_pyomo.scenarios.requirements_check.check_requirements`)."""
     from uav_pyomo.scenarios.requirements_check import check_requirements
 
-    findings = check_requirements(scenario.config, polar, float(pyo.value(scenario.airframe.block.mass.total_mass)),
-                                  scenario.problem, scenario.objective)
+    airframe = scenario.airframe
+    findings = check_requirements(scenario.config, polar, float(pyo.value(airframe.block.flight_mass)),
+                                  scenario.problem, scenario.objective, airframe.performance().propulsion)
     unmet = [finding.message for finding in findings if not finding.met]
     if unmet:
         raise InitializationError("requirements", "; ".join(unmet))
@@ -337,14 +340,17 @@ def _trimmed_flight(scenario) -> None:
     released = {name: points[-2] for name in scenario.steady_final_states()}
     for name in ("airspeed", "flight_path_angle"):
         hold.extend(phase.state(name)[t] for t in phase.block.tau if released.get(name) != t)
-    hold.append(scenario.airframe.block.aero.vlm.airspeed[SIZING])
+    aero = scenario.airframe.block.aero
+    if scenario.airframe.options.sizing:
+        hold.append(aero.vlm.airspeed[SIZING])
     duration_held = not phase.final("altitude").fixed
     if duration_held:
         hold.append(phase.block.duration)
     # The controls follow the held path whatever it takes; the full NLP brings them back within
     # their bounds (the polar path may need more throttle or alpha than the full aircraft has).
-    aero = scenario.airframe.block.aero
-    controls = [phase.block.throttle, phase.block.angle_of_attack, aero.tail_incidence, aero.vlm.alpha]
+    controls = [phase.block.throttle, phase.block.angle_of_attack, aero.vlm.alpha]
+    if scenario.airframe.options.tail:
+        controls.append(aero.tail_incidence)
     relax = [var for control in controls for var in control.values()]
     relax.append(phase.final("battery_energy_used"))
     square = FeasibilityProblem(scenario.nlp, hold=hold, relax=relax)
@@ -497,7 +503,7 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
 
     def aerostructure():
         airframe.copy_flight_conditions()
-        if start is not None:
+        if start is not None and airframe.options.sizing:
             airframe.set_sizing_airspeed(pyo.value(start.airframe.block.aero.vlm.airspeed[SIZING]))
         airframe.initialize_aerostructure()
 

@@ -392,7 +392,8 @@ class Scenario:
             every free design variable (one key bounds all control points of a distribution).
             Requirements a configuration key also sets elsewhere as a number baked into the
             model (the initial altitude: the altitude floor and the sizing air density) are left
-            out: the sensitivity would miss those effects.
+            out: the sensitivity would miss those effects. The sizing pull-up's alpha and the tail
+            incidence only where the airframe has them (``AirframeOptions.sizing``, ``tail``).
         """
         from uav_pyomo.results.sensitivity import Requirement
         from uav_pyomo.results.tables import display_units, units_of
@@ -423,11 +424,12 @@ class Scenario:
         aero = self.airframe.block.aero
         alpha = phase.state("angle_of_attack")
         design_bound = "design_bounds.{}.lower", "design_bounds.{}.upper"
+        options = self.airframe.options
         limited = [
             (("mission.limits.alpha_min_deg", "mission.limits.alpha_max_deg"), "angle of attack",
-             [alpha[t] for t in phase.block.tau] + [aero.vlm.alpha[SIZING]]),
+             [alpha[t] for t in phase.block.tau] + [aero.vlm.alpha[SIZING]] * options.sizing),
             (tuple(k.format("tail_incidence_deg") for k in design_bound), "tail incidence",
-             [aero.tail_incidence[c] for c in self.airframe.flown_conditions]),
+             [aero.tail_incidence[c] for c in self.airframe.flown_conditions] if options.tail else []),
         ]
         design = {}
         for name, var, _ in self.airframe.design_variables():

@@ -24,6 +24,10 @@ the configuration. Each finding compares what a requirement needs with what the 
 - ``energy``: the battery's usable energy ``(s0 - s_min) E_pack`` against the cruise's energy
   budget, or against the potential energy ``m g dh`` of the climb.
 
+With the thrust-control model (:class:`~uav_pyomo.dae.performance.ThrustControlPropulsion`) in
+place of the electric chain, the power findings compare thrust powers ``T V``: the largest is
+``T_max V``; it has no battery model, so there is no ``energy`` finding.
+
 Every model is optimistic (an ideal-or-better aircraft), so a finding that is not met
 (:attr:`Finding.met`, within :data:`TOLERANCE`) is a physical requirement the problem cannot
 meet from the configured aircraft; none of the default problems has one.
@@ -42,7 +46,7 @@ from uav_pyomo.blocks.propulsion import propeller_performance
 from uav_pyomo.blocks.section_polar import section_cl_max_numpy
 from uav_pyomo.config import UavConfig
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
-from uav_pyomo.dae.performance import ElectricPropulsion
+from uav_pyomo.dae.performance import ElectricPropulsion, ThrustControlPropulsion
 from uav_pyomo.scenarios.airframe import electric_propulsion
 
 #: A finding fails when its requirement exceeds what the aircraft has by more than this fraction:
@@ -91,6 +95,9 @@ class _DriveChain:
     """The electric chain's numpy twin at full charge: maximum shaft power and the shaft power a
     thrust needs, at an airspeed and altitude."""
 
+    #: The words of the findings for what this model delivers.
+    what = "the drive chain's maximum shaft power"
+
     def __init__(self, propulsion: ElectricPropulsion):
         self.propulsion = propulsion
         battery, motor = propulsion.battery, propulsion.motor
@@ -131,6 +138,25 @@ class _DriveChain:
         return float(propeller_performance(prop, v, rho, 2.0 * math.pi * n)[2])
 
 
+class _ThrustBound:
+    """The thrust-control model's counterpart of :class:`_DriveChain`: thrust power ``T V``,
+    at most ``T_max V``."""
+
+    what = "the largest thrust power"
+
+    def __init__(self, propulsion: ThrustControlPropulsion):
+        self.thrust_max_N = propulsion.thrust_max_N
+
+    def maximum(self, airspeed_m_s: float, altitude_m: float) -> tuple[float, float, str]:
+        """(thrust power W, thrust N, what limits them): the thrust bound at the airspeed."""
+        return (self.thrust_max_N * airspeed_m_s, self.thrust_max_N,
+                f"the thrust bound of {self.thrust_max_N:.3g} N")
+
+    def shaft_power_for(self, thrust_N: float, airspeed_m_s: float, altitude_m: float) -> float:
+        """Thrust power ``T V`` (W)."""
+        return thrust_N * airspeed_m_s
+
+
 def _level_drag_N(polar: PolarConfig, weight_N: float, airspeed_m_s: float, altitude_m: float) -> float:
     """Drag (N) of the polar aircraft in steady level flight (L = W)."""
     q_s = 0.5 * float(isa_troposphere(altitude_m).density_kg_m3) * airspeed_m_s**2 * polar.reference_area_m2
@@ -139,7 +165,7 @@ def _level_drag_N(polar: PolarConfig, weight_N: float, airspeed_m_s: float, alti
 
 
 def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, problem: str,
-                       objective: str) -> list[Finding]:
+                       objective: str, propulsion=None) -> list[Finding]:
     """The findings of the module docstring for ``problem`` and ``objective``.
 
     Parameters
@@ -152,16 +178,20 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
         Flight mass of the aircraft (its mass balance, spar included).
     problem, objective : str
         Configuration names (``DTP``, ``min_energy``).
+    propulsion : ElectricPropulsion or ThrustControlPropulsion, optional
+        The aircraft's propulsion model; None: the configuration's electric chain.
 
     Returns
     -------
     list of Finding
         ``launch stall``, ``level flight at <point>`` per fixed airspeed, ``climb`` (climb
-        objectives), ``energy``.
+        objectives), ``energy`` (not with the thrust-control model).
     """
     mission = config.mission
     weight = mass_kg * STANDARD_GRAVITY_M_PER_S2
-    chain = _DriveChain(electric_propulsion(config))
+    propulsion = electric_propulsion(config) if propulsion is None else propulsion
+    thrust_control = isinstance(propulsion, ThrustControlPropulsion)
+    chain = _ThrustBound(propulsion) if thrust_control else _DriveChain(propulsion)
     start = mission.initial_state
     if objective == "max_range":
         points = {"the cruise start": (mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s)}
@@ -175,12 +205,13 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
         needed = chain.shaft_power_for(_level_drag_N(polar, weight, v, h), v, h)
         findings.append(Finding(
             f"level flight at {where}", needed, maximum, "W",
-            f"the drive chain's maximum shaft power {_power(maximum)} ({limited}) is "
+            f"{chain.what} {_power(maximum)} ({limited}) is "
             f"{'below' if needed > maximum else 'within'} the {_power(needed)} needed for level flight "
             f"at {v:g} m/s ({where}, {h:g} m)"))
     if objective != "max_range":
         findings.append(_climb(config, polar, chain, weight, problem))
-    findings.append(_energy(config, mass_kg, objective))
+    if not thrust_control:
+        findings.append(_energy(config, mass_kg, objective))
     return findings
 
 
@@ -201,7 +232,7 @@ def _stall(config: UavConfig, polar: PolarConfig, weight_N: float, altitude_m: f
                    f"{'above' if stall > airspeed_m_s else 'below'} the start's airspeed {airspeed_m_s:g} m/s")
 
 
-def _climb(config: UavConfig, polar: PolarConfig, chain: _DriveChain, weight_N: float,
+def _climb(config: UavConfig, polar: PolarConfig, chain: "_DriveChain | _ThrustBound", weight_N: float,
            problem: str) -> Finding:
     mission, limits = config.mission, config.mission.limits
     altitude = mission.initial_state.altitude_m
@@ -212,7 +243,7 @@ def _climb(config: UavConfig, polar: PolarConfig, chain: _DriveChain, weight_N: 
         needed = chain.shaft_power_for(thrust, v, altitude)
         maximum, _, limited = chain.maximum(v, altitude)
         return Finding("climb", needed, maximum, "W",
-                       f"the drive chain's maximum shaft power {_power(maximum)} ({limited}) is "
+                       f"{chain.what} {_power(maximum)} ({limited}) is "
                        f"{'below' if needed > maximum else 'within'} the {_power(needed)} the baseline "
                        f"climb needs at its steepest point ({math.degrees(gamma):g} deg at {v:g} m/s)")
     best = None
@@ -224,8 +255,8 @@ def _climb(config: UavConfig, polar: PolarConfig, chain: _DriveChain, weight_N: 
     v, maximum, needed = best
     return Finding("climb", needed, maximum, "W",
                    f"at its best airspeed in the [{limits.airspeed_min_m_per_s:g}, "
-                   f"{limits.airspeed_max_m_per_s:g}] m/s envelope ({v:.3g} m/s) the drive chain's maximum "
-                   f"shaft power {_power(maximum)} {'leaves nothing' if needed >= maximum else 'leaves power'} to "
+                   f"{limits.airspeed_max_m_per_s:g}] m/s envelope ({v:.3g} m/s) {chain.what} "
+                   f"{_power(maximum)} {'leaves nothing' if needed >= maximum else 'leaves power'} to "
                    f"climb beyond the {_power(needed)} of level flight")
 
 

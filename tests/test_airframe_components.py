@@ -1,0 +1,144 @@
+"""The airframe's components on and off (``AirframeOptions.tail``, ``sizing``, ``propulsion``,
+``fixed_mass_kg``): validation, what is built, and a wing-only thrust-control climb solved to a
+certified optimum at a coarse setting (wing 2 x 7, 4 elements)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+from pyomo.opt import check_optimal_termination
+
+from uav_pyomo.config import ConfigError, load_config
+from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
+from uav_pyomo.dae.performance import BRAKING_SMOOTHING_N, ThrustControlPropulsion
+from uav_pyomo.blocks.block_tools import DomainError
+from uav_pyomo.scenarios.airframe import SIZING, AirframeOptions
+from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
+from uav_pyomo.solver import assert_kkt
+
+WING_ONLY = dict(tail=False, sizing=False, propulsion="thrust_control", fixed_mass_kg=4.2)
+
+
+@pytest.fixture(scope="module")
+def config():
+    return load_config()
+
+
+def coarse(**airframe) -> ScenarioOptions:
+    return ScenarioOptions(nfe=4, airframe=AirframeOptions(wing_mesh=(2, 7), **airframe))
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("tail", "no", "allowed: True, False"),
+    ("sizing", 0, "allowed: True, False"),
+    ("propulsion", "jet", "'electric', 'thrust_control'"),
+    ("fixed_mass_kg", -1.0, "allowed range"),
+    ("thrust_control", 3.0, "ThrustControlPropulsion"),
+])
+def test_each_component_option_is_checked_by_name(field, value, words):
+    with pytest.raises(ConfigError, match=field) as err:
+        AirframeOptions(**{field: value})
+    assert words in str(err.value)
+
+
+def test_a_wing_only_aircraft_cannot_free_the_tail():
+    with pytest.raises(ConfigError, match="free_design.*tail_span.*tail=False"):
+        AirframeOptions(tail=False, free_design=("wing_twist_cp", "tail_span"))
+    # the default design list drops the tail families
+    assert not any(f.startswith("tail") for f in AirframeOptions(tail=False).free_families)
+
+
+@pytest.mark.parametrize("low, high", [(5.0, 3.0), (-2.0, -1.0)])
+def test_thrust_bounds_must_leave_positive_thrust(low, high):
+    with pytest.raises(DomainError, match="thrust_max_N"):
+        ThrustControlPropulsion(thrust_min_N=low, thrust_max_N=high)
+    with pytest.raises(DomainError, match="efficiency"):
+        ThrustControlPropulsion(efficiency=1.5)
+
+
+def test_thrust_control_power_is_thrust_power_over_efficiency_and_braking_is_free():
+    model = ThrustControlPropulsion(thrust_min_N=0.0, thrust_max_N=40.0, efficiency=0.5)
+    thrust, power = model.numpy_thrust_and_power(np.array([0.0, 0.25, 1.0]), 30.0, 100.0)
+    assert thrust == pytest.approx([0.0, 10.0, 40.0])
+    assert power == pytest.approx(thrust * 30.0 / 0.5, rel=1e-15)
+    braking = ThrustControlPropulsion(thrust_min_N=-10.0, thrust_max_N=40.0, efficiency=0.5)
+    thrust, power = braking.numpy_thrust_and_power(np.array([0.0, 0.2, 1.0]), 30.0, 100.0)
+    assert thrust == pytest.approx([-10.0, 0.0, 40.0])
+    # braking costs nothing, the smoothing at T = 0 is e V / (2 eta)
+    assert power[0] == pytest.approx(0.0, abs=1e-3)
+    assert power[1] == pytest.approx(BRAKING_SMOOTHING_N * 30.0 / (2 * 0.5), rel=1e-12)
+    assert power[2] == pytest.approx(40.0 * 30.0 / 0.5, abs=1e-4)
+
+
+def test_a_wing_only_thrust_control_airframe_builds_without_tail_sizing_or_battery(config):
+    scenario = Scenario(config, "DTP", "min_energy", coarse(**WING_ONLY))
+    b = scenario.airframe.block
+    conditions = list(b.conditions)
+    # the nodes and the steady start only: no sizing pull-up, no static-margin twins
+    assert len(conditions) == 4 * 3 + 1 and SIZING not in conditions
+    assert not any(c.endswith("_np") for c in conditions)
+    for absent in ("trim", "static_margin", "twin_condition_link", "sizing_lift_balance",
+                   "tail_strip_reynolds_range", "tail_spar_mass_link"):
+        assert b.component(absent) is None, absent
+    assert b.aero.component("tail") is None and b.aero.component("tail_incidence") is None
+    aircraft = scenario.phase.block.aircraft
+    assert aircraft.component("battery_current") is None
+    assert aircraft.component("battery_energy_capacity") is None
+    assert pyo.value(aircraft.mass) == pytest.approx(4.2)
+    assert not any(name.startswith("tail") for name, _, _ in scenario.airframe.design_variables())
+    for con in scenario.model.component_objects(pyo.Constraint, active=True):
+        assert con.doc, con.name
+
+
+def test_the_default_airframe_keeps_every_component(config):
+    scenario = Scenario(config, "TP", "min_energy", coarse())
+    b = scenario.airframe.block
+    assert SIZING in b.conditions and b.component("trim") is not None
+    assert b.component("static_margin") is not None and b.aero.component("tail") is not None
+    assert scenario.phase.block.aircraft.component("battery_current") is not None
+    # the flight mass is the mass balance's
+    assert pyo.value(b.flight_mass) == pytest.approx(pyo.value(b.mass.total_mass), rel=1e-15)
+
+
+@pytest.fixture(scope="module")
+def wing_only_climb(config):
+    scenario = Scenario(config, "TP", "min_energy", coarse(**WING_ONLY))
+    scenario.initialize()
+    results = scenario.solve()
+    return scenario, results
+
+
+def test_a_wing_only_thrust_control_climb_is_a_certified_optimum(wing_only_climb):
+    scenario, results = wing_only_climb
+    assert check_optimal_termination(results)
+    assert_kkt(scenario.model, results)
+    phase = scenario.phase
+    b = phase.block
+    aircraft = b.aircraft
+    tau = list(b.tau)
+    weight = 4.2 * STANDARD_GRAVITY_M_PER_S2
+    speed = phase.values("airspeed")
+    alpha = phase.values("angle_of_attack")
+    thrust = np.array([pyo.value(aircraft.thrust[t]) for t in tau])
+    power = np.array([pyo.value(aircraft.battery_power[t]) for t in tau])
+    # thrust within its bounds, battery power T V / eta at every node
+    tc = scenario.airframe.options.thrust_control
+    assert np.all(thrust >= tc.thrust_min_N - 1e-6) and np.all(thrust <= tc.thrust_max_N + 1e-6)
+    assert power == pytest.approx(thrust * speed / tc.efficiency, rel=1e-9)
+    # the energy is the integral of the power (Radau quadrature of the collocated ODE)
+    energy = phase.values("battery_energy_used")
+    assert energy[-1] == pytest.approx(scenario.objective_value(), rel=1e-12)
+    assert energy[-1] > weight * (scenario.config.mission.climb.target_altitude_m
+                                  - scenario.config.mission.initial_state.altitude_m) / tc.efficiency
+    # the normal equation of motion at the steady ends carries the fixed weight (lift + T sin a = W)
+    lift = np.array([pyo.value(aircraft.lift[t]) for t in tau])
+    for k in (0, len(tau) - 1):
+        assert lift[k] + thrust[k] * math.sin(alpha[k]) == pytest.approx(weight, rel=1e-6)
+    # no stall at any flown condition: the wing's sectional cl below cl_max
+    af = scenario.airframe.block
+    cl = af.aero.vlm.surface["wing"].sectional_cl
+    ratio = max(pyo.value(cl[c, j]) / pyo.value(af.wing_section.cl_max[c, j]) for c, j in cl)
+    assert ratio < 1.0
