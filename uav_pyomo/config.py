@@ -41,7 +41,7 @@ from uav_pyomo.blocks.vlm import MAX_THICKNESS_POSITION_DOMAIN
 
 DATA_FILES = ("baseline.toml", "propulsion.toml", "materials.toml", "mission.toml")
 PROBLEMS = ("DP", "TP", "DTP")
-OBJECTIVES = ("min_energy", "min_time", "max_range")
+OBJECTIVES = ("min_energy", "min_time", "max_range", "min_energy_level")
 
 
 def default_data_dir() -> Path:

@@ -7,7 +7,9 @@
    :mod:`uav_pyomo.scenarios.requirements_check`); one not met fails here, naming it.
 3. ``polar trajectory``: the same phase and requirements with the polar aircraft and the electric
    chain, solved by IPOPT; its states and controls become the guess. DP: the prescribed path
-   trimmed point by point with the polar aircraft (numpy), no optimization.
+   trimmed point by point with the polar aircraft (numpy), no optimization. A level leg
+   (``min_energy_level``): its trimmed steady point (numpy, no optimization), at the airspeed
+   of the leg's bounds with the least polar energy per distance (DP: its held airspeed).
 4. ``propulsion``: the electric chain's operating point at every node (numpy).
 5. ``aerostructure``: the aerostructure at every node and at the sizing point (numpy, the
    block's own initialization), trimmed to the lift the dynamics needs there.
@@ -39,6 +41,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -284,13 +287,62 @@ def _check_requirements(scenario, polar: PolarConfig) -> None:
 
     airframe = scenario.airframe
     findings = check_requirements(scenario.config, polar, float(pyo.value(airframe.block.flight_mass)),
-                                  scenario.problem, scenario.objective, airframe.performance().propulsion)
+                                  scenario.problem, scenario.objective, airframe.performance().propulsion,
+                                  level_leg=scenario.leg)
     unmet = [finding.message for finding in findings if not finding.met]
     if unmet:
         raise InitializationError("requirements", "; ".join(unmet))
 
 
+#: Airspeeds sampled within a level leg's bounds for its guess (:func:`_level_leg_guess`).
+LEG_AIRSPEED_SAMPLES = 21
+
+
+def _level_leg_guess(scenario, polar: PolarConfig) -> None:
+    """The level leg flown at one trimmed steady point of the polar aircraft: the airspeed of
+    the leg's bounds with the least battery energy per distance ``P / V`` (DP: its held airspeed),
+    alpha and throttle of steady level flight there, the duration ``D / V``, distance and energy
+    growing linearly."""
+    from uav_pyomo.dae.trajectory import trim_level_flight
+
+    leg, phase = scenario.leg, scenario.phase
+    craft = PolarAircraft(polar=polar, propulsion=scenario.airframe.performance().propulsion,
+                          mass_kg=float(pyo.value(scenario.airframe.block.flight_mass)))
+    held = phase.initial("airspeed")
+    speeds = [pyo.value(held)] if held.fixed else \
+        np.linspace(leg.airspeed_min_m_s, leg.airspeed_max_m_s, LEG_AIRSPEED_SAMPLES)
+    points = []
+    for speed in speeds:
+        with warnings.catch_warnings():  # a speed without a trim is told apart below
+            warnings.simplefilter("ignore", RuntimeWarning)
+            alpha, throttle = trim_level_flight(craft, leg.altitude_m, float(speed))
+        f = craft.numpy_forces(leg.altitude_m, float(speed), alpha, throttle)
+        weight = f.mass_kg * STANDARD_GRAVITY_M_PER_S2
+        balance = max(abs(f.lift_N + f.thrust_N * math.sin(alpha) - weight),
+                      abs(f.thrust_N * math.cos(alpha) - f.drag_N)) / weight
+        if balance <= 1e-6 and 0.0 <= throttle <= 1.0:
+            power = float(f.battery_power_W)
+            points.append((power / speed, float(speed), alpha, throttle, power))
+    if not points:
+        raise InitializationError("polar trajectory", f"the polar aircraft has no steady level flight at "
+                                  f"{leg.altitude_m:g} m between {speeds[0]:g} and {speeds[-1]:g} m/s")
+    _, speed, alpha, throttle, power = min(points)
+    tau = phase.tau_values()
+    duration = leg.distance_m / speed
+    phase.block.duration.set_value(duration)
+    ones = np.ones_like(tau)
+    for name, values in (("airspeed", speed * ones), ("flight_path_angle", 0.0 * ones),
+                         ("altitude", leg.altitude_m * ones),
+                         ("distance", pyo.value(phase.initial("distance")) + leg.distance_m * tau),
+                         ("battery_energy_used", power * duration * tau), ("angle_of_attack", alpha * ones),
+                         ("throttle", throttle * ones)):
+        phase.set_profile(name, values)
+
+
 def _solve_polar_trajectory(scenario, polar):
+    if scenario.leg is not None:
+        _level_leg_guess(scenario, polar)
+        return None
     problem, phase = _polar_phase(scenario, polar)
     if scenario.problem == "DP":
         # The path is prescribed: the trimmed polar path is the guess, nothing to optimise.
@@ -326,8 +378,8 @@ def _trimmed_flight(scenario) -> None:
     """Square solve of the equalities with design, V(t), gamma(t) and the duration held.
 
     With V(t) and gamma(t) held, the kinematics fix the altitude history: a fixed final altitude
-    (the climb) then determines the duration, which stays free; otherwise (the cruise) the
-    duration is held too. The solve works on the shared full NLP (``scenario.nlp``) with those
+    (the climb) or distance (the level leg) then determines the duration, which stays free;
+    otherwise (the range cruise) the duration is held too. The solve works on the shared full NLP (``scenario.nlp``) with those
     variables held and every inequality relaxed; the model itself is not changed.
     """
     from uav_pyomo.solver import FeasibilityProblem
@@ -337,13 +389,17 @@ def _trimmed_flight(scenario) -> None:
     # A steady end (d state / dtau = 0 at tau = 1) is one more equation of the last element's
     # polynomial: its second-to-last point is left free for it (square again).
     points = list(phase.block.tau)
-    released = {name: points[-2] for name in scenario.steady_final_states()}
+    released = {name: {points[-2]} for name in scenario.steady_final_states()}
+    if scenario.model.component("level_leg_same_airspeed") is not None:
+        # its final airspeed equals the initial one by one more equation: free for it
+        released["airspeed"] = released.get("airspeed", set()) | {points[-1]}
     for name in ("airspeed", "flight_path_angle"):
-        hold.extend(phase.state(name)[t] for t in phase.block.tau if released.get(name) != t)
+        hold.extend(phase.state(name)[t] for t in phase.block.tau if t not in released.get(name, ()))
     aero = scenario.airframe.block.aero
     if scenario.airframe.options.sizing:
         hold.append(aero.vlm.airspeed[SIZING])
-    duration_held = not phase.final("altitude").fixed
+    # a fixed final altitude (the climb) or distance (the level leg) sets the duration
+    duration_held = not (phase.final("altitude").fixed or phase.final("distance").fixed)
     if duration_held:
         hold.append(phase.block.duration)
     # The controls follow the held path whatever it takes; the full NLP brings them back within
@@ -487,6 +543,9 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
     if scenario.phase_name == "climb":
         altitude = 0.5 * (mission.initial_state.altitude_m + mission.climb.target_altitude_m)
         speed = mission.initial_state.airspeed_m_per_s
+    elif scenario.leg is not None:
+        leg = scenario.leg
+        altitude, speed = leg.altitude_m, 0.5 * (leg.airspeed_min_m_s + leg.airspeed_max_m_s)
     else:
         altitude, speed = mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s
     polar = _stage("polar", timings, lambda: fit_polar(airframe, altitude, speed), log)

@@ -17,7 +17,10 @@ Objectives (``uav_pyomo.config.OBJECTIVES``):
   baseline cruise airspeed, level throughout (``mission.cruise.altitude_mode = "level"``) or free
   in altitude and flight-path angle between the cruise's floor and ceiling (``"free"``; DP flies
   its baseline path, level, either way), on the energy budget or on the whole usable battery
-  (``mission.cruise.energy_limit``).
+  (``mission.cruise.energy_limit``);
+- ``min_energy_level``: battery energy of a level leg (:class:`LevelLeg`, the phase ``cruise``)
+  over a given distance at constant altitude, from steady flight at a free airspeed within the
+  leg's bounds to steady flight at the same airspeed (no kinetic-energy credit), duration free.
 
 In every problem, at every node: alpha, throttle and the horizontal-tail incidence are free (in
 DP they follow from the prescribed path), the aircraft is trimmed, stresses are within the
@@ -45,6 +48,7 @@ from uav_pyomo.dae.trajectory import Trajectory
 from uav_pyomo.dae.transcription import TranscriptionConfig
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, Airframe, AirframeOptions
 from uav_pyomo.scenarios.initialization import StageLog, initialize_scenario
+from uav_pyomo.scenarios.legs import LevelLeg
 from uav_pyomo.scenarios.registry import (
     START_CHOICES,
     RunOptions,
@@ -76,7 +80,9 @@ COARSE_START_IPOPT_OPTIONS = {
     "cruise": {"mu_init": 1e-2, "bound_push": 1e-3, "bound_frac": 1e-3,
                "bound_mult_init_method": "mu-based"},
 }
-OBJECTIVE_UNITS = {"min_energy": "J", "min_time": "s", "max_range": "m"}
+OBJECTIVE_UNITS = {"min_energy": "J", "min_time": "s", "max_range": "m", "min_energy_level": "J"}
+#: The objectives flown as the phase ``cruise`` (the others climb).
+CRUISE_OBJECTIVES = ("max_range", "min_energy_level")
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,8 @@ class ScenarioOptions:
     ncp : int
         Radau collocation points per element, in [1, 5].
     airframe : AirframeOptions
+    level_leg : LevelLeg
+        The leg of the ``min_energy_level`` objective (unused by the others).
     start : str
         Where the initialization takes its trajectory guess (one of :data:`START_CHOICES`):
         ``polar``, the polar aircraft's trajectory optimum; ``coarse``, the same problem solved
@@ -103,6 +111,7 @@ class ScenarioOptions:
     ncp: int = 3
     airframe: AirframeOptions = field(default_factory=AirframeOptions)
     start: str = "auto"
+    level_leg: LevelLeg = field(default_factory=LevelLeg)
 
     def __post_init__(self):
         if self.nfe is not None:
@@ -111,6 +120,8 @@ class ScenarioOptions:
             raise ConfigError("ncp", self.ncp, "must be an integer in [1, 5]")
         if self.start not in START_CHOICES:
             raise ConfigError("start", self.start, f"allowed: {', '.join(START_CHOICES)}")
+        if not isinstance(self.level_leg, LevelLeg):
+            raise ConfigError("level_leg", self.level_leg, "must be a LevelLeg")
 
     @classmethod
     def from_run_options(cls, options: RunOptions) -> "ScenarioOptions":
@@ -129,7 +140,7 @@ class ScenarioOptions:
     def estimate(self, objective: str) -> ResourceEstimate:
         """Memory and time estimate of a scenario of ``objective`` at this resolution (its
         coarse start, smaller, runs first and is not counted)."""
-        phase = "cruise" if objective == "max_range" else "climb"
+        phase = "cruise" if objective in CRUISE_OBJECTIVES else "climb"
         conditions = (self.nfe or DEFAULT_NFE[phase]) * self.ncp + 1  # nodes and the sizing point
         return estimate_resources(self.airframe.wing_mesh, self.airframe.resolved_tail_mesh,
                                   conditions)
@@ -188,11 +199,12 @@ class Scenario:
         self.model = pyo.ConcreteModel(name=f"{problem}_{objective}")
         self.airframe = Airframe(self.model, config, self.options.airframe)
         self.trajectory = Trajectory(self.model, self.airframe.performance())
-        self.phase_name = "cruise" if objective == "max_range" else "climb"
+        #: the resolved level leg of ``min_energy_level`` (None for the other objectives)
+        self.leg = self.options.level_leg.resolved(config) if objective == "min_energy_level" else None
+        self.phase_name = "cruise" if objective in CRUISE_OBJECTIVES else "climb"
         self.phase = self.trajectory.add_phase(self.phase_name, self._phase_config())
         mission = config.mission
-        sizing_altitude = mission.cruise.altitude_m if objective == "max_range" \
-            else mission.initial_state.altitude_m
+        sizing_altitude = self.cruise_altitude_m if self.phase_name == "cruise" else mission.initial_state.altitude_m
         self.airframe.finalize(sizing_altitude)
         self._boundary_conditions()
         if problem in ("DP", "DTP"):
@@ -240,12 +252,14 @@ class Scenario:
             floor, ceiling = cruise.altitude_min_m, cruise.altitude_max_m
         else:
             # the altitude may go below the start by the configured margin only (default 0 m)
-            floor = (start.altitude_m if self.phase_name == "climb" else cruise.altitude_m) \
+            floor = (start.altitude_m if self.phase_name == "climb" else self.cruise_altitude_m) \
                 - fw.altitude_margin_below_start_m
             ceiling = PathLimits.altitude_max_m
+        speeds = (lim.airspeed_min_m_per_s, lim.airspeed_max_m_per_s) if self.leg is None \
+            else (self.leg.airspeed_min_m_s, self.leg.airspeed_max_m_s)
         limits = PathLimits(
             altitude_min_m=floor, altitude_max_m=ceiling,
-            airspeed_min_m_s=lim.airspeed_min_m_per_s, airspeed_max_m_s=lim.airspeed_max_m_per_s,
+            airspeed_min_m_s=speeds[0], airspeed_max_m_s=speeds[1],
             angle_of_attack_min_deg=lim.alpha_min_deg, angle_of_attack_max_deg=lim.alpha_max_deg,
             # no ballistic arcs, no pull-up past the data's limit (flight_worthiness)
             load_factor_min=fw.load_factor_min, load_factor_max=min(fw.load_factor_max, lim.load_factor),
@@ -275,6 +289,8 @@ class Scenario:
             if not mission.climb.target_altitude_m > start.altitude_m:
                 raise ConfigError("mission.climb.target_altitude_m", mission.climb.target_altitude_m,
                                   f"must be above the initial altitude {start.altitude_m} m")
+        elif self.leg is not None:
+            self._level_leg_conditions()
         else:
             if self.free_altitude:
                 # level at the start; with the steady start (PhaseConfig.steady_initial) that is
@@ -292,11 +308,29 @@ class Scenario:
                 phase.final("battery_energy_used").setub(mission.cruise.energy_budget_Wh * 3600.0)
         phase.require_steady_final(self.steady_final_states())
 
+    def _level_leg_conditions(self) -> None:
+        """The level leg: level at its altitude, the distance flown fixed, the final airspeed
+        the initial one (free within the leg's bounds, unless DP holds it) so that no kinetic
+        energy is traded for distance."""
+        phase = self.phase
+        phase.hold("flight_path_angle", 0.0)
+        phase.fix_initial("altitude", self.leg.altitude_m)
+        phase.fix_final("distance", self.config.mission.initial_state.x_m + self.leg.distance_m)
+        if self.problem != "DP":
+            self.model.level_leg_same_airspeed = pyo.Constraint(
+                expr=phase.final("airspeed") == phase.initial("airspeed"),
+                doc="the level leg ends at the airspeed it started at (no kinetic-energy credit)")
+
+    @property
+    def cruise_altitude_m(self) -> float:
+        """Altitude (m) a cruise phase starts at: the level leg's, else ``mission.cruise.altitude_m``."""
+        return self.config.mission.cruise.altitude_m if self.leg is None else self.leg.altitude_m
+
     @property
     def free_altitude(self) -> bool:
         """Whether the phase is a cruise free in altitude and flight-path angle (TP and DTP with
         ``mission.cruise.altitude_mode = "free"``; DP flies its baseline path, level)."""
-        return (self.phase_name == "cruise" and self.problem != "DP"
+        return (self.objective == "max_range" and self.problem != "DP"
                 and self.config.mission.cruise.free_altitude)
 
     def energy_budget_J(self) -> float:
@@ -342,7 +376,7 @@ class Scenario:
 
     def _objective(self) -> None:
         m, phase = self.model, self.phase
-        if self.objective == "min_energy":
+        if self.objective in ("min_energy", "min_energy_level"):
             expr, sense = phase.final("battery_energy_used"), pyo.minimize
         elif self.objective == "min_time":
             expr, sense = phase.block.duration, pyo.minimize
@@ -413,8 +447,8 @@ class Scenario:
             requirements = [
                 Requirement(fixed_airspeeds, "mission.baseline_trajectory.cruise_airspeed_m_per_s",
                             "airspeed at the start of the cruise", u.m / u.s),
-            ]
-            if not self.config.mission.cruise.on_usable_battery:
+            ] if fixed_airspeeds else []
+            if self.leg is None and not self.config.mission.cruise.on_usable_battery:
                 requirements.insert(0, Requirement(
                     (phase.final("battery_energy_used"),), "mission.cruise.energy_budget_Wh",
                     "energy budget", u.W * u.hour, bound="upper"))

@@ -63,7 +63,7 @@ NODE_COLUMNS = ["static_margin_percent_mac", "trim_margin_deg", "max_cl_over_cl_
 STRIP_COLUMNS = ["sectional_cl", "reynolds_number", "cl_max", "cl_over_cl_max", "profile_drag_coefficient"]
 #: How the figure titles name the objectives.
 OBJECTIVE_TITLES = {"min_energy": "minimum climb energy", "min_time": "minimum time to climb",
-                    "max_range": "maximum range"}
+                    "max_range": "maximum range", "min_energy_level": "minimum energy of a level leg"}
 
 
 class _Values:

@@ -24,6 +24,10 @@ the configuration. Each finding compares what a requirement needs with what the 
 - ``energy``: the battery's usable energy ``(s0 - s_min) E_pack`` against the cruise's energy
   budget, or against the potential energy ``m g dh`` of the climb.
 
+A level leg (``min_energy_level``) is checked at its most favourable airspeeds: the stall at
+its upper bound, level flight at the airspeed of its bounds with the most power to spare, and
+the battery's usable energy against the least shaft energy ``P_shaft(V) D / V`` over its bounds.
+
 With the thrust-control model (:class:`~uav_pyomo.dae.performance.ThrustControlPropulsion`) in
 place of the electric chain, the power findings compare thrust powers ``T V``: the largest is
 ``T_max V``; it has no battery model, so there is no ``energy`` finding.
@@ -48,6 +52,7 @@ from uav_pyomo.config import UavConfig
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.performance import ElectricPropulsion, ThrustControlPropulsion
 from uav_pyomo.scenarios.airframe import electric_propulsion
+from uav_pyomo.scenarios.legs import LevelLeg
 
 #: A finding fails when its requirement exceeds what the aircraft has by more than this fraction:
 #: the polar is a two-point fit of the VLM and the level-flight lift leaves out the thrust's
@@ -165,7 +170,7 @@ def _level_drag_N(polar: PolarConfig, weight_N: float, airspeed_m_s: float, alti
 
 
 def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, problem: str,
-                       objective: str, propulsion=None) -> list[Finding]:
+                       objective: str, propulsion=None, level_leg=None) -> list[Finding]:
     """The findings of the module docstring for ``problem`` and ``objective``.
 
     Parameters
@@ -180,6 +185,9 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
         Configuration names (``DTP``, ``min_energy``).
     propulsion : ElectricPropulsion or ThrustControlPropulsion, optional
         The aircraft's propulsion model; None: the configuration's electric chain.
+    level_leg : uav_pyomo.scenarios.legs.LegPoint, optional
+        The resolved level leg of ``min_energy_level``; None: the default
+        :class:`~uav_pyomo.scenarios.legs.LevelLeg` on the configuration.
 
     Returns
     -------
@@ -193,13 +201,25 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
     thrust_control = isinstance(propulsion, ThrustControlPropulsion)
     chain = _ThrustBound(propulsion) if thrust_control else _DriveChain(propulsion)
     start = mission.initial_state
-    if objective == "max_range":
+    leg_energy_Wh = None
+    if objective == "min_energy_level":
+        level_leg = LevelLeg().resolved(config) if level_leg is None else level_leg
+        h = level_leg.altitude_m
+        speeds = np.linspace(level_leg.airspeed_min_m_s, level_leg.airspeed_max_m_s, AIRSPEED_SAMPLES)
+        shaft = np.array([chain.shaft_power_for(_level_drag_N(polar, weight, float(v), h), float(v), h)
+                          for v in speeds])
+        spare = [chain.maximum(float(v), h)[0] - p for v, p in zip(speeds, shaft)]
+        points = {"the level leg": (h, float(speeds[int(np.argmax(spare))]))}
+        leg_energy_Wh = float(np.min(shaft * level_leg.distance_m / speeds)) / 3600.0
+        stall_point = (h, level_leg.airspeed_max_m_s)
+    elif objective == "max_range":
         points = {"the cruise start": (mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s)}
     else:
         points = {"launch": (start.altitude_m, start.airspeed_m_per_s),
                   "arrival": (mission.climb.target_altitude_m, start.airspeed_m_per_s)}
-    altitude, airspeed = next(iter(points.values()))
-    findings = [_stall(config, polar, weight, altitude, airspeed)]
+    if objective != "min_energy_level":
+        stall_point = next(iter(points.values()))
+    findings = [_stall(config, polar, weight, *stall_point)]
     for where, (h, v) in points.items():
         maximum, _, limited = chain.maximum(v, h)
         needed = chain.shaft_power_for(_level_drag_N(polar, weight, v, h), v, h)
@@ -208,10 +228,10 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
             f"{chain.what} {_power(maximum)} ({limited}) is "
             f"{'below' if needed > maximum else 'within'} the {_power(needed)} needed for level flight "
             f"at {v:g} m/s ({where}, {h:g} m)"))
-    if objective != "max_range":
+    if objective in ("min_energy", "min_time"):
         findings.append(_climb(config, polar, chain, weight, problem))
     if not thrust_control:
-        findings.append(_energy(config, mass_kg, objective))
+        findings.append(_energy(config, mass_kg, objective, leg_energy_Wh))
     return findings
 
 
@@ -260,10 +280,13 @@ def _climb(config: UavConfig, polar: PolarConfig, chain: "_DriveChain | _ThrustB
                    f"climb beyond the {_power(needed)} of level flight")
 
 
-def _energy(config: UavConfig, mass_kg: float, objective: str) -> Finding:
+def _energy(config: UavConfig, mass_kg: float, objective: str, leg_energy_Wh: float | None = None) -> Finding:
+    """The energy finding; ``leg_energy_Wh``: the level leg's least shaft energy (its objective)."""
     battery, mission = config.battery, config.mission
     usable = (mission.initial_state.state_of_charge - battery.min_state_of_charge) * battery.energy_Wh
-    if objective == "max_range" and mission.cruise.on_usable_battery:
+    if objective == "min_energy_level":
+        needed, what = leg_energy_Wh, "the least shaft energy of the level leg"
+    elif objective == "max_range" and mission.cruise.on_usable_battery:
         needed, what = usable, "the cruise's energy (the whole usable battery)"
     elif objective == "max_range":
         needed, what = mission.cruise.energy_budget_Wh, "the cruise's energy budget"
