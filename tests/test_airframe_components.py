@@ -142,3 +142,20 @@ def test_a_wing_only_thrust_control_climb_is_a_certified_optimum(wing_only_climb
     cl = af.aero.vlm.surface["wing"].sectional_cl
     ratio = max(pyo.value(cl[c, j]) / pyo.value(af.wing_section.cl_max[c, j]) for c, j in cl)
     assert ratio < 1.0
+
+
+def test_the_wing_only_results_are_reported_without_tail_or_battery(wing_only_climb):
+    scenario, _ = wing_only_climb
+    tables = scenario.tables()
+    trajectory, spanwise = tables["trajectory"], tables["spanwise"]
+    assert set(spanwise["surface"]) == {"wing"} and set(tables["planform"]["surface"]) == {"wing"}
+    assert trajectory["tail_incidence_deg"].isna().all() and trajectory["state_of_charge"].isna().all()
+    # the load factor is L / W of the fixed mass: at the steady start L + T sin(alpha) = W
+    start = trajectory.iloc[0]
+    thrust_share = start["thrust_N"] * math.sin(math.radians(start["alpha_deg"])) / (4.2 * STANDARD_GRAVITY_M_PER_S2)
+    assert start["load_factor"] + thrust_share == pytest.approx(1.0, rel=1e-6)
+    summary = scenario.summary()
+    assert summary["tail_spar_mass_kg"] == 0.0
+    assert summary["flight_worthiness_limits_violated"] == []
+    assert summary["max_von_mises_over_allowable"] <= 1.0 + 1e-6
+    assert set(scenario.figures()) >= {"planform_plot", "spanwise_lift_plot"}

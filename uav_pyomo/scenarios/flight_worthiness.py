@@ -45,7 +45,7 @@ import pyomo.environ as pyo
 
 from uav_pyomo.blocks.section_polar import section_cd_numpy, section_cl_max_numpy, section_cl_min_numpy
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
-from uav_pyomo.scenarios.airframe import SIZING, SURFACES, AirframeTwin
+from uav_pyomo.scenarios.airframe import SIZING, AirframeTwin
 
 KEYS = ("stall_speed_m_per_s", "launch_airspeed_over_stall_speed", "min_static_margin_percent_mac",
         "min_trim_margin_deg", "max_cl_over_cl_max", "min_load_factor", "max_load_factor",
@@ -65,7 +65,7 @@ def strip_table(scenario) -> pd.DataFrame:
     b = airframe.block
     vlm = b.aero.vlm
     rows = []
-    for name in SURFACES:
+    for name in airframe.surfaces:
         polar = airframe.section_polars[name]
         strips = list(vlm.surface[name].strips)
         reynolds_of = b.component(f"{name}_strip_reynolds")
@@ -91,8 +91,10 @@ def _twin_static_margin(twin: AirframeTwin, altitude, airspeed, alpha, incidence
 
 def node_static_margins(scenario) -> dict:
     """(x_np - x_cg) / MAC at every flown condition from the numpy twin (elastic aircraft) by the
-    same alpha step as the NLP's twins."""
+    same alpha step as the NLP's twins; NaN for a wing-only aircraft (no pitch model)."""
     airframe = scenario.airframe
+    if not airframe.options.tail:
+        return {c: math.nan for c in airframe.flown_conditions}
     b = airframe.block
     vlm = b.aero.vlm
     step = math.radians(scenario.config.mission.flight_worthiness.static_margin_alpha_step_deg)
@@ -111,7 +113,7 @@ def node_static_margins(scenario) -> dict:
 
 def node_table(scenario, strips: pd.DataFrame | None = None, margins: dict | None = None) -> pd.DataFrame:
     """Per flown condition: static margin (% MAC, numpy twin), trim margin (deg) and the largest
-    cl / cl_max over the strips of wing and tail."""
+    cl / cl_max over the strips of wing and tail (static and trim margins NaN without a tail)."""
     airframe = scenario.airframe
     b = airframe.block
     strips = strip_table(scenario) if strips is None else strips
@@ -120,7 +122,7 @@ def node_table(scenario, strips: pd.DataFrame | None = None, margins: dict | Non
     worst = strips.groupby("node")["cl_over_cl_max"].max()
     rows = []
     for c in airframe.flown_conditions:
-        incidence = math.degrees(pyo.value(b.aero.tail_incidence[c]))
+        incidence = math.degrees(pyo.value(b.aero.tail_incidence[c])) if airframe.options.tail else math.nan
         rows.append({"node": c, "static_margin_percent_mac": 100.0 * margins[c],
                      "trim_margin_deg": min(incidence - bounds.lower, bounds.upper - incidence),
                      "max_cl_over_cl_max": float(worst[c])})
@@ -145,7 +147,7 @@ def flight_worthiness(scenario, strips: pd.DataFrame | None = None, nodes: pd.Da
     nodes = node_table(scenario, strips) if nodes is None else nodes
     start = airframe.start_conditions[0]
     v_stall = stall_speed(scenario, strips)
-    weight = pyo.value(airframe.block.mass.weight)
+    weight = pyo.value(airframe.block.flight_weight)
     load = [pyo.value(b.aircraft.lift[n]) / weight for n in b.aircraft_points]
     rates = phase.endpoint_rates()
     residual = max(abs(value) / (STANDARD_GRAVITY_M_PER_S2 if name == "airspeed" else 1.0)
@@ -184,14 +186,16 @@ def check_limits(scenario, values: dict, rel: float = 1e-6, rate_tol: float = 1e
 
     ``rel``: relative tolerance on each limit (IPOPT's bound relaxation and tolerance);
     ``rate_tol``: largest endpoint rate residual accepted. The static margin is checked where
-    the NLP enforces it (the start and sizing twins) and reported everywhere.
+    the NLP enforces it (the start and sizing twins) and reported everywhere. A wing-only
+    aircraft has neither trim nor static margin to check.
     """
     fw = scenario.config.mission.flight_worthiness
     phase_floor = scenario.phase.config.limits.altitude_min_m
+    tail = scenario.airframe.options.tail
     checks = [
         ("launch_airspeed_over_stall_speed", values["launch_airspeed_over_stall_speed"]
          >= fw.launch_stall_speed_factor * (1 - rel)),
-        ("min_trim_margin_deg", values["min_trim_margin_deg"] >= fw.tail_incidence_margin_deg - 1e-6),
+        ("min_trim_margin_deg", not tail or values["min_trim_margin_deg"] >= fw.tail_incidence_margin_deg - 1e-6),
         ("max_cl_over_cl_max", values["max_cl_over_cl_max"] <= 1.0 + rel),
         ("min_load_factor", values["min_load_factor"] >= fw.load_factor_min * (1 - rel)),
         ("max_load_factor", values["max_load_factor"] <= fw.load_factor_max * (1 + rel)),
@@ -200,7 +204,7 @@ def check_limits(scenario, values: dict, rel: float = 1e-6, rate_tol: float = 1e
     ]
     margins = scenario.airframe.static_margins()
     checks.append(("static_margin (start and sizing)",
-                   min(margins.values()) >= fw.static_margin_min_mac - 1e-6))
+                   not tail or min(margins.values()) >= fw.static_margin_min_mac - 1e-6))
     return [name for name, ok in checks if not ok]
 
 
@@ -214,7 +218,7 @@ def span_figure(scenario, strips: pd.DataFrame | None = None, title: str | None 
     strips = strip_table(scenario) if strips is None else strips
     critical = strips.loc[strips["cl_over_cl_max"].idxmax(), "node"]
     figure, axis = plt.subplots(figsize=(6, 3.5))
-    for name in SURFACES:
+    for name in scenario.airframe.surfaces:
         rows = strips[(strips["node"] == critical) & (strips["surface"] == name)]
         axis.plot(rows["strip"], rows["cl_over_cl_max"], "o-", label=name)
     axis.axhline(1.0, color="k", lw=0.8, ls="--")

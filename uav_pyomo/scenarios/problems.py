@@ -461,7 +461,7 @@ class Scenario:
         options = self.airframe.options
         limited = [
             (("mission.limits.alpha_min_deg", "mission.limits.alpha_max_deg"), "angle of attack",
-             [alpha[t] for t in phase.block.tau] + [aero.vlm.alpha[SIZING]] * options.sizing),
+             [alpha[t] for t in phase.block.tau] + ([aero.vlm.alpha[SIZING]] if options.sizing else [])),
             (tuple(k.format("tail_incidence_deg") for k in design_bound), "tail incidence",
              [aero.tail_incidence[c] for c in self.airframe.flown_conditions] if options.tail else []),
         ]

@@ -42,6 +42,7 @@ import numpy as np
 import pandas as pd
 import pyomo.environ as pyo
 
+from uav_pyomo.blocks.aerostructure import surface_structures
 from uav_pyomo.blocks.geometry import mesh_values, surface_mesh
 from uav_pyomo.results.plots import (
     controls_figure,
@@ -51,7 +52,7 @@ from uav_pyomo.results.plots import (
     trajectory_figure,
 )
 from uav_pyomo.results.tables import design_table
-from uav_pyomo.scenarios.airframe import SIZING, SURFACES
+from uav_pyomo.scenarios.airframe import SIZING
 from uav_pyomo.scenarios.flight_worthiness import altitude_figure, check_limits, span_figure
 from uav_pyomo.scenarios.problems import OBJECTIVE_UNITS
 from uav_pyomo.solver import ReverseTape
@@ -90,12 +91,14 @@ def baseline_values(scenario) -> dict:
     aero = scenario.airframe.block.aero
     values = {aero.wing.span.name: cfg.wing.span_m, aero.wing.root_chord.name: cfg.wing.root_chord_m,
               aero.wing.taper.name: cfg.wing.taper, aero.wing.sweep.name: math.radians(cfg.wing.sweep_deg),
-              aero.tail.span.name: cfg.tail.span_m, aero.tail.root_chord.name: cfg.tail.root_chord_m,
               scenario.airframe.block.mass.battery_mass.name: cfg.battery.mass_kg}
+    if scenario.airframe.options.tail:
+        values.update({aero.tail.span.name: cfg.tail.span_m, aero.tail.root_chord.name: cfg.tail.root_chord_m})
     incidence = math.radians(cfg.wing.incidence_deg)
     for k, twist in enumerate(cfg.wing.twist_cp_deg):
         values[aero.wing.twist_cp[k].name] = math.radians(twist) + incidence
-    for spar, data in ((aero.spar, cfg.wing.spar), (aero.tail_spar, cfg.tail.spar)):
+    for name, _, spar, _ in surface_structures(aero):
+        data = cfg.get(f"{name}.spar")
         for k, r in enumerate(data.radius_cp_m):
             values[spar.radius_cp[k].name] = r
         for k, t in enumerate(data.thickness_cp_m):
@@ -104,16 +107,19 @@ def baseline_values(scenario) -> dict:
 
 
 def trajectory_table(scenario, values: _Values | None = None) -> pd.DataFrame:
-    """The initial state, then every collocation point (see the module docstring)."""
+    """The initial state, then every collocation point (see the module docstring; without a
+    battery model, the thrust-control propulsion, the state of charge and current are NaN;
+    without a tail, its incidence)."""
     value = values or _Values()
     phase = scenario.phase
     b = phase.block
     craft = b.aircraft
     airframe = scenario.airframe
     vlm = airframe.block.aero.vlm
-    capacity = value(craft.battery_energy_capacity)
+    battery = craft.component("battery_energy_capacity") is not None
+    capacity = value(craft.battery_energy_capacity) if battery else math.nan
     soc0 = scenario.config.mission.initial_state.state_of_charge
-    weight = value(airframe.block.mass.weight)
+    weight = value(airframe.block.flight_weight)
     duration = value(b.duration)
 
     def states(n) -> dict:
@@ -137,12 +143,13 @@ def trajectory_table(scenario, values: _Values | None = None) -> pd.DataFrame:
         rows.append({
             "point": "steady start" if c in starts else "collocation", "node": c, **states(n),
             "alpha_deg": math.degrees(value(b.angle_of_attack[n])), "throttle": value(b.throttle[n]),
-            "tail_incidence_deg": math.degrees(value(airframe.block.aero.tail_incidence[c])),
+            "tail_incidence_deg": math.degrees(value(airframe.block.aero.tail_incidence[c]))
+            if airframe.options.tail else math.nan,
             # the dynamics' drag (induced, fuselage and the sections' profile drag) on the VLM's
             # reference area and dynamic pressure: CD / CL = D / L
             "CL": cl, "CD": cl * drag / lift, "lift_to_drag": lift / drag,
             "lift_N": lift, "drag_N": drag, "thrust_N": thrust, "battery_power_W": power,
-            "battery_current_A": value(craft.battery_current[n]),
+            "battery_current_A": value(craft.battery_current[n]) if battery else math.nan,
             "propulsive_efficiency": thrust * speed / power if power > 0 else math.nan,
             "load_factor": lift / weight,
             **nodes.loc[c, NODE_COLUMNS].to_dict(),
@@ -156,10 +163,10 @@ def spanwise_table(scenario, values: _Values | None = None) -> pd.DataFrame:
     airframe = scenario.airframe
     aero = airframe.block.aero
     vlm = aero.vlm
-    spars = {"wing": aero.spar, "tail": aero.tail_spar}
+    spars = {name: spar for name, _, spar, _ in surface_structures(aero)}
     sections = scenario.flight_worthiness().strips.set_index(["node", "surface", "strip"])
     rows = []
-    for name in SURFACES:
+    for name in airframe.surfaces:
         geometry, surface = aero.component(name), vlm.surface[name]
         strips = list(surface.strips)
         mesh = mesh_values(geometry)
@@ -200,8 +207,8 @@ def planform_table(scenario) -> pd.DataFrame:
     """Full-span outlines of wing and tail, baseline (configuration) and optimum (model)."""
     aero = scenario.airframe.block.aero
     frames = []
-    for surface, data in (("wing", scenario.config.wing), ("tail", scenario.config.tail)):
-        block = aero.component(surface)
+    for surface in scenario.airframe.surfaces:
+        data, block = scenario.config.get(surface), aero.component(surface)
         baseline = _outline(data.span_m, data.root_chord_m, data.taper, math.radians(data.sweep_deg),
                             data.root_leading_edge_x_m)
         optimum = _outline(*(pyo.value(var) for var in (block.span, block.root_chord, block.taper,
@@ -239,6 +246,8 @@ def _spanwise_node_labels(scenario, trajectory: pd.DataFrame) -> dict:
         labels[row["node"]] = (f"{row['node']} (t = {row['time_s']:.1f} s, "
                                f"{row['airspeed_m_per_s']:.1f} m/s)")
     vlm = scenario.airframe.block.aero.vlm
+    if not scenario.airframe.options.sizing:
+        return labels
     labels[SIZING] = (f"sizing pull-up (n = {pyo.value(scenario.airframe.block.sizing_load_factor):g}, "
                       f"{pyo.value(vlm.airspeed[SIZING]):.1f} m/s)")
     return labels
@@ -260,7 +269,8 @@ def scenario_figures(scenario) -> dict:
             spanwise[spanwise["surface"] == "wing"], semi_span, figure_title(scenario, "wing lift per span"),
             node_labels=_spanwise_node_labels(scenario, trajectory)),
         "planform_plot": planform_figure(planform_table(scenario),
-                                         figure_title(scenario, "planform, wing and tail")),
+                                         figure_title(scenario, "planform, " + " and ".join(
+                                             scenario.airframe.surfaces))),
         "stall_margin_plot": span_figure(scenario, scenario.flight_worthiness().strips,
                                          figure_title(scenario, "cl / cl_max at the most critical condition")),
         "altitude_distance_plot": altitude_figure(scenario, figure_title(scenario, "altitude against distance")),
@@ -281,7 +291,7 @@ def scenario_summary(scenario) -> dict:
         "battery_energy_used_Wh": value(phase.final("battery_energy_used")) / JOULE_PER_WH,
         "final_distance_m": value(phase.final("distance")),
         "total_mass_kg": value(mass.total_mass), "spar_mass_kg": value(mass.spar_mass),
-        "tail_spar_mass_kg": value(mass.tail_spar_mass),
+        "tail_spar_mass_kg": value(mass.tail_spar_mass) if airframe.options.tail else 0.0,
         "battery_mass_kg": value(mass.battery_mass), "cg_x_m": value(mass.cg_x),
         "wing_span_m": value(airframe.block.aero.wing.span),
         "max_von_mises_over_allowable": float(spanwise["von_mises_over_allowable"].max()),
