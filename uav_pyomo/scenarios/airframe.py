@@ -33,6 +33,15 @@ Equations added by :meth:`Airframe.finalize` (per condition ``c``; node ``n`` of
   sizing pull-up, with the wing's stress and spar-within-airfoil constraints and the same linear
   aeroelastic coupling (rotated panel normals, on top of the trim incidence).
 
+Components (issue 26; :class:`AirframeOptions`): without the tail (``tail=False``) there is no
+tail surface, tail spar, tail incidence, ``trim``, trim margin or static-margin twin (pitch trim
+is not modelled); without the sizing condition (``sizing=False``) none of the sizing equations
+below; ``propulsion='thrust_control'`` builds
+:class:`~uav_pyomo.dae.performance.ThrustControlPropulsion` instead of the electric chain (no
+battery block, no ``battery_mass_link``); ``fixed_mass_kg`` makes ``flight_mass`` (the mass the
+dynamics, the sizing pull-up and the lift targets use) a Param instead of the mass balance's
+total. The defaults build all of them as described here.
+
 Flyable optima (issue 18; limits from ``mission.flight_worthiness`` and the airfoils named in
 ``baseline.toml``):
 
