@@ -71,8 +71,8 @@ def main(wing_mesh=STATED["wing_mesh"], nfe=STATED["nfe"]):
     began = time.perf_counter()
     scenario = Scenario(study_config(), "DTP", "min_energy_level", options(wing_mesh, nfe))
     scenario.initialize()
-    results = scenario.solve()
     timings = {"build_and_initialization": time.perf_counter() - began}
+    results = scenario.solve()
     timings["solve"] = results.solver.wallclock_time
     report = assert_kkt(scenario.model, results)
     simulation = resimulate(scenario.phase, rtol=1e-8)
