@@ -67,3 +67,28 @@ def test_the_level_leg_is_a_certified_minimum_energy_flight(level_leg):
     simulation = resimulate(phase, rtol=1e-8)
     energy = simulation.timeseries["battery_energy_used_simulated"].to_numpy()
     assert energy[-1] == pytest.approx(scenario.objective_value(), rel=2e-3)
+
+
+def test_dp_flies_the_leg_at_the_baseline_airspeed_which_must_lie_in_its_bounds():
+    options = ScenarioOptions(nfe=4, airframe=AirframeOptions(wing_mesh=(2, 7)),
+                              level_leg=LevelLeg(airspeed_min_m_s=20.0, airspeed_max_m_s=30.0))
+    with pytest.raises(ConfigError, match="cruise_airspeed_m_per_s.*20, 30"):
+        Scenario(load_config(), "DP", "min_energy_level", options)
+
+
+def test_dp_level_leg_is_certified_at_the_baseline_airspeed_and_beats_the_baseline_design(level_leg):
+    """DP frees the design and flies the leg at the baseline cruise airspeed (15 m/s): its
+    optimum needs less energy than the baseline design flying the same leg at the TP optimum's
+    airspeed (14.7 m/s, within 3 % of it, where the energy per distance is flat)."""
+    config = load_config()
+    options = ScenarioOptions(nfe=4, airframe=AirframeOptions(wing_mesh=(2, 7)), level_leg=LEG)
+    scenario = Scenario(config, "DP", "min_energy_level", options)
+    scenario.initialize()
+    results = scenario.solve()
+    assert check_optimal_termination(results)
+    assert_kkt(scenario.model, results)
+    speed = scenario.phase.values("airspeed")
+    assert speed == pytest.approx(config.mission.baseline_trajectory.cruise_airspeed_m_per_s, rel=1e-12)
+    tp, _ = level_leg
+    assert abs(tp.phase.values("airspeed")[0] / speed[0] - 1.0) < 0.03
+    assert scenario.objective_value() < tp.objective_value()

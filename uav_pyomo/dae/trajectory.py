@@ -216,8 +216,11 @@ class RangeRequirement:
 
 
 # ---------------------------------------------------------------------- guesses
-def trim_level_flight(aircraft, altitude_m: float, airspeed_m_s: float) -> tuple[float, float]:
-    """(alpha, throttle) of steady level flight from the aircraft's ``numpy_forces`` (numpy)."""
+def trim_level_flight(aircraft, altitude_m: float, airspeed_m_s: float,
+                      start: tuple[float, float] = (0.05, 0.3)) -> tuple[float, float]:
+    """(alpha, throttle) of steady level flight from the aircraft's ``numpy_forces`` (numpy),
+    Newton-type from ``start`` (alpha rad, throttle); an electric chain's equations extended
+    beyond full throttle have other roots, which a start far from the solution can reach."""
     from scipy.optimize import fsolve
 
     def residual(z):
@@ -227,7 +230,7 @@ def trim_level_flight(aircraft, altitude_m: float, airspeed_m_s: float) -> tuple
         return [(f.lift_N + f.thrust_N * math.sin(alpha)) / weight - 1.0,
                 (f.thrust_N * math.cos(alpha) - f.drag_N) / weight]
 
-    alpha, throttle = fsolve(residual, [0.05, 0.3], xtol=1e-12)
+    alpha, throttle = fsolve(residual, list(start), xtol=1e-12)
     return float(alpha), float(throttle)
 
 

@@ -296,6 +296,9 @@ def _check_requirements(scenario, polar: PolarConfig) -> None:
 
 #: Airspeeds sampled within a level leg's bounds for its guess (:func:`_level_leg_guess`).
 LEG_AIRSPEED_SAMPLES = 21
+#: Starts (alpha rad, throttle) of the level leg's trim, tried in turn until one gives a trim
+#: within the throttle's range (the electric chain's equations have roots beyond full throttle).
+LEG_TRIM_STARTS = ((0.05, 0.3), (0.05, 0.1), (0.1, 0.6), (0.0, 0.05))
 
 
 def _level_leg_guess(scenario, polar: PolarConfig) -> None:
@@ -313,16 +316,18 @@ def _level_leg_guess(scenario, polar: PolarConfig) -> None:
         np.linspace(leg.airspeed_min_m_s, leg.airspeed_max_m_s, LEG_AIRSPEED_SAMPLES)
     points = []
     for speed in speeds:
-        with warnings.catch_warnings():  # a speed without a trim is told apart below
-            warnings.simplefilter("ignore", RuntimeWarning)
-            alpha, throttle = trim_level_flight(craft, leg.altitude_m, float(speed))
-        f = craft.numpy_forces(leg.altitude_m, float(speed), alpha, throttle)
-        weight = f.mass_kg * STANDARD_GRAVITY_M_PER_S2
-        balance = max(abs(f.lift_N + f.thrust_N * math.sin(alpha) - weight),
-                      abs(f.thrust_N * math.cos(alpha) - f.drag_N)) / weight
-        if balance <= 1e-6 and 0.0 <= throttle <= 1.0:
-            power = float(f.battery_power_W)
-            points.append((power / speed, float(speed), alpha, throttle, power))
+        for start in LEG_TRIM_STARTS:
+            with warnings.catch_warnings():  # a start that finds no trim is told apart below
+                warnings.simplefilter("ignore", RuntimeWarning)
+                alpha, throttle = trim_level_flight(craft, leg.altitude_m, float(speed), start)
+            f = craft.numpy_forces(leg.altitude_m, float(speed), alpha, throttle)
+            weight = f.mass_kg * STANDARD_GRAVITY_M_PER_S2
+            balance = max(abs(f.lift_N + f.thrust_N * math.sin(alpha) - weight),
+                          abs(f.thrust_N * math.cos(alpha) - f.drag_N)) / weight
+            if balance <= 1e-6 and 0.0 <= throttle <= 1.0:
+                power = float(f.battery_power_W)
+                points.append((power / speed, float(speed), alpha, throttle, power))
+                break
     if not points:
         raise InitializationError("polar trajectory", f"the polar aircraft has no steady level flight at "
                                   f"{leg.altitude_m:g} m between {speeds[0]:g} and {speeds[-1]:g} m/s")

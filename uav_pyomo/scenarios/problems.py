@@ -313,6 +313,11 @@ class Scenario:
         the initial one (free within the leg's bounds, unless DP holds it) so that no kinetic
         energy is traded for distance."""
         phase = self.phase
+        held = self.config.mission.baseline_trajectory.cruise_airspeed_m_per_s
+        if self.problem == "DP" and not self.leg.airspeed_min_m_s <= held <= self.leg.airspeed_max_m_s:
+            raise ConfigError("mission.baseline_trajectory.cruise_airspeed_m_per_s", held,
+                              f"DP flies the level leg at it: must lie in the leg's airspeed bounds "
+                              f"[{self.leg.airspeed_min_m_s:g}, {self.leg.airspeed_max_m_s:g}] m/s")
         phase.hold("flight_path_angle", 0.0)
         phase.fix_initial("altitude", self.leg.altitude_m)
         phase.fix_final("distance", self.config.mission.initial_state.x_m + self.leg.distance_m)
