@@ -111,6 +111,7 @@ def wing_only_climb(config):
     return scenario, results
 
 
+@pytest.mark.slow
 def test_a_wing_only_thrust_control_climb_is_a_certified_optimum(wing_only_climb):
     scenario, results = wing_only_climb
     assert check_optimal_termination(results)
@@ -144,6 +145,7 @@ def test_a_wing_only_thrust_control_climb_is_a_certified_optimum(wing_only_climb
     assert ratio < 1.0
 
 
+@pytest.mark.slow
 def test_the_wing_only_results_are_reported_without_tail_or_battery(wing_only_climb):
     scenario, _ = wing_only_climb
     tables = scenario.tables()

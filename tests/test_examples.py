@@ -32,6 +32,7 @@ def test_oas_wing_optimization_finds_the_oas_optimum(capsys):
     assert pyo.value(spar.failure_ks["point0"]) == pytest.approx(0.0, abs=1e-7)
 
 
+@pytest.mark.slow
 def test_f4_min_time_to_climb_reaches_the_published_optimum(capsys):
     """Bryson's F-4 on 30 elements (on 20 the open-loop re-simulation of gamma is at 0.48 %):
     certified (main asserts the KKT certificate), units consistent, time within 1 % of the
@@ -55,6 +56,7 @@ def test_f4_min_time_to_climb_reaches_the_published_optimum(capsys):
     assert burnt == pytest.approx(mass[0] - result.timeseries["mass_simulated"].iloc[-1], rel=5e-3)
 
 
+@pytest.mark.slow
 def test_level_flight_min_energy_is_a_certified_physical_optimum(capsys):
     """The issue-26 study at the CI setting (wing 3 x 9, 6 elements): optimal and certified (in
     the example), 1 km level at constant altitude, lift = weight at every node (steady, level:

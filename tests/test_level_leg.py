@@ -43,6 +43,7 @@ def level_leg():
     return scenario, scenario.solve()
 
 
+@pytest.mark.slow
 def test_the_level_leg_is_a_certified_minimum_energy_flight(level_leg):
     scenario, results = level_leg
     assert check_optimal_termination(results)
@@ -76,6 +77,7 @@ def test_dp_flies_the_leg_at_the_baseline_airspeed_which_must_lie_in_its_bounds(
         Scenario(load_config(), "DP", "min_energy_level", options)
 
 
+@pytest.mark.slow
 def test_dp_level_leg_is_certified_at_the_baseline_airspeed_and_beats_the_baseline_design(level_leg):
     """DP frees the design and flies the leg at the baseline cruise airspeed (15 m/s): its
     optimum needs less energy than the baseline design flying the same leg at the TP optimum's
