@@ -186,6 +186,74 @@ def test_boundary_requirements_reject_what_cannot_be_posed():
         set_objective(problem.model, climb.block.duration, "fastest")
 
 
+def _dynamic_pressure(b, t):
+    return 0.5 * b.atmosphere.density[t] * b.airspeed[t] ** 2
+
+
+def test_user_path_limits_hold_at_every_point_and_are_listed(min_time):
+    """CL <= 0.8 (an aircraft output by name) and q <= 140 Pa (an expression) at every aircraft
+    point: optimal and certified, each active somewhere (the unconstrained climb's CL reaches
+    the stall margin's 1.2 / 1.2^2 = 0.83, its q exceeds 140 Pa), satisfied everywhere, slower
+    than the climb without them, and listed in the summary with their unit."""
+    _, free = min_time
+    problem = build_climb_problem(AIRCRAFT, objective="min_time")
+    climb = problem.trajectory.phases["climb"]
+    lift = climb.require_path("lift_coefficient", upper=0.8)
+    pressure = climb.require_path(_dynamic_pressure, upper=140.0, label="dynamic_pressure")
+    assert_units_consistent(problem.model)
+    assert list(lift) == list(climb.block.aircraft_points) == list(pressure)
+    report = _optimal(problem)
+    assert report.objective_value > free.objective_value
+    points = climb.block.aircraft_points
+    cl = np.array([pyo.value(climb.block.aircraft.lift_coefficient[n]) for n in points])
+    q = np.array([pyo.value(_dynamic_pressure(climb.block, n)) for n in points])
+    for values, bound in ((cl, 0.8), (q, 140.0)):
+        assert values.max() <= bound * (1.0 + 1e-8)
+        assert values.max() == pytest.approx(bound, rel=1e-8)
+    summary = problem.summary()
+    assert "lift_coefficient <= 0.8  (require_path)" in summary
+    assert "dynamic_pressure <= 140 kg/m/s**2  (require_path)" in summary
+    limits = climb.path_limits().set_index("component")
+    assert limits.loc["path_dynamic_pressure", "upper"] == 140.0
+    assert "every aircraft point" in pressure.doc
+
+
+def test_user_path_limit_on_a_state_at_every_tau_point():
+    problem = build_climb_problem(AIRCRAFT, config=PhaseConfig(transcription=COARSE))
+    climb = problem.trajectory.phases["climb"]
+    band = climb.require_path("airspeed", lower=12.0, upper=30.0, points="tau", label="speed_band")
+    held = climb.require_path("throttle", equal=0.9)
+    assert list(band) == list(climb.block.tau)
+    assert list(held) == list(climb.block.aircraft_points)
+    rows = climb.path_limits().set_index("component")
+    assert tuple(rows.loc["path_speed_band", ["lower", "upper", "unit"]]) == (12.0, 30.0, "m/s")
+    assert tuple(rows.loc["path_throttle", ["lower", "upper", "unit"]]) == (0.9, 0.9, "-")
+    assert "0.9 <= throttle <= 0.9  (require_path)" in problem.summary()
+
+
+def test_user_path_limits_reject_what_cannot_be_posed():
+    climb = build_climb_problem(AIRCRAFT, config=PhaseConfig(transcription=COARSE)).trajectory.phases["climb"]
+    with pytest.raises(ValueError, match="not both"):
+        climb.require_path("airspeed", equal=20.0, upper=25.0)
+    with pytest.raises(ValueError, match="give equal, lower or upper"):
+        climb.require_path("airspeed")
+    with pytest.raises(ValueError, match="lower = 30.0 must be smaller than upper"):
+        climb.require_path("airspeed", lower=30.0, upper=20.0)
+    with pytest.raises(ValueError, match="needs a label"):
+        climb.require_path(_dynamic_pressure, upper=100.0)
+    with pytest.raises(ValueError, match="neither a state"):
+        climb.require_path("wing_loading", upper=1.0)
+    with pytest.raises(ValueError, match="points='tau' takes a state or control"):
+        climb.require_path("lift_coefficient", upper=1.0, points="tau")
+    with pytest.raises(ValueError, match=r"points='nodes'; choose from \['aircraft', 'tau'\]"):
+        climb.require_path("airspeed", upper=30.0, points="nodes")
+    with pytest.raises(TypeError, match="a name or rule"):
+        climb.require_path(3.0, upper=1.0)
+    climb.require_path("lift_coefficient", upper=1.0)
+    with pytest.raises(ValueError, match="already has a constraint 'path_lift_coefficient'"):
+        climb.require_path("lift_coefficient", upper=0.9)
+
+
 def test_set_objective_replaces_the_objective():
     problem = build_climb_problem(AIRCRAFT, config=PhaseConfig(transcription=COARSE))
     climb = problem.trajectory.phases["climb"]

@@ -203,6 +203,8 @@ class Phase:
         #: Whether the aircraft burns fuel (then the mass is a state; see uav_pyomo.dae.performance).
         self.burns_fuel = burns_fuel(aircraft)
         self.state_names = state_names(self.burns_fuel)
+        #: Constraint name -> (label, lower, upper, unit) of each :meth:`require_path` limit.
+        self._user_path_limits: dict[str, tuple] = {}
         limits = self.config.limits
         b = block
         b.tau = normalised_time_set(self.config.transcription)
@@ -386,7 +388,9 @@ class Phase:
             ``unit`` (angles in degrees, the unit of :class:`PathLimits`), ``component`` (the
             bounded Var or the constraint), ``source`` (the :class:`PathLimits` field or where
             the bound comes from). The state and control bounds come first, then the limits
-            :class:`PathLimits` adds as constraints when the aircraft provides what they need.
+            :class:`PathLimits` adds as constraints when the aircraft provides what they need,
+            then the user's :meth:`require_path` limits (in SI units; an equality has
+            ``lower == upper``).
         """
         b = self.block
         craft = b.aircraft
@@ -429,6 +433,8 @@ class Phase:
             b.component("state_of_charge_limit"), "min_state_of_charge")
         add("battery current", None, limits.max_battery_current_A, "A",
             b.component("battery_current_limit"), "max_battery_current_A")
+        for name, (label, lower, upper, unit) in self._user_path_limits.items():
+            add(label, lower, upper, unit, b.component(name), "require_path")
         return pd.DataFrame(rows, columns=["limit", "lower", "upper", "unit", "component", "source"])
 
     # ------------------------------------------------------------------ access
@@ -506,50 +512,111 @@ class Phase:
         """
         return self._require_at(self.block.tau.last(), "final", quantity, equal, lower, upper, label)
 
+    def require_path(self, quantity, *, lower: float | None = None, upper: float | None = None,
+                     equal: float | None = None, label: str | None = None,
+                     points: str = "aircraft") -> pyo.Constraint:
+        """Constrain ``quantity`` at every point of the phase: ``== equal``, or
+        ``lower <= . <= upper``.
+
+        Parameters
+        ----------
+        quantity : str or callable
+            As in :meth:`require_final`: a state or control name, an output of the aircraft or
+            atmosphere block by name (``lift_coefficient``, ``battery_current``), or
+            ``rule(block, t)`` returning a Pyomo expression at point ``t`` (a dynamic pressure:
+            ``lambda b, t: 0.5 * b.atmosphere.density[t] * b.airspeed[t] ** 2``).
+        lower, upper, equal : float, optional
+            Values in the quantity's SI units (angles in radians); give ``equal`` or at least one
+            of ``lower`` and ``upper``.
+        label : str, optional
+            Name of the constraint, ``path_<label>`` on the phase block; default the quantity's
+            name (required for a callable).
+        points : {"aircraft", "tau"}
+            Where it holds: ``"aircraft"``, the aircraft points (``block.aircraft_points``: the
+            collocation nodes, and tau = 0 with a steady start), where the path limits hold;
+            ``"tau"``, every tau point (a state or control only, which exist there).
+
+        Returns
+        -------
+        pyomo Constraint
+            The new constraint, indexed by the points (listed by :meth:`path_limits` and so by
+            the problem's summary).
+        """
+        b = self.block
+        if points not in _PATH_POINTS:
+            raise ValueError(f"require_path: points={points!r}; choose from {sorted(_PATH_POINTS)}")
+        index = b.aircraft_points if points == "aircraft" else b.tau
+        if points == "tau" and (callable(quantity) or quantity not in self.state_names + CONTROL_NAMES):
+            raise ValueError(f"require_path: points='tau' takes a state or control "
+                             f"{self.state_names + CONTROL_NAMES}, not {quantity!r}; the aircraft "
+                             f"and atmosphere outputs exist at points='aircraft' only")
+        _check_requirement("require_path", equal, lower, upper)
+        label = self._requirement_label("require_path", quantity, label)
+        quantity_at = self._quantity_getter("require_path", quantity, "path")
+        name = self._free_name(f"path_{label}")
+        text = _bounds_text(label, equal, lower, upper)
+        b.add_component(name, pyo.Constraint(
+            index, rule=lambda _, t: _bounded(quantity_at(t), equal, lower, upper),
+            doc=f"{text} at every {points} point (SI units)"))
+        self._user_path_limits[name] = (label, lower if equal is None else equal,
+                                        upper if equal is None else equal,
+                                        _si_text(quantity_at(index.first())))
+        return b.component(name)
+
     def _require_at(self, t, end: str, quantity, equal, lower, upper, label) -> pyo.Constraint:
-        if equal is not None and (lower is not None or upper is not None):
-            raise ValueError(f"require_{end}: give equal or lower/upper, not both")
-        if equal is None and lower is None and upper is None:
-            raise ValueError(f"require_{end}: give equal, lower or upper")
-        if lower is not None and upper is not None:
-            require_ordered("lower", lower, "upper", upper)
-        if callable(quantity):
-            if label is None:
-                raise ValueError(f"require_{end}: a callable quantity needs a label")
-            expr = quantity(self.block, t)
-        else:
-            label = label or quantity
-            expr = self._quantity_at(quantity, t, end)
-        name = f"{end}_{label}"
-        if self.block.component(name) is not None:
-            raise ValueError(f"{self.block.name} already has a constraint {name!r}; give another label")
-        units = u.get_units(expr)
-
-        def bounded(value):
-            return None if value is None else value * units
-
-        if equal is not None:
-            rule, doc = expr == bounded(equal), f"{label} = {equal:g} at the {end} point"
-        else:
-            rule = pyo.inequality(bounded(lower), expr, bounded(upper))
-            doc = f"{label} in [{_text(lower, '-inf')}, {_text(upper, 'inf')}] at the {end} point"
-        self.block.add_component(name, pyo.Constraint(expr=rule, doc=f"{doc} (SI units)"))
+        caller = f"require_{end}"
+        _check_requirement(caller, equal, lower, upper)
+        label = self._requirement_label(caller, quantity, label)
+        expr = self._quantity_getter(caller, quantity, end)(t)
+        name = self._free_name(f"{end}_{label}")
+        text = _bounds_text(label, equal, lower, upper)
+        self.block.add_component(name, pyo.Constraint(
+            expr=_bounded(expr, equal, lower, upper), doc=f"{text} at the {end} point (SI units)"))
         return self.block.component(name)
 
-    def _quantity_at(self, name: str, t, end: str):
+    @staticmethod
+    def _requirement_label(caller: str, quantity, label):
+        if callable(quantity):
+            if label is None:
+                raise ValueError(f"{caller}: a callable quantity needs a label")
+            return label
+        return label or quantity
+
+    def _quantity_getter(self, caller: str, quantity, where: str):
+        """``t -> expression`` of ``quantity`` (a name or ``rule(block, t)``); a name is checked
+        now, so a bad one fails before any constraint is built."""
+        if callable(quantity):
+            return lambda t: quantity(self.block, t)
+        if not isinstance(quantity, str):
+            raise TypeError(f"{caller}: quantity must be a name or rule(block, t), not "
+                            f"{type(quantity).__name__}")
+        self._quantity_component(quantity)
+        return lambda t: self._quantity_at(quantity, t, where)
+
+    def _free_name(self, name: str) -> str:
+        if self.block.component(name) is not None:
+            raise ValueError(f"{self.block.name} already has a constraint {name!r}; give another label")
+        return name
+
+    def _quantity_component(self, name: str):
+        """The indexed component of a state, control or aircraft/atmosphere output ``name``."""
         b = self.block
         if name in self.state_names + CONTROL_NAMES:
-            return self.state(name)[t]
+            return self.state(name)
         for owner in (b.aircraft, b.atmosphere):
             component = owner.component(name)
             if component is not None and component.is_indexed() and \
                     set(component.index_set()) >= set(b.aircraft_points):
-                if t not in b.aircraft_points:
-                    raise ValueError(f"{name!r} is evaluated at the aircraft points only; at the "
-                                     f"{end} point it needs PhaseConfig(steady_initial=True)")
-                return component[t]
+                return component
         raise ValueError(f"{name!r} is neither a state or control {self.state_names + CONTROL_NAMES} "
                          f"nor an output of {b.name}'s aircraft or atmosphere at its points")
+
+    def _quantity_at(self, name: str, t, where: str):
+        component = self._quantity_component(name)
+        if name not in self.state_names + CONTROL_NAMES and t not in self.block.aircraft_points:
+            raise ValueError(f"{name!r} is evaluated at the aircraft points only; at the "
+                             f"{where} point it needs PhaseConfig(steady_initial=True)")
+        return component[t]
 
     def boundary_requirements(self) -> pd.DataFrame:
         """The states fixed or bounded at either end beyond their path bounds (an energy budget)
@@ -707,3 +774,46 @@ class Phase:
 
 def _text(value, missing: str) -> str:
     return missing if value is None else f"{value:g}"
+
+
+#: Where :meth:`Phase.require_path` may hold its constraint.
+_PATH_POINTS = frozenset({"aircraft", "tau"})
+
+
+def _check_requirement(caller: str, equal, lower, upper) -> None:
+    """``equal`` alone, or ``lower`` and/or ``upper`` in order."""
+    if equal is not None and (lower is not None or upper is not None):
+        raise ValueError(f"{caller}: give equal or lower/upper, not both")
+    if equal is None and lower is None and upper is None:
+        raise ValueError(f"{caller}: give equal, lower or upper")
+    if lower is not None and upper is not None:
+        require_ordered("lower", lower, "upper", upper)
+
+
+def _bounded(expr, equal, lower, upper):
+    """The relation ``expr == equal`` or ``lower <= expr <= upper``, the values (SI floats) in
+    the units of ``expr``."""
+    units = u.get_units(expr)
+
+    def scaled(value):
+        return None if value is None else value * units
+
+    if equal is not None:
+        return expr == scaled(equal)
+    return pyo.inequality(scaled(lower), expr, scaled(upper))
+
+
+def _si_text(expr) -> str:
+    """The SI base units of ``expr`` as text (``kg/m/s**2`` for a dynamic pressure built from a
+    density and an airspeed), ``"-"`` when dimensionless."""
+    unit = u.get_units(expr)
+    if unit is None:
+        return "-"
+    text = f"{(1.0 * unit._get_pint_unit()).to_base_units().units:~}".replace(" ", "")
+    return text or "-"
+
+
+def _bounds_text(label: str, equal, lower, upper) -> str:
+    if equal is not None:
+        return f"{label} = {equal:g}"
+    return f"{label} in [{_text(lower, '-inf')}, {_text(upper, 'inf')}]"
