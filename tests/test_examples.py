@@ -79,3 +79,41 @@ def test_level_flight_min_energy_is_a_certified_physical_optimum(capsys):
     assert seen["cl_over_cl_max_max"] < 1.0
     assert seen["stress_ratio_max"] <= 1.0 + 1e-6
     assert simulation.summary["relative_difference"].fillna(0.0).max() < 5e-3
+
+
+def test_propeller_climb_flies_the_users_own_aircraft_model(capsys):
+    """A user-written aircraft (parabolic polar, T = eta_max tanh(V / V_eta) P_shaft / V,
+    P_batt = P_shaft / eta_motor) on 20 elements: optimal and certified (main asserts the KKT
+    certificate), units consistent, the climb ends at 100 m level at 15 m/s, the thrust, battery
+    power and lift at every aircraft point equal to the model's formulas evaluated with numpy
+    from the optimal states and controls, every re-simulated state within 0.5 % of its range,
+    no stall (CL <= CL_max and V >= 1.2 V_stall, within 1e-8)."""
+    module = load_example("propeller_climb")
+    problem, report, simulation = module.main(nfe=20)
+    assert "time to climb" in capsys.readouterr().out
+    assert report.optimal
+    assert_units_consistent(problem.model)
+    climb = problem.trajectory.phases["climb"]
+    assert climb.final("altitude").value == pytest.approx(100.0, rel=1e-12)
+    assert climb.final("airspeed").value == pytest.approx(15.0, rel=1e-12)
+    assert climb.final("flight_path_angle").value == pytest.approx(0.0, abs=1e-12)
+    assert 15.0 < report.objective_value < 100.0 / 2.0  # faster than a 2 m/s climb
+    b, uav = climb.block, module.PropellerUAV()
+    points = list(b.aircraft_points)
+
+    def at_points(component):
+        return np.array([pyo.value(component[n]) for n in points])
+
+    speed, alpha, throttle = (at_points(b.component(name)) for name in ("airspeed", "angle_of_attack", "throttle"))
+    density = at_points(b.atmosphere.density)
+    shaft_power = throttle * 300.0
+    thrust = 0.8 * np.tanh(speed / 13.6) * shaft_power / speed
+    np.testing.assert_allclose(at_points(b.aircraft.thrust), thrust, rtol=1e-12)
+    np.testing.assert_allclose(at_points(b.aircraft.battery_power), shaft_power / 0.85, rtol=1e-12)
+    lift_coefficient = 0.25 + 2.0 * np.pi * 7.2 / 9.2 * alpha
+    np.testing.assert_allclose(at_points(b.aircraft.lift), 0.5 * density * speed**2 * 0.45 * lift_coefficient,
+                               rtol=1e-12)
+    assert (simulation.summary["relative_difference"].dropna() < 5e-3).all(), simulation.summary
+    assert lift_coefficient.max() <= 1.3 * (1.0 + 1e-8)
+    stall_speed = np.sqrt(2.0 * 3.0 * 9.80665 / (density * 0.45 * 1.3))
+    assert (speed >= 1.2 * stall_speed * (1.0 - 1e-8)).all()
