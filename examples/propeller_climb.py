@@ -1,4 +1,6 @@
-"""Minimum-time climb to 100 m of a user-defined electric propeller UAV (run: python examples/propeller_climb.py).
+"""Minimum-time climb to 100 m of a user-defined electric propeller UAV.
+
+Run: ``python examples/propeller_climb.py``.
 
 The aircraft model is written here, outside the package, against the performance protocol of
 :mod:`uav_pyomo.dae.performance`: a ``build(block, flight)`` declaring ``lift``, ``drag``,
@@ -82,19 +84,21 @@ class PropellerUAV:
     motor_efficiency: float = 0.85
     battery_energy_J: float = 14.8 * 2.5 * 3600.0
 
-    def lift_coefficient(self, alpha):
-        """CL at angle of attack ``alpha`` (in radians; a float, an array or a dimensionless Pyomo
-        expression)."""
-        return self.zero_alpha_lift_coefficient + self.lift_curve_slope_per_rad * alpha
+    def aerodynamics(self, alpha, dynamic_pressure_area):
+        """(CL, lift, drag) from the angle of attack ``alpha`` (radians, as a float, an array or a
+        dimensionless Pyomo expression) and q S (N); numpy and Pyomo alike."""
+        lift_coefficient = self.zero_alpha_lift_coefficient + self.lift_curve_slope_per_rad * alpha
+        drag_coefficient = self.zero_lift_drag_coefficient + self.induced_drag_factor * lift_coefficient**2
+        return (lift_coefficient, dynamic_pressure_area * lift_coefficient,
+                dynamic_pressure_area * drag_coefficient)
 
-    def drag_coefficient(self, lift_coefficient):
-        """CD of the parabolic polar."""
-        return self.zero_lift_drag_coefficient + self.induced_drag_factor * lift_coefficient**2
-
-    def propeller_efficiency(self, speed_ratio, tanh):
-        """eta(V) = eta_max tanh(V / V_eta) from ``speed_ratio`` = V / V_eta (``tanh``: numpy's
-        or Pyomo's)."""
-        return self.peak_propeller_efficiency * tanh(speed_ratio)
+    def propulsion(self, throttle, airspeed, max_shaft_power, efficiency_speed, tanh):
+        """(thrust, battery power): T = eta_max tanh(V / V_eta) P_shaft / V, P_shaft / eta_motor,
+        with P_shaft = throttle P_max; floats and ``np.tanh``, or Pyomo components with units and
+        ``pyo.tanh``."""
+        shaft_power = throttle * max_shaft_power
+        efficiency = self.peak_propeller_efficiency * tanh(airspeed / efficiency_speed)
+        return efficiency * shaft_power / airspeed, shaft_power / self.motor_efficiency
 
     def build(self, block: pyo.Block, flight) -> None:
         """Declare the protocol's outputs on ``block`` for the points ``flight.nodes``."""
@@ -105,30 +109,29 @@ class PropellerUAV:
         block.battery_energy_capacity = pyo.Param(initialize=self.battery_energy_J, units=u.J)
         block.max_shaft_power = pyo.Param(initialize=self.max_shaft_power_W, units=u.W)
         block.efficiency_speed = pyo.Param(initialize=self.efficiency_speed_m_s, units=u.m / u.s)
-        block.lift_coefficient = pyo.Expression(
-            nodes, rule=lambda b, n: self.lift_coefficient(flight.angle_of_attack[n] / u.rad), doc="CL")
-        block.dynamic_pressure_area = pyo.Expression(
-            nodes, rule=lambda b, n: 0.5 * flight.density[n] * speed[n] ** 2 * b.reference_area, doc="q S (N)")
-        block.lift = pyo.Expression(nodes, rule=lambda b, n: b.dynamic_pressure_area[n] * b.lift_coefficient[n])
-        block.drag = pyo.Expression(
-            nodes, rule=lambda b, n: b.dynamic_pressure_area[n] * self.drag_coefficient(b.lift_coefficient[n]))
-        block.shaft_power = pyo.Expression(nodes, rule=lambda b, n: flight.throttle[n] * b.max_shaft_power)
-        block.thrust = pyo.Expression(nodes, rule=lambda b, n: self.propeller_efficiency(
-            speed[n] / b.efficiency_speed, pyo.tanh) * b.shaft_power[n] / speed[n])
-        block.battery_power = pyo.Expression(nodes, rule=lambda b, n: b.shaft_power[n] / self.motor_efficiency)
+
+        def aero(b, n, which):
+            q_area = 0.5 * flight.density[n] * speed[n] ** 2 * b.reference_area
+            return self.aerodynamics(flight.angle_of_attack[n] / u.rad, q_area)[which]
+
+        def propulsion(b, n, which):
+            return self.propulsion(flight.throttle[n], speed[n], b.max_shaft_power, b.efficiency_speed,
+                                   pyo.tanh)[which]
+
+        for which, name in enumerate(("lift_coefficient", "lift", "drag")):
+            block.add_component(name, pyo.Expression(nodes, rule=lambda b, n, i=which: aero(b, n, i)))
+        for which, name in enumerate(("thrust", "battery_power")):
+            block.add_component(name, pyo.Expression(nodes, rule=lambda b, n, i=which: propulsion(b, n, i)))
 
     def numpy_forces(self, altitude_m, airspeed_m_s, alpha_rad, throttle, *, battery_energy_used_J=0.0,
                      controls=None) -> Forces:
-        """The numpy twin of :meth:`build` (no extra controls; the battery state does not matter)."""
-        dynamic_pressure_area = 0.5 * isa_troposphere(altitude_m).density_kg_m3 * airspeed_m_s**2 \
-            * self.reference_area_m2
-        lift_coefficient = self.lift_coefficient(alpha_rad)
-        shaft_power = throttle * self.max_shaft_power_W
-        efficiency = self.propeller_efficiency(airspeed_m_s / self.efficiency_speed_m_s, np.tanh)
-        return Forces(dynamic_pressure_area * lift_coefficient,
-                      dynamic_pressure_area * self.drag_coefficient(lift_coefficient),
-                      efficiency * shaft_power / airspeed_m_s, shaft_power / self.motor_efficiency,
-                      self.mass_kg)
+        """The numpy twin of :meth:`build` (the protocol's arguments; this aircraft has no extra
+        controls and its performance does not depend on the battery state)."""
+        density = isa_troposphere(altitude_m).density_kg_m3
+        _, lift, drag = self.aerodynamics(alpha_rad, 0.5 * density * airspeed_m_s**2 * self.reference_area_m2)
+        thrust, battery_power = self.propulsion(throttle, airspeed_m_s, self.max_shaft_power_W,
+                                                self.efficiency_speed_m_s, np.tanh)
+        return Forces(lift, drag, thrust, battery_power, self.mass_kg)
 
 
 def build_problem(nfe: int = 20):

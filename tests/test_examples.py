@@ -98,13 +98,14 @@ def test_propeller_climb_flies_the_users_own_aircraft_model(capsys):
     assert climb.final("airspeed").value == pytest.approx(15.0, rel=1e-12)
     assert climb.final("flight_path_angle").value == pytest.approx(0.0, abs=1e-12)
     assert 15.0 < report.objective_value < 100.0 / 2.0  # faster than a 2 m/s climb
-    b, uav = climb.block, module.PropellerUAV()
+    b = climb.block
     points = list(b.aircraft_points)
 
     def at_points(component):
         return np.array([pyo.value(component[n]) for n in points])
 
-    speed, alpha, throttle = (at_points(b.component(name)) for name in ("airspeed", "angle_of_attack", "throttle"))
+    speed, alpha, throttle = (at_points(b.component(name))
+                              for name in ("airspeed", "angle_of_attack", "throttle"))
     density = at_points(b.atmosphere.density)
     shaft_power = throttle * 300.0
     thrust = 0.8 * np.tanh(speed / 13.6) * shaft_power / speed
