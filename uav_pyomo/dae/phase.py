@@ -550,37 +550,42 @@ class Phase:
             raise ValueError(f"require_path: points='tau' takes a state or control "
                              f"{self.state_names + CONTROL_NAMES}, not {quantity!r}; the aircraft "
                              f"and atmosphere outputs exist at points='aircraft' only")
-        _check_requirement("require_path", equal, lower, upper)
-        label = self._requirement_label("require_path", quantity, label)
-        quantity_at = self._quantity_getter("require_path", quantity, "path")
-        name = self._free_name(f"path_{label}")
-        text = _bounds_text(label, equal, lower, upper)
-        b.add_component(name, pyo.Constraint(
-            index, rule=lambda _, t: _bounded(quantity_at(t), equal, lower, upper),
-            doc=f"{text} at every {points} point (SI units)"))
-        self._user_path_limits[name] = (label, lower if equal is None else equal,
-                                        upper if equal is None else equal,
-                                        _si_text(quantity_at(index.first())))
-        return b.component(name)
+        label, quantity_at, constraint = self._add_requirement(
+            "require_path", "path", quantity, label, (equal, lower, upper), index=index, where=points)
+        self._user_path_limits[constraint.local_name] = (
+            label, lower if equal is None else equal, upper if equal is None else equal,
+            _si_text(quantity_at(index.first())))
+        return constraint
 
     def _require_at(self, t, end: str, quantity, equal, lower, upper, label) -> pyo.Constraint:
-        caller = f"require_{end}"
-        _check_requirement(caller, equal, lower, upper)
-        label = self._requirement_label(caller, quantity, label)
-        expr = self._quantity_getter(caller, quantity, end)(t)
-        name = self._free_name(f"{end}_{label}")
-        text = _bounds_text(label, equal, lower, upper)
-        self.block.add_component(name, pyo.Constraint(
-            expr=_bounded(expr, equal, lower, upper), doc=f"{text} at the {end} point (SI units)"))
-        return self.block.component(name)
+        return self._add_requirement(f"require_{end}", end, quantity, label, (equal, lower, upper),
+                                     point=t, where=end)[2]
 
-    @staticmethod
-    def _requirement_label(caller: str, quantity, label):
-        if callable(quantity):
-            if label is None:
-                raise ValueError(f"{caller}: a callable quantity needs a label")
-            return label
-        return label or quantity
+    def _add_requirement(self, caller: str, prefix: str, quantity, label, bounds, *, where: str,
+                         point=None, index=None):
+        """Add ``<prefix>_<label>``: ``quantity`` within ``bounds`` = (equal, lower, upper), at
+        ``point`` (a scalar constraint, ``where`` naming the end) or at every point of ``index``
+        (``where`` naming the points). Returns (label, ``t -> expression``, the constraint)."""
+        equal, lower, upper = bounds
+        _check_requirement(caller, equal, lower, upper)
+        if callable(quantity) and label is None:
+            raise ValueError(f"{caller}: a callable quantity needs a label")
+        label = label or quantity
+        quantity_at = self._quantity_getter(caller, quantity, where)
+        name = f"{prefix}_{label}"
+        text = _bounds_text(label, equal, lower, upper)
+        if index is None:
+            expr = quantity_at(point)  # before the name check: a quantity missing there fails first
+            constraint = pyo.Constraint(expr=_bounded(expr, equal, lower, upper),
+                                        doc=f"{text} at the {where} point (SI units)")
+        else:
+            constraint = pyo.Constraint(
+                index, rule=lambda _, t: _bounded(quantity_at(t), equal, lower, upper),
+                doc=f"{text} at every {where} point (SI units)")
+        if self.block.component(name) is not None:
+            raise ValueError(f"{self.block.name} already has a constraint {name!r}; give another label")
+        self.block.add_component(name, constraint)
+        return label, quantity_at, constraint
 
     def _quantity_getter(self, caller: str, quantity, where: str):
         """``t -> expression`` of ``quantity`` (a name or ``rule(block, t)``); a name is checked
@@ -592,11 +597,6 @@ class Phase:
                             f"{type(quantity).__name__}")
         self._quantity_component(quantity)
         return lambda t: self._quantity_at(quantity, t, where)
-
-    def _free_name(self, name: str) -> str:
-        if self.block.component(name) is not None:
-            raise ValueError(f"{self.block.name} already has a constraint {name!r}; give another label")
-        return name
 
     def _quantity_component(self, name: str):
         """The indexed component of a state, control or aircraft/atmosphere output ``name``."""
