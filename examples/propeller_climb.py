@@ -68,7 +68,7 @@ class PropellerUAV:
     motor_efficiency : float
         eta_motor = 0.85: a brushless outrunner and its ESC near their design current.
     battery_energy_J : float
-        4S 2.5 Ah lithium-polymer pack (14.8 V): 37 Wh = 133 kJ.
+        A 4S 5 Ah lithium-polymer pack (14.8 V, 0.55 kg at 135 Wh/kg): 74 Wh = 266 kJ.
     """
 
     mass_kg: float = 3.0
@@ -82,7 +82,7 @@ class PropellerUAV:
     peak_propeller_efficiency: float = 0.8
     efficiency_speed_m_s: float = 13.6
     motor_efficiency: float = 0.85
-    battery_energy_J: float = 14.8 * 2.5 * 3600.0
+    battery_energy_J: float = 14.8 * 5.0 * 3600.0
 
     def aerodynamics(self, alpha, dynamic_pressure_area):
         """(CL, lift, drag) from the angle of attack ``alpha`` (radians, as a float, an array or a
