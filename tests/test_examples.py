@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +15,11 @@ OPTIMUM = json.loads((Path(__file__).parent / "data" / "oas_optimization.json").
 
 
 def load_example(name):
-    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    """Import ``examples/<name>.py`` as a module, registered in ``sys.modules`` as a script run
+    is (dataclasses with postponed annotations look their module up there)."""
+    spec = importlib.util.spec_from_file_location(f"example_{name}", EXAMPLES / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
     spec.loader.exec_module(module)
     return module
 
