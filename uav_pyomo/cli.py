@@ -62,11 +62,17 @@ class BadInput(Exception):
 def _add_run_arguments(run: argparse.ArgumentParser, *, script: str | None = None) -> None:
     """The ``run`` options; a per-objective ``script`` makes --problem and --out optional."""
     if script is None:
-        run.add_argument("--problem", required=True, choices=PROBLEM_CHOICES,
+        run.add_argument("--problem", choices=PROBLEM_CHOICES,
                          help="dp: design, baseline trajectory; tp: trajectory, baseline "
-                         "aircraft; dtp: both free")
-        run.add_argument("--objective", required=True, choices=OBJECTIVE_CHOICES,
-                         help="min-energy (climb), min-time (climb; not dp), max-range (cruise)")
+                         "aircraft; dtp: both free (required without --study)")
+        run.add_argument("--objective", choices=OBJECTIVE_CHOICES,
+                         help="min-energy (climb), min-time (climb; not dp), max-range (cruise), "
+                         "min-energy-level (level leg) (required without --study)")
+        run.add_argument("--study", metavar="FILE_OR_NAME",
+                         help="a study description (TOML) stating problem, objective, resolution, "
+                         "free design, components and overrides: a file or a shipped name "
+                         f"({', '.join(_shipped_study_names())}); --nfe, --mesh, --start and "
+                         "--set given with it override its values")
         run.add_argument("--out", required=True, metavar="DIR", help="results folder to create")
     else:
         run.add_argument("--problem", choices=PROBLEM_CHOICES,
@@ -89,7 +95,7 @@ def _add_run_arguments(run: argparse.ArgumentParser, *, script: str | None = Non
                      help=f"wing mesh: chordwise nodes in [{WING_NUM_X_RANGE[0]}, "
                      f"{WING_NUM_X_RANGE[1]}] and odd full-span spanwise nodes in "
                      f"[{WING_NUM_Y_RANGE[0]}, {WING_NUM_Y_RANGE[1]}] (default: 3 11)")
-    run.add_argument("--start", choices=START_CHOICES, default="auto",
+    run.add_argument("--start", choices=START_CHOICES, default=None if script is None else "auto",
                      help="initialization's start: coarse (the same problem solved first at the "
                      "default mesh and grid), polar (the polar aircraft's trajectory optimum), "
                      "auto (default: coarse when the wing mesh is finer than the default)")
@@ -217,11 +223,10 @@ def _print_summary(record, printer: _Printer) -> None:
         printer.line(f"  {key:<{width}}  {value}")
 
 
-def _resource_check(options: RunOptions, objective: str, force: bool, printer: _Printer) -> None:
-    from uav_pyomo.scenarios.problems import ScenarioOptions
+def _resource_check(scenario_options, objective: str, force: bool, printer: _Printer) -> None:
     from uav_pyomo.scenarios.resolution import available_memory_GB
 
-    estimate = ScenarioOptions.from_run_options(options).estimate(objective)
+    estimate = scenario_options.estimate(objective)
     available = available_memory_GB()
     if not printer.quiet:
         printer.line(f"uav-pyomo: {estimate.text()}"
@@ -231,13 +236,17 @@ def _resource_check(options: RunOptions, objective: str, force: bool, printer: _
                        "available; choose a coarser mesh or grid, or pass --force to try anyway")
 
 
-def _prepare(args) -> tuple[list, dict, dict, RunOptions, str]:
-    """Everything checked before a build: (problems, builders, configs, options, objective)."""
+def _prepare(args) -> tuple[list, dict, dict, RunOptions, object, str]:
+    """Everything checked before a build: (problems, builders, configs, run options, scenario
+    options, objective)."""
+    from uav_pyomo.scenarios.problems import ScenarioOptions
     from uav_pyomo.scenarios.registry import default_registry
 
-    registry = args.registry if args.registry is not None else default_registry()
     options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
-                         start=args.start, free_design=args.free_design)
+                         start=args.start or "auto", free_design=args.free_design)
+    if args.study is not None:
+        return _prepare_study(args, options)
+    registry = args.registry if args.registry is not None else default_registry()
     problem, objective = canonical_names(args.problem, args.objective)
     if args.compare:
         problems = posable_problems(objective)
@@ -250,7 +259,43 @@ def _prepare(args) -> tuple[list, dict, dict, RunOptions, str]:
                                                "mission.objective": objective})
         for p in problems
     }
-    return problems, builders, configs, options, objective
+    return problems, builders, configs, options, ScenarioOptions.from_run_options(options), objective
+
+
+def _shipped_study_names() -> list[str]:
+    from uav_pyomo.studies import shipped_studies
+
+    return list(shipped_studies())
+
+
+def _prepare_study(args, flags: RunOptions) -> tuple[list, dict, dict, RunOptions, object, str]:
+    """:func:`_prepare` for ``--study`` (``flags``: the checked resolution options; those
+    given override the study's)."""
+    from uav_pyomo.scenarios.study_description import load_study
+
+    try:
+        study = load_study(args.study).with_resolution(nfe=flags.nfe, wing_mesh=flags.mesh,
+                                                       start=args.start)
+    except ConfigError as err:
+        raise BadInput(f"--study {args.study}: {err}") from None
+    config = study.config(load_config(args.config), _overrides(args.overrides))
+    p = study.problem
+    return ([p], {p: study.builder()}, {p: config}, study.run_options(), study.scenario_options(),
+            study.objective)
+
+
+def _check_run_arguments(parser: argparse.ArgumentParser, args) -> None:
+    """``run`` needs --problem and --objective, or --study without them (argparse's exit 2)."""
+    chosen = {"--problem": args.problem, "--objective": args.objective,
+              "--free-design": args.free_design, "--compare": args.compare or None}
+    if args.study is None:
+        missing = [flag for flag in ("--problem", "--objective") if chosen[flag] is None]
+        if missing:
+            parser.error(f"the following arguments are required: {', '.join(missing)} (or --study)")
+        return
+    given = [flag for flag, value in chosen.items() if value is not None]
+    if given:
+        parser.error(f"{', '.join(given)}: not with --study (the study description states it)")
 
 
 def _run(args, stream) -> int:
@@ -259,8 +304,8 @@ def _run(args, stream) -> int:
 
     printer = _Printer(stream, args.quiet, args.verbose)
     try:
-        problems, builders, configs, options, objective = _prepare(args)
-        _resource_check(options, objective, args.force, printer)
+        problems, builders, configs, options, scenario_options, objective = _prepare(args)
+        _resource_check(scenario_options, objective, args.force, printer)
         target = check_target(args.out, args.overwrite)
         lock = ResultsLock(target)
     except ConfigError as err:
@@ -498,6 +543,8 @@ def main(argv: Sequence[str] | None = None, registry=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        if args.command == "run":
+            _check_run_arguments(parser, args)
     except SystemExit as exit_:  # argparse has printed the usage, the error or the version
         return int(exit_.code) if exit_.code is not None else EXIT_OPTIMAL
     args.registry = registry
@@ -529,7 +576,7 @@ def objective_script(objective: str, argv: Sequence[str] | None = None, registry
         args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     except SystemExit as exit_:
         return int(exit_.code) if exit_.code is not None else EXIT_OPTIMAL
-    args.command, args.objective, args.registry = "run", objective, registry
+    args.command, args.objective, args.registry, args.study = "run", objective, registry, None
     args.compare = args.problem is None
     if args.compare:
         args.problem = "dtp"

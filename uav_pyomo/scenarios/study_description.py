@@ -44,7 +44,6 @@ key path in the TOML (``components.propulsion``, ``overrides.wing.span_m``) and 
 from __future__ import annotations
 
 import dataclasses
-import importlib.resources
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -59,6 +58,7 @@ from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names
 from uav_pyomo.scenarios.resolution import check_free_design, check_nfe, check_wing_mesh
 from uav_pyomo.scenarios.run import RunRecord, prepare, run_problem
+from uav_pyomo.studies import shipped_studies
 
 #: The configuration keys a study sets through ``problem`` and ``objective``, not ``overrides``.
 MISSION_KEYS = ("mission.problem", "mission.objective")
@@ -417,12 +417,6 @@ class Study:
             out["level_leg"] = {k: v for k, v in dataclasses.asdict(self.level_leg).items() if v is not None}
         out["overrides"] = dict(self.overrides)
         return out
-
-
-def shipped_studies() -> dict[str, Path]:
-    """The descriptions shipped with the package (``uav_pyomo/studies/*.toml``), by name."""
-    folder = Path(str(importlib.resources.files("uav_pyomo") / "studies"))
-    return {path.stem: path for path in sorted(folder.glob("*.toml"))}
 
 
 def load_study(name_or_path: str | Path) -> Study:
