@@ -166,6 +166,13 @@ def _flat_overrides(table, prefix: str = "") -> dict:
     return out
 
 
+def _refuse_mission_keys(overrides: Mapping[str, object], prefix: str = "") -> None:
+    """ConfigError naming ``prefix<key>`` for a key of :data:`MISSION_KEYS` in ``overrides``."""
+    for key in MISSION_KEYS:
+        if key in overrides:
+            raise ConfigError(f"{prefix}{key}", overrides[key], "set by the study's problem and objective")
+
+
 def check_overrides(overrides: Mapping[str, object], base: UavConfig | None = None) -> None:
     """Validate configuration overrides through the configuration's own domains (on ``base``,
     default the shipped data).
@@ -176,10 +183,7 @@ def check_overrides(overrides: Mapping[str, object], base: UavConfig | None = No
         Naming ``overrides.<key>`` for an unknown key, a value outside its domain, or a key the
         study sets itself (:data:`MISSION_KEYS`).
     """
-    for key in overrides:
-        if key in MISSION_KEYS:
-            raise ConfigError(f"overrides.{key}", overrides[key],
-                              "set by the study's problem and objective")
+    _refuse_mission_keys(overrides, "overrides.")
     try:
         (base or load_config()).with_overrides(overrides)
     except ConfigError as err:
@@ -279,9 +283,7 @@ class Study:
         overrides, then ``overrides`` (e.g. the command line's ``--set``), and the mission's
         problem and objective set to the study's."""
         extra = dict(overrides or {})
-        for key in MISSION_KEYS:
-            if key in extra:
-                raise ConfigError(key, extra[key], "set by the study's problem and objective")
+        _refuse_mission_keys(extra)
         base = base if base is not None else load_config()
         return base.with_overrides({**dict(self.overrides), **extra, "mission.problem": self.problem,
                                     "mission.objective": self.objective})
