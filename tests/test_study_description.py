@@ -190,3 +190,30 @@ def test_the_shipped_dtp_min_energy_description_gives_the_flags_optimum():
         assert pyo.check_optimal_termination(results)
         assert_kkt(scenario.model, results)
     assert by_study.objective_value() == pytest.approx(direct.objective_value(), rel=1e-9)
+
+
+def test_the_wheel_ships_the_descriptions():
+    import tomllib
+
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    setuptools = project["tool"]["setuptools"]
+    assert "uav_pyomo.studies" in setuptools["packages"]
+    assert setuptools["package-data"]["uav_pyomo.studies"] == ["*.toml"]
+
+
+@pytest.mark.slow
+def test_run_with_a_shipped_study_writes_an_optimal_folder_at_the_flags_resolution(tmp_path):
+    import json
+
+    out = tmp_path / "tp"
+    assert main(["run", "--study", "tp_min_energy", "--nfe", "4", "--mesh", "2", "7", "--quiet",
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"]["optimal"] and summary["kkt"]["passed"]
+    configuration = json.loads((out / "configuration.json").read_text())
+    assert configuration["mission"]["problem"] == "TP"
+    record = load_study("tp_min_energy").with_resolution(**COARSE).run()
+    assert record.outcome == "optimal"
+    assert summary["run_options"] == record.summary["run_options"]
+    assert (summary["run_options"]["nfe"], summary["run_options"]["wing_mesh"]) == ({"climb": 4}, [2, 7])
+    assert summary["objective"]["value"] == pytest.approx(record.summary["objective"]["value"], rel=1e-9)
