@@ -1,4 +1,6 @@
-"""Command line: ``uav-pyomo run --problem dtp --objective min-energy --out results/dtp``.
+"""Command line: ``uav-pyomo run --problem dtp --objective min-energy --out results/dtp``, or the
+same from a study description, ``uav-pyomo run --study dtp_min_energy --out results/dtp`` (a
+shipped name or a TOML file; :mod:`uav_pyomo.scenarios.study_description`).
 
 This module parses arguments and prints; the work is the run pipeline's
 (:func:`uav_pyomo.scenarios.run.run_problem`).
