@@ -1,7 +1,8 @@
 """Minimum energy for a 1 km level flight of a 7.2 kg wing-only UAV between 25 and 35 m/s.
 
-The study of issue 26, posed through the scenarios: the full aerostructure (vortex lattice, tube
-spar, section polars) at every collocation node of a level leg (objective ``min_energy_level``),
+A published design-and-trajectory study (OpenAeroStruct at every node of a Dymos trajectory),
+posed through the scenarios: the full aerostructure (vortex lattice, tube spar, section polars)
+at every collocation node of a level leg (objective ``min_energy_level``),
 with
 
 - a wing-only aircraft (``tail=False``: pitch trim not modelled) on a 3 m x 0.45 m straight wing,
