@@ -22,6 +22,10 @@ Objectives (``uav_pyomo.config.OBJECTIVES``):
   over a given distance at constant altitude, from steady flight at a free airspeed within the
   leg's bounds to steady flight at the same airspeed (no kinetic-energy credit), duration free.
 
+``ScenarioOptions(objective_spec=...)`` (:class:`~uav_pyomo.scenarios.objectives.ObjectiveSpec`)
+replaces the figure of merit of the objective's mission: a weighted sum of energy and time, or
+any state (or the duration) at the phase's end; the objective name still states the mission.
+
 In every problem, at every node: alpha, throttle and the horizontal-tail incidence are free (in
 DP they follow from the prescribed path), the aircraft is trimmed, stresses are within the
 allowable, and the sizing manoeuvre (:mod:`uav_pyomo.scenarios.airframe`) holds. The battery state
@@ -49,6 +53,7 @@ from uav_pyomo.dae.transcription import TranscriptionConfig
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, Airframe, AirframeOptions
 from uav_pyomo.scenarios.initialization import StageLog, initialize_scenario
 from uav_pyomo.scenarios.legs import LevelLeg
+from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.registry import (
     START_CHOICES,
     RunOptions,
@@ -105,6 +110,9 @@ class ScenarioOptions:
         airspeed start this one; ``auto`` (default), ``coarse`` when the wing mesh is finer
         than the default in either direction, else ``polar`` (why: benchmarks/TUNING.md,
         "Coarse start").
+    objective_spec : ObjectiveSpec or None
+        What is minimised or maximised over the objective's mission (None: the built-in
+        objective's own figure of merit).
     """
 
     nfe: int | None = None
@@ -112,6 +120,7 @@ class ScenarioOptions:
     airframe: AirframeOptions = field(default_factory=AirframeOptions)
     start: str = "auto"
     level_leg: LevelLeg = field(default_factory=LevelLeg)
+    objective_spec: ObjectiveSpec | None = None
 
     def __post_init__(self):
         if self.nfe is not None:
@@ -122,6 +131,8 @@ class ScenarioOptions:
             raise ConfigError("start", self.start, f"allowed: {', '.join(START_CHOICES)}")
         if not isinstance(self.level_leg, LevelLeg):
             raise ConfigError("level_leg", self.level_leg, "must be a LevelLeg")
+        if self.objective_spec is not None and not isinstance(self.objective_spec, ObjectiveSpec):
+            raise ConfigError("objective_spec", self.objective_spec, "must be an ObjectiveSpec or None")
 
     @classmethod
     def from_run_options(cls, options: RunOptions) -> "ScenarioOptions":
@@ -379,15 +390,26 @@ class Scenario:
         else:
             phase.hold("airspeed", path.cruise_airspeed_m_per_s)
 
+    @property
+    def objective_units(self) -> str:
+        """Units of :meth:`objective_value` (``'-'``: dimensionless)."""
+        spec = self.options.objective_spec
+        return OBJECTIVE_UNITS[self.objective] if spec is None else spec.units
+
     def _objective(self) -> None:
         phase = self.phase
+        spec = self.options.objective_spec
+        if spec is not None:
+            expr, sense = spec.expression(phase)
+            set_objective(self.model, expr, sense, doc=f"objective: {spec.describe()}")
+            return
         if self.objective in ("min_energy", "min_energy_level"):
             expr, sense = phase.final("battery_energy_used"), "minimize"
         elif self.objective == "min_time":
             expr, sense = phase.block.duration, "minimize"
         else:
             expr, sense = phase.final("distance"), "maximize"
-        set_objective(self.model, expr, sense, doc=f"objective ({OBJECTIVE_UNITS[self.objective]})")
+        set_objective(self.model, expr, sense, doc=f"objective ({self.objective_units})")
 
     # ------------------------------------------------------------------ solve
     def solve(self, progress=None, options: dict | None = None):

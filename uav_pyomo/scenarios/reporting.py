@@ -54,7 +54,6 @@ from uav_pyomo.results.plots import (
 from uav_pyomo.results.tables import design_table
 from uav_pyomo.scenarios.airframe import SIZING
 from uav_pyomo.scenarios.flight_worthiness import altitude_figure, check_limits, span_figure
-from uav_pyomo.scenarios.problems import OBJECTIVE_UNITS
 from uav_pyomo.solver import ReverseTape
 
 JOULE_PER_WH = 3600.0
@@ -235,7 +234,9 @@ def scenario_tables(scenario) -> dict:
 
 def figure_title(scenario, what: str) -> str:
     """``"DTP, minimum climb energy: <what>"``: the problem and objective a figure shows."""
-    return f"{scenario.problem}, {OBJECTIVE_TITLES[scenario.objective]}: {what}"
+    spec = scenario.options.objective_spec
+    title = OBJECTIVE_TITLES[scenario.objective] if spec is None else spec.describe()
+    return f"{scenario.problem}, {title}: {what}"
 
 
 def _spanwise_node_labels(scenario, trajectory: pd.DataFrame) -> dict:
@@ -303,9 +304,11 @@ def scenario_summary(scenario) -> dict:
         # every limit the phase enforces at its points, with value and unit (NaN: no bound)
         "path_limits": phase.path_limits().to_dict("records"),
     }
+    if scenario.options.objective_spec is not None:
+        summary["objective_spec"] = scenario.options.objective_spec.to_dict()
     if scenario.coarse_objective is not None:
         summary["coarse_start_objective"] = {"value": scenario.coarse_objective,
-                                             "units": OBJECTIVE_UNITS[scenario.objective]}
+                                             "units": scenario.objective_units}
     return summary
 
 

@@ -14,6 +14,10 @@ The TOML form (the shipped descriptions in ``uav_pyomo/studies/`` are commented 
     description = "..."
     problem = "DTP"                  # DP, TP or DTP
     objective = "min_energy"         # min_energy, min_time, max_range, min_energy_level
+    # or a table: the mission of a built-in objective and what is optimised over it
+    # (uav_pyomo.scenarios.objectives.ObjectiveSpec), e.g.
+    # objective = {mission = "min_energy", kind = "weighted", energy_weight = 0.5, time_weight = 0.5}
+    # objective = {mission = "min_energy", kind = "final", quantity = "distance", sense = "maximize"}
 
     [resolution]                     # all optional
     nfe = 8                          # omitted: the phase's default grid
@@ -54,6 +58,7 @@ from uav_pyomo.config import ConfigError, UavConfig, load_config
 from uav_pyomo.dae.performance import ThrustControlPropulsion
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, AirframeOptions
 from uav_pyomo.scenarios.legs import LevelLeg
+from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names
 from uav_pyomo.scenarios.resolution import check_free_design, check_nfe, check_wing_mesh
@@ -199,7 +204,8 @@ class Study:
     problem : str
         ``'DP'``, ``'TP'`` or ``'DTP'`` (lower case accepted).
     objective : str
-        One of :data:`uav_pyomo.config.OBJECTIVES` (hyphens accepted).
+        One of :data:`uav_pyomo.config.OBJECTIVES` (hyphens accepted): with ``objective_spec``,
+        the objective whose mission is flown.
     name : str
         Short name (the shipped descriptions: their file stem).
     description : str
@@ -216,6 +222,9 @@ class Study:
         The leg of ``min_energy_level`` (None: its defaults); only with that objective.
     overrides : tuple of (str, object)
         Configuration ``(dotted key, value)`` pairs, sorted by key, validated on the shipped data.
+    objective_spec : ObjectiveSpec or None
+        What is optimised over the objective's mission (None: the built-in objective's figure
+        of merit); in the TOML, the ``objective`` table's keys besides ``mission``.
 
     Raises
     ------
@@ -233,9 +242,15 @@ class Study:
     components: Components = field(default_factory=Components)
     level_leg: LevelLeg | None = None
     overrides: tuple[tuple[str, object], ...] = ()
+    objective_spec: ObjectiveSpec | None = None
 
     def __post_init__(self):
-        problem, objective = canonical_names(self.problem, self.objective)
+        try:
+            problem, objective = canonical_names(self.problem, self.objective)
+        except ConfigError as err:  # with a spec, the TOML names the mission objective.mission
+            if err.field != "objective" or self.objective_spec is None:
+                raise
+            raise ConfigError("objective.mission", err.value, err.allowed) from None
         object.__setattr__(self, "problem", problem)
         object.__setattr__(self, "objective", objective)
         for name in ("name", "description"):
@@ -243,6 +258,8 @@ class Study:
                 raise ConfigError(name, getattr(self, name), "must be a string")
         if not isinstance(self.resolution, Resolution):
             raise ConfigError("resolution", self.resolution, "must be a Resolution")
+        if self.objective_spec is not None and not isinstance(self.objective_spec, ObjectiveSpec):
+            raise ConfigError("objective", self.objective_spec, "must be an ObjectiveSpec or None")
         if not isinstance(self.components, Components):
             raise ConfigError("components", self.components, "must be a Components")
         if self.level_leg is not None and self.objective != LEVEL_LEG_OBJECTIVE:
@@ -269,7 +286,7 @@ class Study:
         airframe = self.components.airframe_options(wing_mesh=res.wing_mesh, free_design=self.free_design,
                                                     free_design_bounds=self.free_design_bounds)
         return ScenarioOptions(nfe=res.nfe, ncp=res.ncp, airframe=airframe, start=res.start,
-                               level_leg=self.level_leg or LevelLeg())
+                               level_leg=self.level_leg or LevelLeg(), objective_spec=self.objective_spec)
 
     def run_options(self) -> RunOptions:
         """The study's resolution as the run pipeline records it (its ``run_options``)."""
@@ -334,6 +351,7 @@ class Study:
         for key in ("problem", "objective"):
             if key not in data:
                 raise ConfigError(key, None, "required")
+        objective, spec = cls._objective_from(data["objective"])
         resolution_data = dict(data.get("resolution", {}))
         _check_keys(resolution_data, [f.name for f in dataclasses.fields(Resolution)], "resolution")
         components_data = dict(data.get("components", {}))
@@ -354,10 +372,23 @@ class Study:
         overrides = data.get("overrides", {})
         if not isinstance(overrides, Mapping):
             raise ConfigError("overrides", overrides, "must be a table of configuration key = value")
-        return cls(problem=data["problem"], objective=data["objective"], name=data.get("name", ""),
+        return cls(problem=data["problem"], objective=objective, objective_spec=spec, name=data.get("name", ""),
                    description=data.get("description", ""), resolution=Resolution(**resolution_data),
                    free_design=free, free_design_bounds=bounds, components=Components(**components_data),
                    level_leg=level_leg, overrides=tuple(_flat_overrides(overrides).items()))
+
+    @staticmethod
+    def _objective_from(value) -> tuple[str, ObjectiveSpec | None]:
+        """``objective`` -> (built-in objective, spec): a name, or a table with ``mission`` (the
+        built-in objective whose mission is flown) and the :class:`ObjectiveSpec` fields."""
+        if not isinstance(value, Mapping):
+            return value, None
+        table = dict(value)
+        if "mission" not in table:
+            raise ConfigError("objective.mission", None,
+                              "required in an objective table: the built-in objective whose mission is flown")
+        mission = table.pop("mission")
+        return mission, ObjectiveSpec.from_dict(table)
 
     @staticmethod
     def _free_design_from(table) -> tuple[tuple[str, ...] | None, dict]:
@@ -410,8 +441,10 @@ class Study:
                       "thrust_control": dataclasses.asdict(comp.thrust_control)}
         if comp.fixed_mass_kg is not None:
             components["fixed_mass_kg"] = comp.fixed_mass_kg
+        objective = self.objective if self.objective_spec is None \
+            else {"mission": self.objective, **self.objective_spec.to_dict()}
         out = {"name": self.name, "description": self.description, "problem": self.problem,
-               "objective": self.objective, "resolution": resolution, "components": components}
+               "objective": objective, "resolution": resolution, "components": components}
         if self.free_design is not None:
             bounds = {name: [lower, upper] for name, lower, upper in self.free_design_bounds}
             out["free_design"] = {name: bounds.get(name, True) for name in self.free_design}

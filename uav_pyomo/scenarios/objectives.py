@@ -1,0 +1,153 @@
+"""Objectives beyond the built-in ones: a weighted sum of energy and time, or any state at the end.
+
+An :class:`ObjectiveSpec` states the figure of merit of a scenario; the built-in objective name
+the scenario is built with (``min_energy``, ...) still states the mission flown (phase, boundary
+conditions, initialization), the spec only replaces what is minimised or maximised
+(``ScenarioOptions(objective_spec=...)``; in a study description the ``objective`` table).
+
+``kind = "weighted"``: ``J = w_E E / E_ref + w_t t / t_ref`` with E the battery energy used over
+the phase (J) and t its duration (s), dimensionless, minimised. The reference scales make the
+weights comparable: with the defaults (10 kJ, 60 s, the order of the default climb's optima)
+equal weights trade a tenth of the energy against a tenth of the time. The same objective times
+``E_ref / w_E`` is ``E + P t`` with ``P = (w_t / t_ref) / (w_E / E_ref)`` (W), the power one second
+of flight is worth: the weights state that price of time. A weighted form is kept rather than
+``E + P t`` because ``w_E = 0`` reaches the minimum-time end, which no finite P does; as the
+weights go from energy to time the optima trace the energy-time Pareto front of the mission.
+
+``kind = "final"``: a state at the phase's end (tau = 1), one of :data:`FINAL_QUANTITIES`, or
+the phase's duration, minimised or maximised in its own SI units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import pyomo.environ as pyo
+
+from uav_pyomo.config import ConfigError
+
+u = pyo.units
+
+#: What ``kind = "final"`` may take at the phase's end, with the units it is reported in.
+FINAL_QUANTITIES = {"battery_energy_used": "J", "distance": "m", "altitude": "m", "airspeed": "m/s",
+                    "flight_path_angle": "rad", "duration": "s"}
+OBJECTIVE_KINDS = ("weighted", "final")
+SENSES = ("minimize", "maximize")
+
+
+def _positive_finite(value) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            and value > 0)
+
+
+@dataclass(frozen=True)
+class ObjectiveSpec:
+    """A scenario's figure of merit (see the module docstring).
+
+    Attributes
+    ----------
+    kind : str
+        ``'weighted'`` (energy and time) or ``'final'`` (a quantity at the phase's end).
+    sense : str
+        ``'minimize'`` or ``'maximize'``; a weighted sum is minimised only.
+    quantity : str or None
+        ``kind = 'final'`` only: one of :data:`FINAL_QUANTITIES`.
+    energy_weight, time_weight : float or None
+        ``kind = 'weighted'`` only: w_E, w_t >= 0, not both zero.
+    energy_ref_J : float
+        E_ref (J) of the weighted sum, > 0; default 10 kJ.
+    time_ref_s : float
+        t_ref (s) of the weighted sum, > 0; default 60 s.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``objective.<field>`` and what it allows.
+    """
+
+    kind: str
+    sense: str = "minimize"
+    quantity: str | None = None
+    energy_weight: float | None = None
+    time_weight: float | None = None
+    energy_ref_J: float = 1.0e4
+    time_ref_s: float = 60.0
+
+    def __post_init__(self):
+        if self.kind not in OBJECTIVE_KINDS:
+            raise ConfigError("objective.kind", self.kind, f"allowed: {', '.join(OBJECTIVE_KINDS)}")
+        if self.sense not in SENSES:
+            raise ConfigError("objective.sense", self.sense, f"allowed: {', '.join(SENSES)}")
+        for name in ("energy_ref_J", "time_ref_s"):
+            if not _positive_finite(getattr(self, name)):
+                raise ConfigError(f"objective.{name}", getattr(self, name), "a finite number > 0")
+        if self.kind == "final":
+            if self.quantity not in FINAL_QUANTITIES:
+                raise ConfigError("objective.quantity", self.quantity,
+                                  f"required with kind 'final'; allowed: {', '.join(FINAL_QUANTITIES)}")
+            for name in ("energy_weight", "time_weight"):
+                if getattr(self, name) is not None:
+                    raise ConfigError(f"objective.{name}", getattr(self, name), "only with kind 'weighted'")
+            return
+        if self.quantity is not None:
+            raise ConfigError("objective.quantity", self.quantity, "only with kind 'final'")
+        if self.sense != "minimize":
+            raise ConfigError("objective.sense", self.sense, "a weighted sum of energy and time is "
+                              "minimised: allowed: minimize")
+        weights = (self.energy_weight, self.time_weight)
+        for name, weight in zip(("energy_weight", "time_weight"), weights):
+            if not (weight == 0 or _positive_finite(weight)):
+                raise ConfigError(f"objective.{name}", weight,
+                                  "required with kind 'weighted': a finite number >= 0")
+        if not any(weights):
+            raise ConfigError("objective.energy_weight", self.energy_weight,
+                              "energy_weight and time_weight may not both be 0")
+
+    @property
+    def units(self) -> str:
+        """Units of the objective's value (``'-'``: the dimensionless weighted sum)."""
+        return "-" if self.kind == "weighted" else FINAL_QUANTITIES[self.quantity]
+
+    def expression(self, phase):
+        """The objective's Pyomo expression on ``phase`` (:class:`uav_pyomo.dae.phase.Phase`) and
+        its sense."""
+        duration = phase.block.duration
+        if self.kind == "weighted":
+            energy = phase.final("battery_energy_used")
+            return (self.energy_weight * energy / (self.energy_ref_J * u.J)
+                    + self.time_weight * duration / (self.time_ref_s * u.s)), self.sense
+        if self.quantity == "duration":
+            return duration, self.sense
+        return phase.final(self.quantity), self.sense
+
+    def describe(self) -> str:
+        """The objective in words, e.g. ``'maximize final airspeed (m/s)'``."""
+        if self.kind == "weighted":
+            return (f"minimize {self.energy_weight:g} E / {self.energy_ref_J:g} J + "
+                    f"{self.time_weight:g} t / {self.time_ref_s:g} s")
+        what = "duration" if self.quantity == "duration" else f"final {self.quantity}"
+        return f"{self.sense} {what} ({self.units})"
+
+    def to_dict(self) -> dict:
+        """The fields that apply to the kind (the form :meth:`from_dict` reads back)."""
+        skip = ("energy_weight", "time_weight", "energy_ref_J", "time_ref_s") if self.kind == "final" \
+            else ("quantity",)
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
+
+    @classmethod
+    def from_dict(cls, data) -> "ObjectiveSpec":
+        """The spec of a table of its fields.
+
+        Raises
+        ------
+        ConfigError
+            Naming ``objective.<key>`` for an unknown key or a bad value.
+        """
+        allowed = [f.name for f in fields(cls)]
+        for key in data:
+            if key not in allowed:
+                raise ConfigError(f"objective.{key}", data[key], f"unknown key; allowed: {', '.join(allowed)}")
+        if "kind" not in data:
+            raise ConfigError("objective.kind", None, f"required; allowed: {', '.join(OBJECTIVE_KINDS)}")
+        return cls(**data)
