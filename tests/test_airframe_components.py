@@ -1,6 +1,7 @@
-"""The airframe's components on and off (``AirframeOptions.tail``, ``sizing``, ``propulsion``,
-``fixed_mass_kg``): validation, what is built, and a wing-only thrust-control climb solved to a
-certified optimum at a coarse setting (wing 2 x 7, 4 elements)."""
+"""The airframe's components on and off (``AirframeOptions.tail``, ``trim``, ``sizing``,
+``propulsion``, ``fixed_mass_kg``): validation, what is built, and a wing-only thrust-control
+climb and an untrimmed climb solved to certified optima at a coarse setting (wing 2 x 7, 4
+elements)."""
 
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ def coarse(**airframe) -> ScenarioOptions:
     ("propulsion", "jet", "'electric', 'thrust_control'"),
     ("fixed_mass_kg", -1.0, "allowed range"),
     ("thrust_control", 3.0, "ThrustControlPropulsion"),
+    ("trim", "yes", "allowed: None (as tail), True, False"),
 ])
 def test_each_component_option_is_checked_by_name(field, value, words):
     with pytest.raises(ConfigError, match=field) as err:
@@ -101,6 +103,47 @@ def test_the_default_airframe_keeps_every_component(config):
     assert scenario.phase.block.aircraft.component("battery_current") is not None
     # the flight mass is the mass balance's
     assert pyo.value(b.flight_mass) == pytest.approx(pyo.value(b.mass.total_mass), rel=1e-15)
+
+
+def test_trim_needs_the_tail_and_defaults_to_it():
+    with pytest.raises(ConfigError, match="trim.*needs the tail"):
+        AirframeOptions(tail=False, trim=True)
+    assert AirframeOptions().trimmed and not AirframeOptions(tail=False).trimmed
+    assert not AirframeOptions(trim=False).trimmed
+
+
+def test_an_untrimmed_tail_is_built_at_a_fixed_incidence_without_trim_rows(config):
+    scenario = Scenario(config, "TP", "min_energy", coarse(trim=False))
+    airframe = scenario.airframe
+    b = airframe.block
+    assert b.component("trim") is None
+    # the tail is there: surface, spar and static margin (its twins follow their bases)
+    assert b.aero.component("tail") is not None and b.component("tail_spar_mass_link") is not None
+    assert b.component("static_margin") is not None
+    incidence = b.aero.tail_incidence
+    for c in airframe.flown_conditions:
+        assert incidence[c].fixed and incidence[c].value == 0.0, c
+    for twin in airframe.twins.values():
+        assert not incidence[twin].fixed
+    # no trim margin: the only incidence bounds are on the (free) twins, which have none
+    assert all(incidence[c].lb is None and incidence[c].ub is None for c in airframe.twins.values())
+    assert not any("tail incidence" in r.name for r in scenario.requirements())
+
+
+@pytest.mark.slow
+def test_an_untrimmed_climb_is_a_certified_optimum_with_an_unbalanced_moment(config):
+    scenario = Scenario(config, "TP", "min_energy", coarse(trim=False))
+    scenario.initialize()
+    results = scenario.solve()
+    assert check_optimal_termination(results)
+    assert_kkt(scenario.model, results)
+    vlm = scenario.airframe.block.aero.vlm
+    weight_chord = pyo.value(scenario.airframe.block.flight_mass) * STANDARD_GRAVITY_M_PER_S2 \
+        * pyo.value(scenario.airframe.block.aero.wing.root_chord)
+    moments = [abs(pyo.value(vlm.pitching_moment[c])) for c in scenario.airframe.flown_conditions]
+    # nothing balances it: the moment about the CG is a sizeable fraction of weight x chord
+    assert max(moments) > 1e-3 * weight_chord
+    assert scenario.flight_worthiness().values["min_trim_margin_deg"] > 0.0
 
 
 @pytest.fixture(scope="module")

@@ -35,7 +35,9 @@ Equations added by :meth:`Airframe.finalize` (per condition ``c``; node ``n`` of
 
 Components (issue 26; :class:`AirframeOptions`): without the tail (``tail=False``) there is no
 tail surface, tail spar, tail incidence, ``trim``, trim margin or static-margin twin (pitch trim
-is not modelled); without the sizing condition (``sizing=False``) none of the sizing equations
+is not modelled); with the tail but without trim (``trim=False``) the tail is built and flown at
+its configured incidence, no ``trim`` and no trim margin (the pitching moment is not balanced);
+without the sizing condition (``sizing=False``) none of the sizing equations
 below; ``propulsion='thrust_control'`` builds
 :class:`~uav_pyomo.dae.performance.ThrustControlPropulsion` instead of the electric chain (no
 battery block, no ``battery_mass_link``); ``fixed_mass_kg`` makes ``flight_mass`` (the mass the
@@ -188,6 +190,16 @@ class AirframeOptions:
         margin: pitch trim is not modelled (the aircraft is assumed trimmed by means outside
         the model, at no drag cost); the tail families cannot be freed (the default design
         list leaves them out). The mass balance keeps the configured empty mass.
+    trim : bool or None
+        Balance the pitching moment about the CG at every flown condition through a per-condition
+        tail incidence, kept ``tail_incidence_margin_deg`` inside its limits (the trim margin).
+        None (default): as ``tail`` (trimmed with the tail, no trim without it). False with the
+        tail: the tail is built (surface, spar, mass, lift, drag, static margin) and flown at a
+        fixed incidence, its configured ``tail.incidence_deg`` at every condition, with no trim
+        or trim-margin constraint: the pitching moment is not balanced, so the aircraft as
+        modelled would pitch; the tail's lift and drag are those of a tail that does not move.
+        Valid only as a study simplification (a trade in which pitch balance is assumed met by
+        means outside the model). True needs ``tail=True``.
     sizing : bool
         Build the n-g structural sizing pull-up (default True). False: no sizing condition;
         the stress limits then hold only at the flown conditions.
@@ -219,11 +231,17 @@ class AirframeOptions:
     propulsion: str = "electric"
     thrust_control: ThrustControlPropulsion = dataclasses.field(default_factory=ThrustControlPropulsion)
     fixed_mass_kg: float | None = None
+    trim: bool | None = None
 
     def __post_init__(self):
         for name in ("tail", "sizing", "design_sweep", "design_battery"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(name, getattr(self, name), "allowed: True, False")
+        if not isinstance(self.trim, (bool, type(None))):
+            raise ConfigError("trim", self.trim, "allowed: None (as tail), True, False")
+        if self.trim and not self.tail:
+            raise ConfigError("trim", self.trim, "True needs the tail (tail=True); allowed without "
+                              "it: None, False")
         if self.propulsion not in PROPULSION_CHOICES:
             raise ConfigError("propulsion", self.propulsion,
                               "allowed: " + ", ".join(repr(c) for c in PROPULSION_CHOICES))
@@ -256,6 +274,11 @@ class AirframeOptions:
         chosen |= {"wing_sweep"} if self.design_sweep else set()
         chosen |= {"battery_mass"} if self.design_battery else set()
         return tuple(name for name in DESIGN_VARIABLE_FAMILIES if name in chosen)
+
+    @property
+    def trimmed(self) -> bool:
+        """Whether the pitch trim and the trim margin are built (``trim``, None resolved)."""
+        return self.tail if self.trim is None else self.trim
 
     @property
     def resolved_tail_mesh(self) -> tuple[int, int]:
@@ -583,8 +606,11 @@ class Airframe:
         vlm.cd0.fix(cfg.drag.fuselage_cd0)
         for c in self.block.conditions:
             aero.load_factor[c].fix(cfg.mission.limits.load_factor if c == SIZING else 1.0)
-        if self.options.tail:
+        if self.options.trimmed:
             self._set_trim_margin()
+        elif self.options.tail:  # flown at the configured incidence (the twins follow their bases)
+            for c in self.flown_conditions:
+                aero.tail_incidence[c].fix(0.0)
 
     def _set_trim_margin(self) -> None:
         """Tail incidence bounds at every condition: ``tail_incidence_margin_deg`` inside the
@@ -667,7 +693,7 @@ class Airframe:
                                                  doc="pitching moments about the CG")
         vlm.moment_reference[1].fix(0.0)
         vlm.moment_reference[2].fix(0.0)
-        if self.options.tail:
+        if self.options.trimmed:
             b.trim = pyo.Constraint(self.flown_conditions, rule=lambda _, c: vlm.pitching_moment[c] == 0.0,
                                     doc="trimmed: pitching moment about the CG is zero (not the twins)")
 
@@ -904,8 +930,8 @@ class Airframe:
         of the twins' links."""
         b = self.block
         sf = b.scaling_factor
-        for c in b.trim:
-            sf[b.trim[c]] = 1.0 / moment
+        for con in (b.trim.values() if self.options.trimmed else ()):
+            sf[con] = 1.0 / moment
         for con in b.static_margin.values():
             sf[con] = 1.0 / moment
         for (base, quantity), con in b.twin_condition_link.items():

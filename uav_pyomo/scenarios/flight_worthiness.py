@@ -187,7 +187,8 @@ def check_limits(scenario, values: dict, rel: float = 1e-6, rate_tol: float = 1e
     ``rel``: relative tolerance on each limit (IPOPT's bound relaxation and tolerance);
     ``rate_tol``: largest endpoint rate residual accepted. The static margin is checked where
     the NLP enforces it (the start and sizing twins) and reported everywhere. A wing-only
-    aircraft has neither trim nor static margin to check.
+    aircraft has neither trim nor static margin to check, an untrimmed one (``trim=False``) no
+    trim margin.
     """
     fw = scenario.config.mission.flight_worthiness
     phase_floor = scenario.phase.config.limits.altitude_min_m
@@ -195,7 +196,8 @@ def check_limits(scenario, values: dict, rel: float = 1e-6, rate_tol: float = 1e
     checks = [
         ("launch_airspeed_over_stall_speed", values["launch_airspeed_over_stall_speed"]
          >= fw.launch_stall_speed_factor * (1 - rel)),
-        ("min_trim_margin_deg", not tail or values["min_trim_margin_deg"] >= fw.tail_incidence_margin_deg - 1e-6),
+        # an untrimmed tail (AirframeOptions.trim=False) flies at a fixed incidence: no margin
+        ("min_trim_margin_deg", not scenario.airframe.options.trimmed or values["min_trim_margin_deg"] >= fw.tail_incidence_margin_deg - 1e-6),
         ("max_cl_over_cl_max", values["max_cl_over_cl_max"] <= 1.0 + rel),
         ("min_load_factor", values["min_load_factor"] >= fw.load_factor_min * (1 - rel)),
         ("max_load_factor", values["max_load_factor"] <= fw.load_factor_max * (1 + rel)),

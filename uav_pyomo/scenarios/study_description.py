@@ -31,6 +31,7 @@ The TOML form (the shipped descriptions in ``uav_pyomo/studies/`` are commented 
 
     [components]                     # all optional
     tail = true
+    trim = true                      # omitted: as tail; false: the tail at a fixed incidence
     sizing = true
     propulsion = "electric"          # or "thrust_control" with [components.thrust_control]
     fixed_mass_kg = 7.2              # omitted: the computed total mass
@@ -127,7 +128,10 @@ class Components:
     Attributes
     ----------
     tail : bool
-        Build the horizontal tail and per-node trim.
+        Build the horizontal tail (and, unless ``trim`` says otherwise, per-node trim).
+    trim : bool or None
+        Balance the pitching moment at every node by the tail incidence; None: as ``tail``;
+        False with the tail: the tail at a fixed incidence, the moment not balanced.
     sizing : bool
         Build the n-g sizing pull-up.
     propulsion : str
@@ -144,6 +148,7 @@ class Components:
     propulsion: str = "electric"
     thrust_control: ThrustControlPropulsion = field(default_factory=ThrustControlPropulsion)
     fixed_mass_kg: float | None = None
+    trim: bool | None = None
 
     def __post_init__(self):
         try:
@@ -153,7 +158,7 @@ class Components:
 
     def airframe_options(self, **resolution_and_design) -> AirframeOptions:
         """The :class:`AirframeOptions` of these components and the given other fields."""
-        return AirframeOptions(tail=self.tail, sizing=self.sizing, propulsion=self.propulsion,
+        return AirframeOptions(tail=self.tail, trim=self.trim, sizing=self.sizing, propulsion=self.propulsion,
                                thrust_control=self.thrust_control, fixed_mass_kg=self.fixed_mass_kg,
                                **resolution_and_design)
 
@@ -439,8 +444,9 @@ class Study:
         comp = self.components
         components = {"tail": comp.tail, "sizing": comp.sizing, "propulsion": comp.propulsion,
                       "thrust_control": dataclasses.asdict(comp.thrust_control)}
-        if comp.fixed_mass_kg is not None:
-            components["fixed_mass_kg"] = comp.fixed_mass_kg
+        for name in ("fixed_mass_kg", "trim"):
+            if getattr(comp, name) is not None:
+                components[name] = getattr(comp, name)
         objective = self.objective if self.objective_spec is None \
             else {"mission": self.objective, **self.objective_spec.to_dict()}
         out = {"name": self.name, "description": self.description, "problem": self.problem,
