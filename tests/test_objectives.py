@@ -10,6 +10,7 @@ from pyomo.environ import check_optimal_termination
 from pyomo.util.check_units import assert_units_consistent
 
 from uav_pyomo.config import ConfigError, load_config
+from uav_pyomo.results.tables import units_text
 from uav_pyomo.scenarios.airframe import AirframeOptions
 from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
@@ -65,7 +66,7 @@ def test_a_final_quantity_spec_builds_that_state_at_the_phase_end():
     model = scenario.model
     assert model.objective.sense == pyo.maximize
     assert model.objective_physical.expr is scenario.phase.final("airspeed")
-    assert scenario.objective_units == "m/s"
+    assert scenario.objective_units == "m/s" == units_text(model.objective.expr)
 
 
 @pytest.mark.slow  # builds a scenario
@@ -73,7 +74,7 @@ def test_the_weighted_sum_is_dimensionless_and_consistent_in_units():
     scenario = Scenario(load_config(), "TP", "min_energy", ScenarioOptions(objective_spec=weighted(0.5, 0.5), **COARSE))
     assert_units_consistent(scenario.model.objective_physical)
     assert pyo.units.get_units(scenario.model.objective_physical.expr) in (None, pyo.units.dimensionless)
-    assert scenario.objective_units == "-"
+    assert scenario.objective_units == "" == units_text(scenario.model.objective.expr)
 
 
 def _solved(objective: str, spec: ObjectiveSpec | None = None) -> Scenario:
@@ -92,24 +93,36 @@ def _energy_and_time(scenario: Scenario) -> tuple[float, float]:
 
 @pytest.fixture(scope="module")
 def climbs():
-    return {name: _energy_and_time(scenario) for name, scenario in [
-        ("min_energy", _solved("min_energy")), ("min_time", _solved("min_time")),
-        ("energy_end", _solved("min_energy", weighted(1.0, 0.0))),
-        ("time_end", _solved("min_energy", weighted(0.0, 1.0))),
-        ("middle", _solved("min_energy", weighted(0.5, 0.5)))]}
+    return {"min_energy": _solved("min_energy"), "min_time": _solved("min_time"),
+            "energy_end": _solved("min_energy", weighted(1.0, 0.0)),
+            "time_end": _solved("min_energy", weighted(0.0, 1.0)),
+            "middle": _solved("min_energy", weighted(0.5, 0.5))}
 
 
 @pytest.mark.slow
 def test_the_weighted_climb_ends_are_the_built_in_optima(climbs):
-    assert climbs["energy_end"][0] == pytest.approx(climbs["min_energy"][0], rel=1e-6)
-    assert climbs["time_end"][1] == pytest.approx(climbs["min_time"][1], rel=1e-6)
+    ends = {name: _energy_and_time(scenario) for name, scenario in climbs.items()}
+    assert ends["energy_end"][0] == pytest.approx(ends["min_energy"][0], rel=1e-6)
+    assert ends["time_end"][1] == pytest.approx(ends["min_time"][1], rel=1e-6)
 
 
 @pytest.mark.slow
 def test_a_mid_weight_lies_between_the_ends_in_energy_and_in_time(climbs):
-    (e_min, t_at_e_min), (e_at_t_min, t_min) = climbs["min_energy"], climbs["min_time"]
-    energy, time = climbs["middle"]
+    (e_min, t_at_e_min), (e_at_t_min, t_min) = _energy_and_time(climbs["min_energy"]), \
+        _energy_and_time(climbs["min_time"])
+    energy, time = _energy_and_time(climbs["middle"])
     # a real trade: the two ends differ by more than the solver's tolerance in both
     assert e_at_t_min > e_min * 1.01 and t_at_e_min > t_min * 1.01
     assert e_min < energy < e_at_t_min
     assert t_min < time < t_at_e_min
+    # and it is the weighted sum's value
+    assert climbs["middle"].objective_value() == pytest.approx(0.5 * energy / 1e4 + 0.5 * time / 60.0, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_the_summary_states_the_spec(climbs):
+    scenario = climbs["middle"]
+    summary = scenario.summary()
+    assert summary["objective_spec"] == scenario.options.objective_spec.to_dict()
+    assert summary["objective_name"] == "min_energy"
+    assert "objective_spec" not in climbs["min_energy"].summary()

@@ -106,8 +106,9 @@ class ObjectiveSpec:
 
     @property
     def units(self) -> str:
-        """Units of the objective's value (``'-'``: the dimensionless weighted sum)."""
-        return "-" if self.kind == "weighted" else FINAL_QUANTITIES[self.quantity]
+        """Units of the objective's value as ``summary.json`` writes them (``''``: the
+        dimensionless weighted sum)."""
+        return "" if self.kind == "weighted" else FINAL_QUANTITIES[self.quantity]
 
     def expression(self, phase):
         """The objective's Pyomo expression on ``phase`` (:class:`uav_pyomo.dae.phase.Phase`) and

@@ -392,7 +392,7 @@ class Scenario:
 
     @property
     def objective_units(self) -> str:
-        """Units of :meth:`objective_value` (``'-'``: dimensionless)."""
+        """Units of :meth:`objective_value` (``''``: dimensionless)."""
         spec = self.options.objective_spec
         return OBJECTIVE_UNITS[self.objective] if spec is None else spec.units
 
