@@ -117,6 +117,15 @@ def test_the_level_flight_description_poses_the_examples_study():
                                                             rel=1e-12)
 
 
+def test_an_untrimmed_tail_round_trips_and_reaches_the_airframe():
+    study = Study.from_dict({**BASE, "components": {"trim": False}})
+    assert study.to_dict()["components"]["trim"] is False
+    assert Study.from_dict(study.to_dict()) == study
+    options = study.scenario_options().airframe
+    assert options.tail and not options.trimmed
+    assert "trim" not in Study.from_dict(BASE).to_dict()["components"]  # None: as the tail
+
+
 def test_every_shipped_description_loads_and_round_trips():
     assert set(BUILT_IN) | {"level_flight_min_energy"} <= set(shipped_studies())
     for name in shipped_studies():
@@ -138,6 +147,10 @@ def test_every_shipped_description_loads_and_round_trips():
     ({"components": {"propulsion": "jet"}}, "components.propulsion", "'electric', 'thrust_control'"),
     ({"components": {"tail": "no"}}, "components.tail", "True, False"),
     ({"components": {"fixed_mass_kg": -1.0}}, "components.fixed_mass_kg", ""),
+    ({"components": {"tail": False, "trim": True}}, "components.trim", "needs the tail"),
+    ({"components": {"trim": "on"}}, "components.trim", "allowed: None (as tail), True, False"),
+    ({"objective": {"mission": "min_energy", "kind": "final", "quantity": "mass"}}, "objective.quantity",
+     "allowed: battery_energy_used, distance"),
     ({"components": {"wings": 2}}, "components.wings", "allowed: tail, sizing, propulsion"),
     ({"components": {"thrust_control": {"efficiency": 1.5}}}, "components.thrust_control.efficiency", ""),
     ({"components": {"thrust_control": {"power_W": 1.0}}}, "components.thrust_control.power_W",
