@@ -27,7 +27,8 @@ replaces the figure of merit of the objective's mission: a weighted sum of energ
 any state (or the duration) at the phase's end; the objective name still states the mission.
 
 In every problem, at every node: alpha, throttle and the horizontal-tail incidence are free (in
-DP they follow from the prescribed path), the aircraft is trimmed, stresses are within the
+DP they follow from the prescribed path), the aircraft is trimmed (unless
+``AirframeOptions.trim`` is False: the tail at a fixed incidence), stresses are within the
 allowable, and the sizing manoeuvre (:mod:`uav_pyomo.scenarios.airframe`) holds. The battery state
 of charge stays above its minimum and the current below the C-rate limit.
 
