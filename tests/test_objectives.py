@@ -36,6 +36,9 @@ def weighted(energy: float, time: float) -> ObjectiveSpec:
     ({"kind": "weighted", "energy_weight": 1.0, "time_weight": 0.0, "sense": "maximize"}, "objective.sense"),
     ({"kind": "weighted", "energy_weight": 1.0, "time_weight": 0.0, "time_ref_s": 0.0}, "objective.time_ref_s"),
     ({"kind": "weighted", "energy_weight": 1.0, "time_weight": 0.0, "quantity": "distance"}, "objective.quantity"),
+    ({"kind": "weighted", "energy_weight": False, "time_weight": 1.0}, "objective.energy_weight"),
+    ({"kind": "final", "quantity": ["distance"]}, "objective.quantity"),
+    ({"kind": "final", "quantity": "distance", "energy_ref_J": 5e3}, "objective.energy_ref_J"),
 ])
 def test_a_bad_spec_names_its_field(fields, path):
     with pytest.raises(ConfigError, match=path.replace(".", r"\.")):
@@ -49,6 +52,12 @@ def test_the_study_objective_table_round_trips_and_names_its_key_paths():
     assert study.objective_spec == ObjectiveSpec(kind="final", quantity="airspeed", sense="maximize")
     assert study.scenario_options().objective_spec == study.objective_spec
     assert Study.from_dict(study.to_dict()) == study
+    blend = Study.from_dict({"problem": "TP", "objective": {"mission": "min_energy", "kind": "weighted",
+                                                            "energy_weight": 1, "time_weight": 2}})
+    assert blend.to_dict()["objective"] == {"mission": "min_energy", "kind": "weighted", "sense": "minimize",
+                                            "energy_weight": 1, "time_weight": 2, "energy_ref_J": 1e4,
+                                            "time_ref_s": 60.0}
+    assert Study.from_dict(blend.to_dict()) == blend
     assert Study.from_dict({"problem": "TP", "objective": "min-time"}).objective_spec is None
     for table, path in [({"kind": "final", "quantity": "distance"}, "objective.mission"),
                         ({"mission": "max_speed", "kind": "final", "quantity": "distance"}, "objective.mission"),
@@ -57,6 +66,15 @@ def test_the_study_objective_table_round_trips_and_names_its_key_paths():
                          "objective.weight")]:
         with pytest.raises(ConfigError, match=path.replace(".", r"\.")):
             Study.from_dict({"problem": "TP", "objective": table})
+
+
+def test_the_objective_table_reads_from_toml(tmp_path):
+    path = tmp_path / "blend.toml"
+    path.write_text('problem = "TP"\n[objective]\nmission = "min_energy"\nkind = "weighted"\n'
+                    'energy_weight = 0.25\ntime_weight = 0.75\ntime_ref_s = 30.0\n')
+    study = Study.from_toml(path)
+    assert study.objective_spec == ObjectiveSpec(kind="weighted", energy_weight=0.25, time_weight=0.75,
+                                                 energy_ref_J=1e4, time_ref_s=30.0)
 
 
 @pytest.mark.slow  # builds a scenario

@@ -8,7 +8,8 @@ conditions, initialization), the spec only replaces what is minimised or maximis
 ``kind = "weighted"``: ``J = w_E E / E_ref + w_t t / t_ref`` with E the battery energy used over
 the phase (J) and t its duration (s), dimensionless, minimised. The reference scales make the
 weights comparable: with the defaults (10 kJ, 60 s, the order of the default climb's optima)
-equal weights trade a tenth of the energy against a tenth of the time. The same objective times
+equal weights trade a tenth of the energy against a tenth of the time (see the README for the
+default climb's optima). The same objective times
 ``E_ref / w_E`` is ``E + P t`` with ``P = (w_t / t_ref) / (w_E / E_ref)`` (W), the power one second
 of flight is worth: the weights state that price of time. A weighted form is kept rather than
 ``E + P t`` because ``w_E = 0`` reaches the minimum-time end, which no finite P does; as the
@@ -32,13 +33,16 @@ u = pyo.units
 #: What ``kind = "final"`` may take at the phase's end, with the units it is reported in.
 FINAL_QUANTITIES = {"battery_energy_used": "J", "distance": "m", "altitude": "m", "airspeed": "m/s",
                     "flight_path_angle": "rad", "duration": "s"}
+#: Reference scales of the weighted sum when none are given: the order of the default climb's
+#: optima (TP, default data: about 9.6-10.1 kJ and 15-19 s).
+DEFAULT_ENERGY_REF_J = 1.0e4
+DEFAULT_TIME_REF_S = 60.0
 OBJECTIVE_KINDS = ("weighted", "final")
 SENSES = ("minimize", "maximize")
 
 
-def _positive_finite(value) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-            and value > 0)
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 @dataclass(frozen=True)
@@ -55,10 +59,10 @@ class ObjectiveSpec:
         ``kind = 'final'`` only: one of :data:`FINAL_QUANTITIES`.
     energy_weight, time_weight : float or None
         ``kind = 'weighted'`` only: w_E, w_t >= 0, not both zero.
-    energy_ref_J : float
-        E_ref (J) of the weighted sum, > 0; default 10 kJ.
-    time_ref_s : float
-        t_ref (s) of the weighted sum, > 0; default 60 s.
+    energy_ref_J : float or None
+        ``kind = 'weighted'`` only: E_ref (J), > 0; None: :data:`DEFAULT_ENERGY_REF_J`.
+    time_ref_s : float or None
+        ``kind = 'weighted'`` only: t_ref (s), > 0; None: :data:`DEFAULT_TIME_REF_S`.
 
     Raises
     ------
@@ -71,22 +75,19 @@ class ObjectiveSpec:
     quantity: str | None = None
     energy_weight: float | None = None
     time_weight: float | None = None
-    energy_ref_J: float = 1.0e4
-    time_ref_s: float = 60.0
+    energy_ref_J: float | None = None
+    time_ref_s: float | None = None
 
     def __post_init__(self):
         if self.kind not in OBJECTIVE_KINDS:
             raise ConfigError("objective.kind", self.kind, f"allowed: {', '.join(OBJECTIVE_KINDS)}")
         if self.sense not in SENSES:
             raise ConfigError("objective.sense", self.sense, f"allowed: {', '.join(SENSES)}")
-        for name in ("energy_ref_J", "time_ref_s"):
-            if not _positive_finite(getattr(self, name)):
-                raise ConfigError(f"objective.{name}", getattr(self, name), "a finite number > 0")
         if self.kind == "final":
-            if self.quantity not in FINAL_QUANTITIES:
+            if not isinstance(self.quantity, str) or self.quantity not in FINAL_QUANTITIES:
                 raise ConfigError("objective.quantity", self.quantity,
                                   f"required with kind 'final'; allowed: {', '.join(FINAL_QUANTITIES)}")
-            for name in ("energy_weight", "time_weight"):
+            for name in ("energy_weight", "time_weight", "energy_ref_J", "time_ref_s"):
                 if getattr(self, name) is not None:
                     raise ConfigError(f"objective.{name}", getattr(self, name), "only with kind 'weighted'")
             return
@@ -97,9 +98,15 @@ class ObjectiveSpec:
                               "minimised: allowed: minimize")
         weights = (self.energy_weight, self.time_weight)
         for name, weight in zip(("energy_weight", "time_weight"), weights):
-            if not (weight == 0 or _positive_finite(weight)):
+            if not (_number(weight) and weight >= 0):
                 raise ConfigError(f"objective.{name}", weight,
                                   "required with kind 'weighted': a finite number >= 0")
+        for name, default in (("energy_ref_J", DEFAULT_ENERGY_REF_J), ("time_ref_s", DEFAULT_TIME_REF_S)):
+            value = getattr(self, name)
+            if value is None:
+                object.__setattr__(self, name, default)
+            elif not (_number(value) and value > 0):
+                raise ConfigError(f"objective.{name}", value, "None or a finite number > 0")
         if not any(weights):
             raise ConfigError("objective.energy_weight", self.energy_weight,
                               "energy_weight and time_weight may not both be 0")
@@ -131,10 +138,8 @@ class ObjectiveSpec:
         return f"{self.sense} {what} ({self.units})"
 
     def to_dict(self) -> dict:
-        """The fields that apply to the kind (the form :meth:`from_dict` reads back)."""
-        skip = ("energy_weight", "time_weight", "energy_ref_J", "time_ref_s") if self.kind == "final" \
-            else ("quantity",)
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
+        """The fields that apply to the kind, resolved (the form :meth:`from_dict` reads back)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
 
     @classmethod
     def from_dict(cls, data) -> "ObjectiveSpec":
