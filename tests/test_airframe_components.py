@@ -141,8 +141,9 @@ def test_an_untrimmed_climb_is_a_certified_optimum_with_an_unbalanced_moment(con
     weight_chord = pyo.value(scenario.airframe.block.flight_mass) * STANDARD_GRAVITY_M_PER_S2 \
         * pyo.value(scenario.airframe.block.aero.wing.root_chord)
     moments = [abs(pyo.value(vlm.pitching_moment[c])) for c in scenario.airframe.flown_conditions]
-    # nothing balances it: the moment about the CG is a sizeable fraction of weight x chord
-    assert max(moments) > 1e-3 * weight_chord
+    # nothing balances it: the moment about the CG is a sizeable fraction of weight x root chord
+    # (about 0.44 on the default data)
+    assert max(moments) > 0.1 * weight_chord
     assert scenario.flight_worthiness().values["min_trim_margin_deg"] > 0.0
 
 
