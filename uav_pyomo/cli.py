@@ -40,11 +40,13 @@ one results folder, with ``comparison.csv`` and ``comparison.md``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from collections.abc import Sequence
 
 from uav_pyomo import __version__
+from uav_pyomo.blocks.block_tools import DomainError
 from uav_pyomo.config import OBJECTIVES, PROBLEMS, ConfigError, load_config, parse_override
 from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names, posable_problems
 from uav_pyomo.scenarios.resolution import (DEFAULT_FREE_DESIGN, DESIGN_VARIABLE_FAMILIES, NFE_RANGE, WING_NUM_X_RANGE,
@@ -57,8 +59,115 @@ OBJECTIVE_CHOICES = tuple(o.replace("_", "-") for o in OBJECTIVES)
 MISSION_KEYS = {"mission.problem": "--problem", "mission.objective": "--objective"}
 
 
+#: The flag of each airframe component field (and of the thrust-control model's fields).
+COMPONENT_FLAGS = {"tail": "--no-tail", "trim": "--no-trim", "sizing": "--no-sizing",
+                   "propulsion": "--propulsion", "fixed_mass_kg": "--fixed-mass",
+                   "thrust_min_N": "--thrust-range", "thrust_max_N": "--thrust-range",
+                   "efficiency": "--thrust-efficiency"}
+PROPULSION_CHOICES = ("electric", "thrust-control")
+
+
 class BadInput(Exception):
     """Bad command-line input: the message names the argument or configuration field."""
+
+
+def _add_component_arguments(parser: argparse.ArgumentParser) -> None:
+    """The airframe components' options (``AirframeOptions``' tail, trim, sizing, propulsion,
+    fixed mass); each left out keeps the default airframe's (or a study description's) value."""
+    from uav_pyomo.dae.performance import ThrustControlPropulsion
+
+    thrust = ThrustControlPropulsion()
+    group = parser.add_argument_group(
+        "airframe components", "default: every component of the baseline airframe (with --study: "
+        "the description's); the README's 'Components' section says what each leaves out")
+    group.add_argument("--no-tail", dest="tail", action="store_const", const=False,
+                       help="a wing-only aircraft: no horizontal tail, tail spar, trim or static "
+                       "margin (the tail design variables cannot be freed)")
+    group.add_argument("--no-trim", dest="trim", action="store_const", const=False,
+                       help="build the tail but fly it at its configured incidence, the pitching "
+                       "moment not balanced (a study simplification)")
+    group.add_argument("--no-sizing", dest="sizing", action="store_const", const=False,
+                       help="no n-g sizing pull-up: stresses limited at the flown conditions only")
+    group.add_argument("--propulsion", choices=PROPULSION_CHOICES,
+                       help="electric (default): the battery, ESC, motor and propeller chain; "
+                       "thrust-control: thrust is the control, battery power thrust x speed / "
+                       "efficiency, no battery model")
+    group.add_argument("--thrust-range", type=float, nargs=2, metavar=("MIN_N", "MAX_N"),
+                       help="thrust bounds (N) of --propulsion thrust-control, MIN < MAX, MAX > 0, "
+                       f"in [-1e4, 1e4] (default: {thrust.thrust_min_N:g} {thrust.thrust_max_N:g})")
+    group.add_argument("--thrust-efficiency", type=float, metavar="ETA",
+                       help="overall efficiency of --propulsion thrust-control, in (0, 1] "
+                       f"(default: {thrust.efficiency:g})")
+    group.add_argument("--fixed-mass", type=float, metavar="KG", dest="fixed_mass_kg",
+                       help="the dynamics and the sizing pull-up fly this mass, in (0, 1000) kg "
+                       "(default: the computed total mass)")
+
+
+def _add_objective_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--minimize`` / ``--maximize``: the figure of merit over the objective's mission."""
+    from uav_pyomo.scenarios.objectives import FINAL_QUANTITIES
+
+    quantities = ", ".join(FINAL_QUANTITIES)
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--minimize", metavar="SPEC",
+                       help="what is minimised over the objective's mission (default: its own "
+                       "figure of merit): energy=W_E,time=W_T, the weighted sum W_E E / E_ref + "
+                       "W_T t / t_ref (a weight left out is 0; add energy_ref_J=..., time_ref_s=... "
+                       "to change E_ref = 1e4 J, t_ref = 60 s), or a quantity at the phase's end: "
+                       f"{quantities}")
+    group.add_argument("--maximize", metavar="QUANTITY",
+                       help=f"maximise a quantity at the phase's end: {quantities}")
+
+
+def _objective_spec(args):
+    """The :class:`~uav_pyomo.scenarios.objectives.ObjectiveSpec` of ``--minimize`` /
+    ``--maximize``, or None when neither is given."""
+    from uav_pyomo.scenarios.objectives import ObjectiveSpec
+
+    for flag, text, sense in (("--minimize", args.minimize, "minimize"),
+                              ("--maximize", args.maximize, "maximize")):
+        if text is not None:
+            try:
+                return ObjectiveSpec.from_text(text, sense)
+            except ConfigError as err:
+                raise BadInput(f"{flag}: {err}") from None
+    return None
+
+
+def _components(args, base=None):
+    """The airframe components the component options choose over ``base`` (a
+    :class:`~uav_pyomo.scenarios.study_description.Components`, a study's; None: the default
+    airframe's), or ``base`` when none is given. A bad value or combination raises
+    :class:`BadInput` naming the option (the options given, when one of them clashes with the
+    description's value)."""
+    from uav_pyomo.dae.performance import ThrustControlPropulsion
+    from uav_pyomo.scenarios.study_description import Components
+
+    given = {name: getattr(args, name) for name in ("tail", "trim", "sizing", "fixed_mass_kg")
+             if getattr(args, name) is not None}
+    if args.propulsion is not None:
+        given["propulsion"] = args.propulsion.replace("-", "_")
+    thrust = {}
+    if args.thrust_range is not None:
+        thrust["thrust_min_N"], thrust["thrust_max_N"] = args.thrust_range
+    if args.thrust_efficiency is not None:
+        thrust["efficiency"] = args.thrust_efficiency
+    if not given and not thrust:
+        return base
+    base = base if base is not None else Components()
+    flags = sorted({COMPONENT_FLAGS[name] for name in (*given, *thrust)})
+    if thrust and given.get("propulsion", base.propulsion) != "thrust_control":
+        raise BadInput(f"{', '.join(sorted({COMPONENT_FLAGS[name] for name in thrust}))}: only with "
+                       "--propulsion thrust-control (the electric chain's data are configuration "
+                       "keys: `uav-pyomo config`)")
+    try:
+        if thrust:
+            given["thrust_control"] = ThrustControlPropulsion(
+                **{**dataclasses.asdict(base.thrust_control), **thrust})
+        return dataclasses.replace(base, **given)
+    except DomainError as err:  # ConfigError too: a field of Components or its thrust model
+        flag = COMPONENT_FLAGS.get(err.field.removeprefix("components."))
+        raise BadInput(f"{flag if flag in flags else ', '.join(flags)}: {err}") from None
 
 
 def _add_run_arguments(run: argparse.ArgumentParser, *, script: str | None = None) -> None:
@@ -108,6 +217,8 @@ def _add_run_arguments(run: argparse.ArgumentParser, *, script: str | None = Non
         run.add_argument("--compare", action="store_true",
                          help="solve DP, TP and DTP for the objective and write a comparison "
                          "table")
+    _add_objective_arguments(run)
+    _add_component_arguments(run)
     run.add_argument("--force", action="store_true",
                      help="run even when the memory estimate exceeds the available memory")
     noise = run.add_mutually_exclusive_group()
@@ -241,27 +352,37 @@ def _resource_check(scenario_options, objective: str, force: bool, printer: _Pri
 def _prepare(args) -> tuple[list, dict, dict, RunOptions, object, str]:
     """Everything checked before a build: (problems, builders, configs, run options, scenario
     options, objective)."""
-    from uav_pyomo.scenarios.problems import ScenarioOptions
-    from uav_pyomo.scenarios.registry import default_registry
+    from uav_pyomo.scenarios.run import package_builder, scenario_options
 
-    options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
-                         start=args.start or "auto", free_design=args.free_design)
+    resolution = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
+                            start=args.start or "auto", free_design=args.free_design)
+    spec = _objective_spec(args)
     if args.study is not None:
-        return _prepare_study(args, options)
-    registry = args.registry if args.registry is not None else default_registry()
+        return _prepare_study(args, resolution, spec)
+    options = _with_components(resolution, _components(args), spec)
     problem, objective = canonical_names(args.problem, args.objective)
     if args.compare:
         problems = posable_problems(objective)
     else:
         problems = [problem]
-    builders = {p: registry.get(p, objective) for p in problems}
+    builders = {p: args.registry.get(p, objective) if args.registry is not None
+                else package_builder(p, objective, options) for p in problems}
     overrides = _overrides(args.overrides)
     configs = {
         p: load_config(args.config, overrides={**overrides, "mission.problem": p,
                                                "mission.objective": objective})
         for p in problems
     }
-    return problems, builders, configs, options, ScenarioOptions.from_run_options(options), objective
+    return problems, builders, configs, options, scenario_options(options), objective
+
+
+def _with_components(options: RunOptions, components, spec) -> RunOptions:
+    """``options`` carrying the airframe components and the objective spec; a design list that
+    frees what the components do not build raises :class:`BadInput`."""
+    try:
+        return dataclasses.replace(options, components=components, objective_spec=spec)
+    except ConfigError as err:
+        raise BadInput(f"--free-design, --no-tail: {err}") from None
 
 
 def _shipped_study_names() -> list[str]:
@@ -270,9 +391,10 @@ def _shipped_study_names() -> list[str]:
     return list(shipped_studies())
 
 
-def _prepare_study(args, flags: RunOptions) -> tuple[list, dict, dict, RunOptions, object, str]:
-    """:func:`_prepare` for ``--study`` (``flags``: the checked resolution options; those
-    given override the study's)."""
+def _prepare_study(args, flags: RunOptions, spec) -> tuple[list, dict, dict, RunOptions, object, str]:
+    """:func:`_prepare` for ``--study`` (``flags``: the checked resolution options, ``spec``
+    the objective spec of ``--minimize`` / ``--maximize``; those given and the component
+    options override the study's)."""
     from uav_pyomo.scenarios.study_description import load_study
 
     try:
@@ -280,10 +402,26 @@ def _prepare_study(args, flags: RunOptions) -> tuple[list, dict, dict, RunOption
                                                        start=args.start)
     except ConfigError as err:
         raise BadInput(f"--study {args.study}: {err}") from None
+    study = _study_with_choices(args, study, spec)
     config = study.config(load_config(args.config), _overrides(args.overrides))
     p = study.problem
     return ([p], {p: study.builder()}, {p: config}, study.run_options(), study.scenario_options(),
             study.objective)
+
+
+def _study_with_choices(args, study, spec):
+    """``study`` with the components the component options choose over its own and ``spec``
+    (when given) as its objective spec; a clash with the description raises :class:`BadInput`
+    naming the options and the description's key."""
+    components = _components(args, study.components)
+    try:
+        return dataclasses.replace(study, components=components,
+                                   objective_spec=spec if spec is not None else study.objective_spec)
+    except ConfigError as err:
+        given = [flag for flag, value in (("--minimize/--maximize", spec),
+                                          ("the component options", components is not study.components))
+                 if value]
+        raise BadInput(f"{', '.join(given)} with --study {args.study}: {err}") from None
 
 
 def _check_run_arguments(parser: argparse.ArgumentParser, args) -> None:

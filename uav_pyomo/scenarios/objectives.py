@@ -39,6 +39,10 @@ DEFAULT_ENERGY_REF_J = 1.0e4
 DEFAULT_TIME_REF_S = 60.0
 OBJECTIVE_KINDS = ("weighted", "final")
 SENSES = ("minimize", "maximize")
+#: The terms of a weighted sum in its text form (:meth:`ObjectiveSpec.from_text`) and the fields
+#: they set.
+WEIGHTED_TERMS = {"energy": "energy_weight", "time": "time_weight", "energy_ref_J": "energy_ref_J",
+                  "time_ref_s": "time_ref_s"}
 
 
 def _number(value) -> bool:
@@ -140,6 +144,44 @@ class ObjectiveSpec:
     def to_dict(self) -> dict:
         """The fields that apply to the kind, resolved (the form :meth:`from_dict` reads back)."""
         return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+
+    @classmethod
+    def from_text(cls, text: str, sense: str = "minimize") -> "ObjectiveSpec":
+        """The spec of its text form (the command line's ``--minimize`` / ``--maximize``).
+
+        Parameters
+        ----------
+        text : str
+            A quantity of :data:`FINAL_QUANTITIES` (``"airspeed"``: that state at the phase's
+            end), or a weighted sum as comma-separated ``term=number`` pairs of
+            :data:`WEIGHTED_TERMS` (``"energy=0.5,time=0.5"``, optionally ``energy_ref_J=``,
+            ``time_ref_s=``); a weight left out is 0.
+        sense : str
+            ``'minimize'`` or ``'maximize'``.
+
+        Raises
+        ------
+        ConfigError
+            Naming ``objective.<field>``: an unknown quantity or term, a term given twice, a
+            value that is not a number, or what the spec itself rejects.
+        """
+        if "=" not in text:
+            return cls(kind="final", quantity=text.strip(), sense=sense)
+        values = {"energy_weight": 0.0, "time_weight": 0.0}
+        given = set()
+        for term in text.split(","):
+            name, _, number = (part.strip() for part in term.partition("="))
+            if name not in WEIGHTED_TERMS:
+                raise ConfigError(f"objective.{name}", term.strip(),
+                                  f"unknown term of a weighted sum; allowed: {', '.join(WEIGHTED_TERMS)}")
+            if name in given:
+                raise ConfigError(f"objective.{WEIGHTED_TERMS[name]}", text, f"{name} given twice")
+            given.add(name)
+            try:
+                values[WEIGHTED_TERMS[name]] = float(number)
+            except ValueError:
+                raise ConfigError(f"objective.{WEIGHTED_TERMS[name]}", number, "must be a number") from None
+        return cls(kind="weighted", sense=sense, **values)
 
     @classmethod
     def from_dict(cls, data) -> "ObjectiveSpec":

@@ -38,10 +38,14 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from uav_pyomo.config import OBJECTIVES, PROBLEMS, ConfigError
 from uav_pyomo.scenarios.resolution import DESIGN_VARIABLE_FAMILIES, check_design_bounds, check_free_design, check_nfe, check_wing_mesh
+
+if TYPE_CHECKING:
+    from uav_pyomo.scenarios.objectives import ObjectiveSpec
+    from uav_pyomo.scenarios.study_description import Components
 
 #: Modules that register the package's own problems when imported (by :func:`default_registry`).
 SCENARIO_MODULES: tuple[str, ...] = ("uav_pyomo.scenarios.problems",)
@@ -100,6 +104,14 @@ class RunOptions:
         list (see :class:`uav_pyomo.scenarios.airframe.AirframeOptions`).
     free_design_bounds : mapping of str to (float, float)
         Bounds of free families overriding the configuration's ``design_bounds``.
+    components : Components or None
+        The airframe components built (tail, trim, sizing pull-up, propulsion model, fixed
+        mass; :class:`~uav_pyomo.scenarios.study_description.Components`); None: every
+        component of the default airframe.
+    objective_spec : ObjectiveSpec or None
+        What is optimised over the objective's mission
+        (:class:`~uav_pyomo.scenarios.objectives.ObjectiveSpec`); None: the built-in
+        objective's own figure of merit.
     """
 
     nfe: int | None = None
@@ -107,6 +119,8 @@ class RunOptions:
     start: str = "auto"
     free_design: tuple[str, ...] | None = None
     free_design_bounds: tuple[tuple[str, float, float], ...] = ()
+    components: Components | None = None
+    objective_spec: ObjectiveSpec | None = None
 
     def __post_init__(self):
         if self.nfe is not None:
@@ -118,6 +132,19 @@ class RunOptions:
         object.__setattr__(self, "free_design", check_free_design(self.free_design))
         families = self.free_design if self.free_design is not None else DESIGN_VARIABLE_FAMILIES
         object.__setattr__(self, "free_design_bounds", check_design_bounds(self.free_design_bounds, families))
+        if self.components is not None:
+            from uav_pyomo.scenarios.study_description import Components
+
+            if not isinstance(self.components, Components):
+                raise ConfigError("components", self.components, "must be a Components or None")
+            # the design list against the components (a wing-only aircraft frees no tail family)
+            self.components.airframe_options(free_design=self.free_design,
+                                             free_design_bounds=self.free_design_bounds)
+        if self.objective_spec is not None:
+            from uav_pyomo.scenarios.objectives import ObjectiveSpec
+
+            if not isinstance(self.objective_spec, ObjectiveSpec):
+                raise ConfigError("objective_spec", self.objective_spec, "must be an ObjectiveSpec or None")
 
 
 def canonical_names(problem: str, objective: str) -> tuple[str, str]:

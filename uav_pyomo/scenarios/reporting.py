@@ -36,6 +36,7 @@ For the run pipeline: :func:`scenario_run_options` (the resolution as used) and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -304,12 +305,25 @@ def scenario_summary(scenario) -> dict:
         # every limit the phase enforces at its points, with value and unit (NaN: no bound)
         "path_limits": phase.path_limits().to_dict("records"),
     }
+    summary["components"] = airframe_components(airframe.options)
     if scenario.options.objective_spec is not None:
         summary["objective_spec"] = scenario.options.objective_spec.to_dict()
     if scenario.coarse_objective is not None:
         summary["coarse_start_objective"] = {"value": scenario.coarse_objective,
                                              "units": scenario.objective_units}
     return summary
+
+
+def airframe_components(options) -> dict:
+    """The components an airframe of :class:`~uav_pyomo.scenarios.airframe.AirframeOptions`
+    ``options`` builds, resolved: ``tail``, ``trim``, ``sizing``, ``propulsion``, the
+    thrust-control model's bounds (N) and efficiency with that propulsion, and ``fixed_mass_kg``
+    (None: the computed total mass)."""
+    components = {"tail": options.tail, "trim": options.trimmed, "sizing": options.sizing,
+                  "propulsion": options.propulsion, "fixed_mass_kg": options.fixed_mass_kg}
+    if options.propulsion == "thrust_control":
+        components["thrust_control"] = dataclasses.asdict(options.thrust_control)
+    return components
 
 
 def scenario_run_options(scenario) -> dict:

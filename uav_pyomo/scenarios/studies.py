@@ -47,6 +47,7 @@ The study table's columns: ``point``, ``point_hash``, the varied keys, ``problem
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -64,6 +65,7 @@ from uav_pyomo.config import ConfigError, UavConfig, config_from_dict, parse_ove
 from uav_pyomo.results.files import config_hash
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.registry import ProblemRegistry, RunOptions, canonical_names
+from uav_pyomo.scenarios.run import package_builder, scenario_options
 
 STUDY_TABLE = "study.csv"
 SOLUTION_FILE = "solution.json"
@@ -185,11 +187,16 @@ class StudyPoint:
 def point_hash(configuration: Mapping, problem: str, objective: str, options: RunOptions,
                duration_max_s: float | None = None) -> str:
     """The key of a study point: sha256 of its full configuration, problem, objective,
-    resolution (nfe, mesh, start) and duration bound."""
+    resolution (nfe, mesh, start), airframe components and objective spec (each when given:
+    the keys of studies without them are unchanged) and duration bound."""
+    run_options = {"nfe": options.nfe, "mesh": options.mesh, "start": options.start}
+    if options.components is not None:
+        run_options["components"] = dataclasses.asdict(options.components)
+    if options.objective_spec is not None:
+        run_options["objective_spec"] = options.objective_spec.to_dict()
     return config_hash({"configuration": configuration, "problem": problem,
                         "objective": objective, "duration_max_s": duration_max_s,
-                        "run_options": {"nfe": options.nfe, "mesh": options.mesh,
-                                        "start": options.start}})
+                        "run_options": run_options})
 
 
 def _point_config(base: UavConfig, values: Mapping[str, float], problem: str,
@@ -333,8 +340,7 @@ def bounded_duration_builder(duration_max_s: float) -> Callable:
     (the problem is the configuration's ``mission.problem``)."""
 
     def build(config: UavConfig, options: RunOptions) -> BoundedDurationScenario:
-        return BoundedDurationScenario(config, config.mission.problem,
-                                       ScenarioOptions.from_run_options(options),
+        return BoundedDurationScenario(config, config.mission.problem, scenario_options(options),
                                        duration_max_s=duration_max_s)
 
     return build
@@ -425,8 +431,7 @@ def start_from_solution(configuration: Mapping, problem: str, objective: str,
     """
     from uav_pyomo.scenarios.initialization import load_solution
 
-    start = Scenario(config_from_dict(configuration), problem, objective,
-                     ScenarioOptions.from_run_options(options))
+    start = Scenario(config_from_dict(configuration), problem, objective, scenario_options(options))
     load_solution(start.model, path)
     return start
 
@@ -435,9 +440,7 @@ def _builder_of(point: StudyPoint, registry: ProblemRegistry | None) -> Callable
     if point.duration_max_s is not None:
         return bounded_duration_builder(point.duration_max_s)
     if registry is None:
-        from uav_pyomo.scenarios.registry import default_registry
-
-        registry = default_registry()
+        return package_builder(point.problem, point.objective, point.options)
     return registry.get(point.problem, point.objective)
 
 
@@ -521,6 +524,11 @@ def _row(point: StudyPoint, started_from: str, outcome: str, summary: Mapping,
         "started_from": started_from, "duration_max_s": point.duration_max_s,
         "message": status.get("message", ""),
     }
+    options = point.options
+    if options.objective_spec is not None:
+        row["objective_spec"] = options.objective_spec.describe()
+    if options.components is not None:
+        row["components"] = json.dumps(dataclasses.asdict(options.components), sort_keys=True)
     for name, value in (summary.get("details") or {}).items():
         if isinstance(value, (int, float)) and not isinstance(value, bool) and name not in row:
             row[name] = value
