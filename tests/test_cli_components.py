@@ -7,6 +7,7 @@ climb run from the command line is a certified optimum that flies at its fixed w
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -272,3 +273,48 @@ def test_a_wing_only_thrust_control_climb_from_the_command_line_is_certified_and
     assert trajectory["thrust_N"].between(-1e-6, 30.0 + 1e-6).all()
     assert trajectory["battery_power_W"].to_numpy() == pytest.approx(
         (trajectory["thrust_N"] * trajectory["airspeed_m_per_s"] / 0.6).to_numpy(), rel=1e-8)
+
+
+def test_a_swept_study_carries_its_components_and_the_options_over_them(monkeypatch, tmp_path):
+    """``sweep --study``: every point poses the description's problem and resolution with the
+    component and objective options given over its own (nothing run)."""
+    import uav_pyomo.scenarios.studies as studies
+
+    def no_run(study_dir, points, **_):
+        raise Built(points)
+
+    monkeypatch.setattr(studies, "sweep", no_run)
+    with pytest.raises(Built) as caught:
+        main(["sweep", "--study", "tp_min_energy", "--no-sizing", "--maximize", "distance", "--nfe", "4",
+              "--vary", "battery.mass_kg=1.2,1.4", "--workers", "0", "--out", str(tmp_path / "s")])
+    points = caught.value.args[0]
+    assert [(p.problem, p.objective, p.values["battery.mass_kg"]) for p in points] == [
+        ("TP", "min_energy", 1.2), ("TP", "min_energy", 1.4)]
+    options = points[0].options
+    assert options.nfe == 4 and options.components == Components(sizing=False)
+    assert options.objective_spec == ObjectiveSpec(kind="final", quantity="distance", sense="maximize")
+    assert len({p.key for p in points}) == 2
+
+
+@pytest.mark.slow
+def test_a_sweep_with_components_and_a_weighted_objective_records_them(tmp_path):
+    """A wing-only thrust-control climb swept over the target altitude, minimising energy / 10 kJ
+    + time / 60 s: every point optimal and certified, its spec and components in study.csv and
+    in its summary.json, and the higher climb costs more of both."""
+    out = tmp_path / "sweep"
+    code = main(["sweep", "--problem", "tp", "--objective", "min-energy", "--nfe", "4", "--mesh", "2", "7",
+                 "--no-tail", "--no-sizing", "--propulsion", "thrust-control", "--fixed-mass", "4.2",
+                 "--minimize", "energy=1,time=1", "--vary", "mission.climb.target_altitude_m=80,100",
+                 "--workers", "0", "--quiet", "--out", str(out)])
+    assert code == 0
+    table = pd.read_csv(out / "study.csv").sort_values("mission.climb.target_altitude_m")
+    assert table["optimal"].all() and table["kkt_passed"].all()
+    assert set(table["objective_spec"]) == {"minimize 1 E / 10000 J + 1 t / 60 s"}
+    assert json.loads(table["components"].iloc[0]) == dataclasses.asdict(
+        Components(tail=False, sizing=False, propulsion="thrust_control", fixed_mass_kg=4.2))
+    for folder in table["folder"]:
+        details = json.loads((out / folder / "summary.json").read_text())["details"]
+        assert details["objective_spec"]["kind"] == "weighted" and details["components"]["tail"] is False
+    low, high = table.to_dict("records")
+    assert high["objective_value"] > low["objective_value"]
+    assert high["battery_energy_used_Wh"] > low["battery_energy_used_Wh"] and high["duration_s"] > low["duration_s"]

@@ -425,9 +425,11 @@ def _study_with_choices(args, study, spec):
 
 
 def _check_run_arguments(parser: argparse.ArgumentParser, args) -> None:
-    """``run`` needs --problem and --objective, or --study without them (argparse's exit 2)."""
-    chosen = {"--problem": args.problem, "--objective": args.objective,
-              "--free-design": args.free_design, "--compare": args.compare or None}
+    """``run`` and ``sweep`` need --problem and --objective, or --study without them (nor
+    ``run``'s --free-design and --compare): argparse's exit 2."""
+    chosen = {"--problem": args.problem, "--objective": args.objective}
+    if args.command == "run":
+        chosen.update({"--free-design": args.free_design, "--compare": args.compare or None})
     if args.study is None:
         missing = [flag for flag in ("--problem", "--objective") if chosen[flag] is None]
         if missing:
@@ -545,8 +547,10 @@ def _add_study_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nfe", type=int, help="finite elements of the phase, as for `run`")
     parser.add_argument("--mesh", type=int, nargs=2, metavar=("NX", "NY"),
                         help="wing mesh, as for `run`")
-    parser.add_argument("--start", choices=START_CHOICES, default="auto",
-                        help="initialization's start of points that no neighbour starts")
+    parser.add_argument("--start", choices=START_CHOICES,
+                        help="initialization's start of points that no neighbour starts "
+                        "(default: auto, or the study description's)")
+    _add_component_arguments(parser)
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="N",
                        help="start a local Dask cluster of N worker processes, one thread each "
@@ -562,8 +566,13 @@ def _add_study_parsers(commands) -> None:
         description="Each point is a full run (its results folder under STUDY_DIR and a row of "
         "STUDY_DIR/study.csv as soon as it ends). Exit code 0 every point optimal, 1 some not, "
         "2 bad input (nothing run).")
-    sweep.add_argument("--problem", required=True, choices=PROBLEM_CHOICES)
-    sweep.add_argument("--objective", required=True, choices=OBJECTIVE_CHOICES)
+    sweep.add_argument("--problem", choices=PROBLEM_CHOICES, help="required without --study")
+    sweep.add_argument("--objective", choices=OBJECTIVE_CHOICES, help="required without --study")
+    sweep.add_argument("--study", metavar="FILE_OR_NAME",
+                       help="sweep a study description (as `run --study`; not one with a "
+                       "[level_leg] table or ncp other than 3): its problem, objective, "
+                       "resolution, free design, components and overrides at every point")
+    _add_objective_arguments(sweep)
     sweep.add_argument("--vary", action="append", required=True, metavar="KEY=SPEC",
                        help="a swept key: KEY=A:B:N (N values from A to B) or KEY=V1,V2,... "
                        "(repeatable)")
@@ -593,14 +602,21 @@ def _study_inputs(args):
     from uav_pyomo.scenarios import studies
 
     try:
-        options = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
-                             start=args.start)
-        base = load_config(args.config, overrides=_overrides(args.overrides))
+        resolution = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
+                                start=args.start or "auto")
+        spec = _objective_spec(args) if args.command == "sweep" else None
+        if args.command == "sweep" and args.study is not None:
+            problem, objective, base, options = _swept_study(args, spec)
+        else:
+            problem = args.problem
+            objective = args.objective if args.command == "sweep" else None  # a front poses its own
+            base = load_config(args.config, overrides=_overrides(args.overrides))
+            options = _with_components(resolution, _components(args), spec)
         if args.workers is not None and args.workers < 0:
             raise ConfigError("--workers", args.workers, "must be 0 (this process) or more")
         if args.command == "sweep":
             axes = [studies.SweepAxis.parse(text) for text in args.vary]
-            points = studies.sweep_points(base, args.problem, args.objective, axes, options,
+            points = studies.sweep_points(base, problem, objective, axes, options,
                                           combine=args.combine, warm_start=args.warm_start)
         else:
             goals = sorted(g.replace("-", "_") for g in args.objectives)
@@ -621,6 +637,36 @@ def _study_inputs(args):
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise BadInput(f"--out: {args.out} exists and is not a folder")
     return points, base, options
+
+
+def _swept_study(args, spec):
+    """(problem, objective, base configuration, run options) of ``sweep --study``: the
+    description's, with the resolution, component and objective options given over its own.
+
+    Raises
+    ------
+    BadInput
+        For a bad description, or one a sweep point cannot carry (a level leg, ``ncp`` other
+        than 3: a point's :class:`RunOptions` has neither).
+    """
+    from uav_pyomo.scenarios.study_description import load_study
+
+    try:
+        study = load_study(args.study).with_resolution(
+            nfe=args.nfe, wing_mesh=tuple(args.mesh) if args.mesh else None, start=args.start)
+    except ConfigError as err:
+        raise BadInput(f"--study {args.study}: {err}") from None
+    study = _study_with_choices(args, study, spec)
+    if study.level_leg is not None or study.resolution.ncp != 3:
+        raise BadInput(f"--study {args.study}: a sweep point carries the resolution's nfe, mesh "
+                       "and start, the free design, the components and the objective spec only; "
+                       "this description also sets "
+                       + ("a [level_leg] table" if study.level_leg is not None
+                          else f"resolution.ncp = {study.resolution.ncp}"))
+    options = dataclasses.replace(study.run_options(), components=study.components,
+                                  objective_spec=study.objective_spec)
+    base = study.config(load_config(args.config), _overrides(args.overrides))
+    return study.problem, study.objective, base, options
 
 
 def _study_client(args):
@@ -683,7 +729,7 @@ def main(argv: Sequence[str] | None = None, registry=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        if args.command == "run":
+        if args.command in ("run", "sweep"):
             _check_run_arguments(parser, args)
     except SystemExit as exit_:  # argparse has printed the usage, the error or the version
         return int(exit_.code) if exit_.code is not None else EXIT_OPTIMAL
