@@ -1,6 +1,10 @@
 """Command line: ``uav-pyomo run --problem dtp --objective min-energy --out results/dtp``, or the
 same from a study description, ``uav-pyomo run --study dtp_min_energy --out results/dtp`` (a
-shipped name or a TOML file; :mod:`uav_pyomo.scenarios.study_description`).
+shipped name or a TOML file; :mod:`uav_pyomo.scenarios.study_description`). The airframe's
+components (``--no-tail``, ``--no-trim``, ``--no-sizing``, ``--propulsion``, ``--thrust-range``,
+``--thrust-efficiency``, ``--fixed-mass``) and the figure of merit (``--minimize``,
+``--maximize``: :meth:`uav_pyomo.scenarios.objectives.ObjectiveSpec.from_text`) are options of
+``run`` and ``sweep`` (the components of ``pareto`` too).
 
 This module parses arguments and prints; the work is the run pipeline's
 (:func:`uav_pyomo.scenarios.run.run_problem`).

@@ -39,7 +39,9 @@ that points finishing at once never corrupt it).
 
 The study table's columns: ``point``, ``point_hash``, the varied keys, ``problem``,
 ``objective``, ``outcome``, ``optimal``, ``kkt_passed``, ``iterations``, ``objective_value``,
-``objective_units``, ``started_from``, ``duration_max_s``, the scenario summary's scalar values
+``objective_units``, ``started_from``, ``duration_max_s``, ``objective_spec`` and
+``components`` (the point's objective spec in words and its components as JSON, when its
+options carry them), the scenario summary's scalar values
 (masses, span, largest stress ratio, duration, energy...), the design variables
 (``design.<name>_<units>``), the sensitivities of the objective to the varied requirements
 (``d_objective_d.<key>``) and the timings (``<stage>_s``).
