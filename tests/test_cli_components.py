@@ -318,3 +318,31 @@ def test_a_sweep_with_components_and_a_weighted_objective_records_them(tmp_path)
     low, high = table.to_dict("records")
     assert high["objective_value"] > low["objective_value"]
     assert high["battery_energy_used_Wh"] > low["battery_energy_used_Wh"] and high["duration_s"] > low["duration_s"]
+
+
+def test_a_fronts_points_are_built_with_the_component_options(monkeypatch, tmp_path):
+    """``pareto --no-tail --fixed-mass 4.2``: the front's options carry the components, and its
+    interior points (minimum energy under a duration bound) build the wing-only aircraft."""
+    import uav_pyomo.scenarios.studies as studies
+
+    def no_run(study_dir, base, problem, count, options, **_):
+        raise Built(base, problem, options)
+
+    monkeypatch.setattr(studies, "pareto_study", no_run)
+    with pytest.raises(Built) as caught:
+        main(["pareto", "--objectives", "min-energy", "min-time", "--problem", "tp", "--no-tail",
+              "--fixed-mass", "4.2", "--nfe", "2", "--mesh", "2", "7", "--workers", "0",
+              "--out", str(tmp_path / "front")])
+    base, problem, options = caught.value.args
+    assert options.components == Components(tail=False, fixed_mass_kg=4.2) and options.objective_spec is None
+    bounded = studies.bounded_duration_builder(20.0)(base.with_overrides({"mission.problem": "TP"}), options)
+    assert bounded.airframe.block.aero.component("tail") is None
+    assert pyo.value(bounded.airframe.block.flight_mass) == pytest.approx(4.2, rel=1e-15)
+
+
+def test_a_front_refuses_an_objective_spec(tmp_path, capsys):
+    """The front poses its own two objectives: ``--minimize`` is not one of its options."""
+    out = tmp_path / "front"
+    assert main(["pareto", "--objectives", "min-energy", "min-time", "--minimize", "energy=1",
+                 "--workers", "0", "--out", str(out)]) == 2
+    assert "unrecognized arguments: --minimize energy=1" in capsys.readouterr().err and not out.exists()
