@@ -216,6 +216,23 @@ def test_a_value_the_block_rejects_exits_2_with_the_blocks_range(build, tmp_path
     assert not out.exists()
 
 
+@pytest.mark.parametrize("override, message", [
+    ("battery.ocv_exp_rate=35", "battery.ocv_polynomial_V = [3.685, 0.2156, -0.1178, 0.3201]: the cell OCV curve "
+                                "(this polynomial, ocv_exp_coefficient_V = -1.031 V and ocv_exp_rate = 35)"),
+    ("motor.no_load_current_A=1000", "motor.no_load_current_A = 1000.0: must be < max_current_A = 60.0 A"),
+    ("propeller.thrust_coefficients=[0,0,0]", "propeller.thrust_coefficients[0] = 0.0: the static thrust "
+                                              "coefficient must be > 0"),
+    ("wing.spar.thickness_cp_m=[0.02,0.02]", "wing.spar.thickness_cp_m[0] = 0.02: must be <= radius_cp_m[0]"),
+])
+def test_a_combination_the_block_rejects_exits_2_naming_the_values(build, tmp_path, capsys, override, message):
+    """The blocks' checks across fields (a curve, a current, a coefficient, a wall in its tube) are
+    the configuration's too: exit 2 naming the key and the values involved, no traceback."""
+    out = tmp_path / "bad"
+    assert main([*TP_CLIMB, "--set", override, *BUILD_ONLY, "--out", str(out)]) == 2
+    error = capsys.readouterr().err
+    assert message in error and "Traceback" not in error and not out.exists()
+
+
 @pytest.mark.parametrize("mesh, message", [(("1", "7"), "mesh.num_x"), (("3", "63"), "mesh.num_y"),
                                            (("3", "8"), "mesh.num_y")])
 def test_a_mesh_the_blocks_cannot_build_exits_2(build, tmp_path, capsys, mesh, message):

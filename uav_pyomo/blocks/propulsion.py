@@ -125,8 +125,10 @@ class BatteryConfig:
         if not all(v > 0 for v in ocv) or not (ocv[0] < ocv[1] < ocv[2]):
             raise DomainError(
                 "ocv_polynomial_V", list(self.ocv_polynomial_V),
-                "the cell OCV curve must be positive and increase with state of charge "
-                f"on [min_state_of_charge, 1]; got {[round(float(v), 4) for v in ocv]} V")
+                f"the cell OCV curve (this polynomial, ocv_exp_coefficient_V = {self.ocv_exp_coefficient_V:g} "
+                f"V and ocv_exp_rate = {self.ocv_exp_rate:g}) must be positive and increase with state of "
+                f"charge on [min_state_of_charge, 1] = [{self.min_state_of_charge:g}, 1]; got "
+                f"{[round(float(v), 4) for v in ocv]} V")
 
 
 @dataclass(frozen=True)
