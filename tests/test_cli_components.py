@@ -21,6 +21,7 @@ from uav_pyomo.blocks.propulsion import BatteryConfig, EscConfig, MotorConfig, P
 from uav_pyomo.blocks.structures import SparMaterial
 from uav_pyomo.cli import main
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
+from uav_pyomo.results.files import config_hash
 from uav_pyomo.dae.performance import ThrustControlPropulsion
 from uav_pyomo.scenarios.airframe import SIZING
 from uav_pyomo.scenarios.objectives import ObjectiveSpec
@@ -251,8 +252,10 @@ def test_the_components_and_the_spec_key_a_sweep_point():
         RunOptions(nfe=4, components=Components(sizing=False)),
         RunOptions(nfe=4, objective_spec=ObjectiveSpec(kind="final", quantity="distance", sense="maximize")))}
     assert len(keys) == 4
-    assert point_hash(configuration, "TP", "min_energy", plain) == point_hash(
-        configuration, "TP", "min_energy", RunOptions(nfe=4, components=None, objective_spec=None))
+    # without components or spec: the key of the studies recorded before them
+    assert point_hash(configuration, "TP", "min_energy", plain) == config_hash(
+        {"configuration": configuration, "problem": "TP", "objective": "min_energy", "duration_max_s": None,
+         "run_options": {"nfe": 4, "mesh": None, "start": "auto"}})
 
 
 def test_a_wing_only_thrust_control_climb_from_the_command_line_is_certified_and_flies_its_weight(tmp_path):
