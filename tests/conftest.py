@@ -51,7 +51,7 @@ KINDS = {
                     "test_packaging.py", "test_studies.py", "test_examples.py",
                     "test_requirements_check.py", "test_free_altitude_cruise.py",
                     "test_airframe_components.py", "test_level_leg.py",
-                    "test_study_description.py", "test_objectives.py"),
+                    "test_study_description.py", "test_objectives.py", "test_mission_legs.py"),
 }
 KIND_OF_FILE = {name: kind for kind, names in KINDS.items() for name in names}
 #: The scenario tests of the cruise (range) objective: their own worker group.

@@ -1,15 +1,23 @@
-"""Mission legs beyond the climb and the range cruise: the level leg of ``min_energy_level``.
+"""Mission legs: the level leg of ``min_energy_level`` and the legs of a mission of several.
 
 :class:`LevelLeg` is what a user states (distance, altitude, airspeed bounds; None takes the
 mission's value), :class:`LegPoint` the same resolved against a configuration, in SI units, as
 the scenario (:class:`~uav_pyomo.scenarios.problems.Scenario`), its initialization and the
 requirements check read it.
+
+A mission of several legs (:class:`~uav_pyomo.scenarios.mission.MissionScenario`) is a list of
+:class:`ClimbLeg` (to a target altitude, ending in steady level flight), :class:`RangeLeg`
+(level, until the mission's energy budget is used; the last leg only) and :class:`LevelLeg`
+(level over a fixed distance), flown one after the other from the mission's initial state.
+:func:`resolve_legs` checks the list as a whole and gives each leg's :class:`MissionLeg`; its
+errors name the leg as ``legs[i].<field>`` (``i`` from 0, as in the TOML's ``[[legs]]`` array and
+the Python list), the leg's phase is ``leg<i+1>_<kind>`` (``leg1_climb``, ``leg2_range``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 from uav_pyomo.blocks.atmosphere import ALTITUDE_DOMAIN
 from uav_pyomo.blocks.block_tools import Domain, DomainError
@@ -46,21 +54,16 @@ class LevelLeg:
         (``mission.limits``). The resolved lower bound must be below the upper.
     """
 
+    kind: ClassVar[str] = "level"
     distance_m: float = 1000.0
     altitude_m: float | None = None
     airspeed_min_m_s: float | None = None
     airspeed_max_m_s: float | None = None
 
     def __post_init__(self):
-        try:
-            LEG_DISTANCE_DOMAIN.check("distance_m", self.distance_m)
-            for name in ("airspeed_min_m_s", "airspeed_max_m_s"):
-                if getattr(self, name) is not None:
-                    LEG_AIRSPEED_DOMAIN.check(name, getattr(self, name))
-            if self.altitude_m is not None:
-                ALTITUDE_DOMAIN.check("altitude_m", self.altitude_m)
-        except DomainError as err:
-            raise ConfigError(f"level_leg.{err.field}", err.value, err.allowed) from None
+        _check_fields(self, "level_leg", {"distance_m": LEG_DISTANCE_DOMAIN, "altitude_m": ALTITUDE_DOMAIN,
+                                          "airspeed_min_m_s": LEG_AIRSPEED_DOMAIN,
+                                          "airspeed_max_m_s": LEG_AIRSPEED_DOMAIN}, required=("distance_m",))
 
     def resolved(self, config: UavConfig) -> LegPoint:
         """The leg with the mission's values where this one has None.
@@ -70,10 +73,158 @@ class LevelLeg:
         ConfigError
             Naming ``level_leg.airspeed_min_m_s`` when the resolved bounds leave no airspeed.
         """
-        mission = config.mission
-        low = mission.limits.airspeed_min_m_per_s if self.airspeed_min_m_s is None else self.airspeed_min_m_s
-        high = mission.limits.airspeed_max_m_per_s if self.airspeed_max_m_s is None else self.airspeed_max_m_s
-        if not low < high:
-            raise ConfigError("level_leg.airspeed_min_m_s", low, f"must be below the upper bound {high:g} m/s")
-        altitude = mission.cruise.altitude_m if self.altitude_m is None else self.altitude_m
-        return LegPoint(float(self.distance_m), float(altitude), float(low), float(high))
+        low, high = _airspeed_bounds(self, config, "level_leg")
+        altitude = config.mission.cruise.altitude_m if self.altitude_m is None else self.altitude_m
+        return LegPoint(float(self.distance_m), float(altitude), low, high)
+
+
+def _check_fields(leg, prefix: str, domains: dict, required: tuple[str, ...] = ()) -> None:
+    """Raise ConfigError naming ``prefix.<field>`` for a field of ``leg`` outside its domain
+    (None, the mission's value, is allowed but for the ``required`` fields)."""
+    try:
+        for name, domain in domains.items():
+            value = getattr(leg, name)
+            if value is not None or name in required:
+                domain.check(name, value)
+    except DomainError as err:
+        raise ConfigError(f"{prefix}.{err.field}", err.value, err.allowed) from None
+
+
+def _airspeed_bounds(leg, config: UavConfig, prefix: str) -> tuple[float, float]:
+    """The leg's (lower, upper) airspeed bounds (m/s), the mission's envelope where None.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``prefix.airspeed_min_m_s`` when the bounds leave no airspeed.
+    """
+    limits = config.mission.limits
+    low = limits.airspeed_min_m_per_s if leg.airspeed_min_m_s is None else leg.airspeed_min_m_s
+    high = limits.airspeed_max_m_per_s if leg.airspeed_max_m_s is None else leg.airspeed_max_m_s
+    if not low < high:
+        raise ConfigError(f"{prefix}.airspeed_min_m_s", low, f"must be below the upper bound {high:g} m/s")
+    return float(low), float(high)
+
+
+@dataclass(frozen=True)
+class ClimbLeg:
+    """A climb of a mission: from where the previous leg ends (the first: the mission's steady
+    initial state) to a target altitude, ending in steady level flight (gamma = 0,
+    dV/dt = dgamma/dt = 0).
+
+    Attributes
+    ----------
+    target_altitude_m : float or None
+        Altitude at the end of the climb (m), in the configuration's altitude domain and above
+        the altitude the leg starts at; None: the mission's ``climb.target_altitude_m``.
+    final_airspeed_m_s : float or None
+        Airspeed at the top (m/s), in (0, 340); None: free within the envelope (the next leg
+        chooses it).
+    """
+
+    kind: ClassVar[str] = "climb"
+    target_altitude_m: float | None = None
+    final_airspeed_m_s: float | None = None
+
+    def __post_init__(self):
+        _check_fields(self, "climb_leg", {"target_altitude_m": ALTITUDE_DOMAIN,
+                                          "final_airspeed_m_s": LEG_AIRSPEED_DOMAIN})
+
+
+@dataclass(frozen=True)
+class RangeLeg:
+    """A level cruise for range: at the altitude it starts at, until the mission's energy limit
+    is used (``mission.cruise.energy_budget_Wh``, or the usable battery with
+    ``energy_limit = "usable_battery"``), ending in steady flight. Only the last leg.
+
+    Attributes
+    ----------
+    airspeed_min_m_s, airspeed_max_m_s : float or None
+        Airspeed bounds along the leg (m/s), in (0, 340); None: the mission's envelope.
+    """
+
+    kind: ClassVar[str] = "range"
+    airspeed_min_m_s: float | None = None
+    airspeed_max_m_s: float | None = None
+
+    def __post_init__(self):
+        _check_fields(self, "range_leg", {"airspeed_min_m_s": LEG_AIRSPEED_DOMAIN,
+                                          "airspeed_max_m_s": LEG_AIRSPEED_DOMAIN})
+
+
+#: The leg classes by the ``kind`` of their TOML table.
+LEG_KINDS = {leg.kind: leg for leg in (ClimbLeg, RangeLeg, LevelLeg)}
+
+
+class MissionLeg(NamedTuple):
+    """One leg of a mission resolved against the configuration and the legs before it (SI).
+
+    ``name`` is its phase (``leg<i+1>_<kind>``); ``start_altitude_m`` and ``end_altitude_m``
+    where it starts and ends; the airspeed bounds along it; ``final_airspeed_m_s`` the
+    climb's airspeed at the top (None: free); ``distance_m`` the level leg's distance (None for
+    the other kinds).
+    """
+
+    name: str
+    kind: str
+    start_altitude_m: float
+    end_altitude_m: float
+    airspeed_min_m_s: float
+    airspeed_max_m_s: float
+    final_airspeed_m_s: float | None
+    distance_m: float | None
+
+
+def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
+    """Check a mission's legs as a whole and resolve each against the configuration.
+
+    Parameters
+    ----------
+    legs : sequence of ClimbLeg, RangeLeg, LevelLeg
+        Flown in order from ``mission.initial_state``.
+    config : UavConfig
+
+    Returns
+    -------
+    tuple of MissionLeg
+
+    Raises
+    ------
+    ConfigError
+        ``legs`` when it is empty or holds something else than legs; ``legs[i].kind`` for a
+        range leg that is not the last; ``legs[i].target_altitude_m`` for a climb that does not
+        climb; ``legs[i].altitude_m`` for a level leg at another altitude than the one it starts
+        at; ``legs[i].airspeed_min_m_s`` when a leg's bounds leave no airspeed.
+    """
+    if isinstance(legs, (str, bytes)) or not hasattr(legs, "__len__") or len(legs) == 0:
+        raise ConfigError("legs", legs, "a non-empty list of legs (ClimbLeg, RangeLeg, LevelLeg)")
+    altitude = config.mission.initial_state.altitude_m
+    resolved = []
+    for i, leg in enumerate(legs):
+        where = f"legs[{i}]"
+        if not isinstance(leg, tuple(LEG_KINDS.values())):
+            raise ConfigError(where, leg, f"a leg: one of {', '.join(c.__name__ for c in LEG_KINDS.values())}")
+        if leg.kind == "range" and i != len(legs) - 1:
+            raise ConfigError(f"{where}.kind", leg.kind,
+                              "a range leg flies until the energy limit is used: only as the last leg")
+        start = end = altitude
+        final_airspeed = distance = None
+        if leg.kind == "climb":
+            end = config.mission.climb.target_altitude_m if leg.target_altitude_m is None else leg.target_altitude_m
+            if not end > start:
+                raise ConfigError(f"{where}.target_altitude_m", end,
+                                  f"must be above the altitude the leg starts at, {start:g} m")
+            final_airspeed = leg.final_airspeed_m_s
+            low, high = config.mission.limits.airspeed_min_m_per_s, config.mission.limits.airspeed_max_m_per_s
+        else:
+            low, high = _airspeed_bounds(leg, config, where)
+        if leg.kind == "level":
+            if leg.altitude_m is not None and leg.altitude_m != start:
+                raise ConfigError(f"{where}.altitude_m", leg.altitude_m,
+                                  f"a level leg of a mission flies at the altitude it starts at, {start:g} m "
+                                  "(omit it)")
+            distance = float(leg.distance_m)
+        resolved.append(MissionLeg(f"leg{i + 1}_{leg.kind}", leg.kind, float(start), float(end), float(low),
+                                   float(high), final_airspeed, distance))
+        altitude = end
+    return tuple(resolved)

@@ -91,6 +91,54 @@ OBJECTIVE_UNITS = {"min_energy": "J", "min_time": "s", "max_range": "m", "min_en
 CRUISE_OBJECTIVES = ("max_range", "min_energy_level")
 
 
+def scenario_phase_config(config: UavConfig, grid: str, altitude_range_m: tuple[float, float],
+                          airspeed_range_m_s: tuple[float, float], nfe: int | None, ncp: int,
+                          steady_initial: bool = True) -> PhaseConfig:
+    """The phase configuration the scenarios fly: the mission's envelope and flight-worthiness
+    limits on a graded grid.
+
+    Parameters
+    ----------
+    config : UavConfig
+        Its ``mission.limits`` (alpha, load factor), ``mission.flight_worthiness`` (load-factor
+        range) and the battery's minimum state of charge.
+    grid : {"climb", "cruise"}
+        Which default grid (:data:`DEFAULT_NFE`, :data:`GRID_GROWTH`) the phase takes.
+    altitude_range_m, airspeed_range_m_s : tuple of float
+        (floor, ceiling) of the altitude (m) and (lower, upper) bounds of the airspeed (m/s).
+    nfe : int or None
+        Finite elements (None: the grid's default); ``ncp`` Radau points per element.
+    steady_initial : bool
+        Steady, trimmed flight at tau = 0 (the aircraft evaluated there too); a phase linked to
+        a previous one starts where that one ends instead.
+    """
+    lim = config.mission.limits
+    fw = config.mission.flight_worthiness
+    limits = PathLimits(
+        altitude_min_m=altitude_range_m[0], altitude_max_m=altitude_range_m[1],
+        airspeed_min_m_s=airspeed_range_m_s[0], airspeed_max_m_s=airspeed_range_m_s[1],
+        angle_of_attack_min_deg=lim.alpha_min_deg, angle_of_attack_max_deg=lim.alpha_max_deg,
+        # no ballistic arcs, no pull-up past the data's limit (flight_worthiness)
+        load_factor_min=fw.load_factor_min, load_factor_max=min(fw.load_factor_max, lim.load_factor),
+        min_state_of_charge=config.battery.min_state_of_charge,
+        max_battery_current_A=None,  # the battery block limits the C-rate itself
+        stall_speed_margin=None)
+    transcription = TranscriptionConfig.graded(nfe or DEFAULT_NFE[grid], growth=GRID_GROWTH[grid], ncp=ncp)
+    return PhaseConfig(transcription=transcription, limits=limits, duration_max_s=20000.0,
+                       steady_initial=steady_initial)
+
+
+def mission_energy_budget_J(config: UavConfig, phase) -> float:
+    """Energy the mission may use (J): ``mission.cruise.energy_budget_Wh``, or on the whole
+    battery (``energy_limit = "usable_battery"``) the usable energy at the current design,
+    (s0 - s_min) times the pack energy of ``phase``'s aircraft."""
+    mission = config.mission
+    if not mission.cruise.on_usable_battery:
+        return mission.cruise.energy_budget_Wh * 3600.0
+    capacity = pyo.value(phase.block.aircraft.battery_energy_capacity)
+    return (mission.initial_state.state_of_charge - config.battery.min_state_of_charge) * capacity
+
+
 @dataclass(frozen=True)
 class ScenarioOptions:
     """Resolution of a scenario.
@@ -255,35 +303,20 @@ class Scenario:
     # ------------------------------------------------------------------ set-up
     def _phase_config(self) -> PhaseConfig:
         cfg = self.config
-        lim = cfg.mission.limits
-        battery = cfg.battery
         start = cfg.mission.initial_state
-        fw = cfg.mission.flight_worthiness
         cruise = cfg.mission.cruise
         if self.free_altitude:
             floor, ceiling = cruise.altitude_min_m, cruise.altitude_max_m
         else:
             # the altitude may go below the start by the configured margin only (default 0 m)
             floor = (start.altitude_m if self.phase_name == "climb" else self.cruise_altitude_m) \
-                - fw.altitude_margin_below_start_m
+                - cfg.mission.flight_worthiness.altitude_margin_below_start_m
             ceiling = PathLimits.altitude_max_m
+        lim = cfg.mission.limits
         speeds = (lim.airspeed_min_m_per_s, lim.airspeed_max_m_per_s) if self.leg is None \
             else (self.leg.airspeed_min_m_s, self.leg.airspeed_max_m_s)
-        limits = PathLimits(
-            altitude_min_m=floor, altitude_max_m=ceiling,
-            airspeed_min_m_s=speeds[0], airspeed_max_m_s=speeds[1],
-            angle_of_attack_min_deg=lim.alpha_min_deg, angle_of_attack_max_deg=lim.alpha_max_deg,
-            # no ballistic arcs, no pull-up past the data's limit (flight_worthiness)
-            load_factor_min=fw.load_factor_min, load_factor_max=min(fw.load_factor_max, lim.load_factor),
-            min_state_of_charge=battery.min_state_of_charge,
-            max_battery_current_A=None,  # the battery block limits the C-rate itself
-            stall_speed_margin=None)
-        transcription = TranscriptionConfig.graded(self.options.nfe or DEFAULT_NFE[self.phase_name],
-                                                   growth=GRID_GROWTH[self.phase_name],
-                                                   ncp=self.options.ncp)
-        # steady, trimmed flight at the phase start: the aircraft is evaluated at tau = 0 too
-        return PhaseConfig(transcription=transcription, limits=limits, duration_max_s=20000.0,
-                           steady_initial=True)
+        return scenario_phase_config(cfg, self.phase_name, (floor, ceiling), speeds, self.options.nfe,
+                                     self.options.ncp)
 
     def _boundary_conditions(self) -> None:
         mission = self.config.mission
@@ -351,14 +384,8 @@ class Scenario:
                 and self.config.mission.cruise.free_altitude)
 
     def energy_budget_J(self) -> float:
-        """Energy the cruise may use (J): ``mission.cruise.energy_budget_Wh``, or on the whole
-        battery (``energy_limit = "usable_battery"``) the usable energy at the current design,
-        (s0 - s_min) times the pack energy."""
-        mission = self.config.mission
-        if not mission.cruise.on_usable_battery:
-            return mission.cruise.energy_budget_Wh * 3600.0
-        capacity = pyo.value(self.phase.block.aircraft.battery_energy_capacity)
-        return (mission.initial_state.state_of_charge - self.config.battery.min_state_of_charge) * capacity
+        """Energy the cruise may use (J): :func:`mission_energy_budget_J` on the phase's battery."""
+        return mission_energy_budget_J(self.config, self.phase)
 
     def steady_final_states(self) -> tuple:
         """States whose rate vanishes at tau = 1 by an explicit constraint: airspeed and

@@ -105,13 +105,17 @@ def baseline_values(scenario) -> dict:
     return values
 
 
-def trajectory_table(scenario, values: _Values | None = None) -> pd.DataFrame:
+def trajectory_table(scenario, values: _Values | None = None, phase=None) -> pd.DataFrame:
     """The initial state, then every collocation point (see the module docstring; without a
     battery model, the thrust-control propulsion, the state of charge and current are NaN;
-    without a tail, its incidence)."""
+    without a tail, its incidence).
+
+    ``phase``: the phase whose points are tabulated, its own time from 0 (a mission of several
+    legs, :mod:`uav_pyomo.scenarios.mission`); None: the scenario's only phase."""
     value = values or _Values()
-    phase = scenario.phase
+    phase = scenario.phase if phase is None else phase
     b = phase.block
+    conditions = {c: n for c, (name, n) in scenario.airframe.conditions.items() if name == b.local_name}
     craft = b.aircraft
     airframe = scenario.airframe
     vlm = airframe.block.aero.vlm
@@ -132,9 +136,9 @@ def trajectory_table(scenario, values: _Values | None = None) -> pd.DataFrame:
         }
 
     nodes = scenario.flight_worthiness().nodes.set_index("node")
-    starts = set(airframe.start_conditions)
+    starts = set(airframe.start_conditions) & set(conditions)
     rows = [] if starts else [{"point": "initial state", "node": "", **states(b.tau.first())}]
-    for c, (_, n) in airframe.conditions.items():
+    for c, n in conditions.items():
         speed = value(b.airspeed[n])
         thrust, power = value(craft.thrust[n]), value(craft.battery_power[n])
         lift, drag = value(craft.lift[n]), value(craft.drag[n])
@@ -218,7 +222,9 @@ def planform_table(scenario) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)[columns]
 
 
-def scenario_tables(scenario) -> dict:
+def scenario_tables(scenario, trajectory: pd.DataFrame | None = None) -> dict:
+    """The tables of the module docstring; ``trajectory``: the trajectory table if the caller
+    has made it (a mission's, one block of rows per leg), else :func:`trajectory_table`."""
     airframe = scenario.airframe
     variables = [var for _, var, _ in airframe.design_variables()]
     if not any(var is airframe.block.mass.battery_mass for var in variables):
@@ -226,7 +232,7 @@ def scenario_tables(scenario) -> dict:
     values = _Values()
     return {
         "design": design_table(variables, baseline=baseline_values(scenario)),
-        "trajectory": trajectory_table(scenario, values),
+        "trajectory": trajectory_table(scenario, values) if trajectory is None else trajectory,
         "spanwise": spanwise_table(scenario, values),
         "planform": planform_table(scenario),
     }

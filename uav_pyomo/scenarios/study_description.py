@@ -39,6 +39,12 @@ The TOML form (the shipped descriptions in ``uav_pyomo/studies/`` are commented 
     [level_leg]                      # min_energy_level only
     distance_m = 1000.0
 
+    [[legs]]                         # a mission of several legs (uav_pyomo.scenarios.mission),
+    kind = "climb"                   # TP or DTP; objective "max_range" when the last leg is
+    target_altitude_m = 100.0        # "range", else "min_energy"
+    [[legs]]
+    kind = "range"                   # kinds: "climb", "range", "level" (uav_pyomo.scenarios.legs)
+
     [overrides]                      # configuration keys (`uav-pyomo config` lists them)
     wing.span_m = 3.0
 
@@ -58,7 +64,8 @@ from uav_pyomo.blocks.block_tools import DomainError
 from uav_pyomo.config import ConfigError, UavConfig, load_config
 from uav_pyomo.dae.performance import ThrustControlPropulsion
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, AirframeOptions
-from uav_pyomo.scenarios.legs import LevelLeg
+from uav_pyomo.scenarios.legs import LEG_KINDS, LevelLeg, resolve_legs
+from uav_pyomo.scenarios.mission import MissionOptions, MissionScenario, mission_objective
 from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names
@@ -225,6 +232,12 @@ class Study:
     components : Components
     level_leg : LevelLeg or None
         The leg of ``min_energy_level`` (None: its defaults); only with that objective.
+    legs : tuple of ClimbLeg, RangeLeg, LevelLeg, or None
+        A mission of several legs (:class:`~uav_pyomo.scenarios.mission.MissionScenario`), TP or
+        DTP, whose objective is ``max_range`` when the last leg is a range leg, else
+        ``min_energy`` (:func:`~uav_pyomo.scenarios.mission.mission_objective`); in the TOML, an
+        array of tables ``[[legs]]`` with ``kind`` and the leg's fields. None: the objective's
+        own single-phase mission.
     overrides : tuple of (str, object)
         Configuration ``(dotted key, value)`` pairs, sorted by key, validated on the shipped data.
     objective_spec : ObjectiveSpec or None
@@ -248,6 +261,7 @@ class Study:
     level_leg: LevelLeg | None = None
     overrides: tuple[tuple[str, object], ...] = ()
     objective_spec: ObjectiveSpec | None = None
+    legs: tuple | None = None
 
     def __post_init__(self):
         try:
@@ -276,6 +290,8 @@ class Study:
         overrides = dict(self.overrides)
         check_overrides(overrides)
         object.__setattr__(self, "overrides", tuple(sorted(overrides.items())))
+        if self.legs is not None:
+            self._check_legs()
         try:
             options = self.scenario_options()
         except ConfigError as err:  # the bounds are keys of [free_design] in the TOML
@@ -283,13 +299,36 @@ class Study:
                               err.allowed) from None
         object.__setattr__(self, "free_design_bounds", options.airframe.free_design_bounds)
 
+    def _check_legs(self) -> None:
+        """A mission of legs: TP or DTP, the objective its last leg states, no objective table or
+        level leg of its own, the legs consistent with the study's configuration."""
+        object.__setattr__(self, "legs", MissionOptions(legs=self.legs).legs)
+        if self.problem == "DP":
+            raise ConfigError("problem", self.problem, "a mission of legs is posed as TP or DTP")
+        if self.objective_spec is not None:
+            raise ConfigError("objective", self.objective_spec.to_dict(),
+                              "a mission of legs takes an objective name (max_range, min_energy)")
+        if self.level_leg is not None:
+            raise ConfigError("level_leg", self.level_leg, "not with legs: give the level leg as a [[legs]] entry")
+        if self.resolution.start == "coarse":
+            raise ConfigError("resolution.start", self.resolution.start,
+                              "a mission of legs starts from its legs' polar trajectories: auto or polar")
+        expected = mission_objective(self.legs)
+        if self.objective != expected:
+            raise ConfigError("objective", self.objective,
+                              f"a mission whose last leg is a {self.legs[-1].kind} leg: {expected!r}")
+        resolve_legs(self.legs, self.config())
+
     # -- mapping onto the scenarios ---------------------------------------------------------
 
-    def scenario_options(self) -> ScenarioOptions:
-        """The :class:`~uav_pyomo.scenarios.problems.ScenarioOptions` of the study."""
+    def scenario_options(self) -> ScenarioOptions | MissionOptions:
+        """The :class:`~uav_pyomo.scenarios.problems.ScenarioOptions` of the study, or with
+        ``legs`` the :class:`~uav_pyomo.scenarios.mission.MissionOptions`."""
         res = self.resolution
         airframe = self.components.airframe_options(wing_mesh=res.wing_mesh, free_design=self.free_design,
                                                     free_design_bounds=self.free_design_bounds)
+        if self.legs is not None:
+            return MissionOptions(legs=self.legs, nfe=res.nfe, ncp=res.ncp, airframe=airframe)
         return ScenarioOptions(nfe=res.nfe, ncp=res.ncp, airframe=airframe, start=res.start,
                                level_leg=self.level_leg or LevelLeg(), objective_spec=self.objective_spec)
 
@@ -320,15 +359,22 @@ class Study:
         """A builder for :func:`uav_pyomo.scenarios.run.run_problem`: ``build(config, options)``
         returns the study's :class:`~uav_pyomo.scenarios.problems.Scenario` on ``config`` at the
         study's resolution (``options`` is the run's record of it, :meth:`run_options`)."""
-        def build(config: UavConfig, options: RunOptions) -> Scenario:
+        def build(config: UavConfig, options: RunOptions) -> Scenario | MissionScenario:
+            if self.legs is not None:
+                return MissionScenario(config, self.problem, self.scenario_options())
             return Scenario(config, self.problem, self.objective, self.scenario_options())
 
         build.__name__ = build.__qualname__ = f"build_study_{self.name or self.problem.lower()}"
         return build
 
-    def prepare(self, base: UavConfig | None = None, **keywords) -> Scenario:
+    def prepare(self, base: UavConfig | None = None, **keywords) -> Scenario | MissionScenario:
         """The study's scenario built and initialised, ready to solve
-        (:func:`uav_pyomo.scenarios.run.prepare`; ``keywords``: its ``start`` and ``log``)."""
+        (:func:`uav_pyomo.scenarios.run.prepare`; ``keywords``: its ``start`` and ``log``; a
+        mission of legs: :meth:`MissionScenario.initialize`, ``keywords``: its ``log``)."""
+        if self.legs is not None:
+            mission = MissionScenario(self.config(base), self.problem, self.scenario_options())
+            mission.initialize(**keywords)
+            return mission
         return prepare(self.config(base), self.problem, self.objective, self.scenario_options(), **keywords)
 
     def run(self, base: UavConfig | None = None, **keywords) -> RunRecord:
@@ -351,7 +397,7 @@ class Study:
             value.
         """
         top = ("name", "description", "problem", "objective", "resolution", "free_design",
-               "components", "level_leg", "overrides")
+               "components", "level_leg", "legs", "overrides")
         _check_keys(data, top, "")
         for key in ("problem", "objective"):
             if key not in data:
@@ -380,7 +426,31 @@ class Study:
         return cls(problem=data["problem"], objective=objective, objective_spec=spec, name=data.get("name", ""),
                    description=data.get("description", ""), resolution=Resolution(**resolution_data),
                    free_design=free, free_design_bounds=bounds, components=Components(**components_data),
-                   level_leg=level_leg, overrides=tuple(_flat_overrides(overrides).items()))
+                   level_leg=level_leg, overrides=tuple(_flat_overrides(overrides).items()),
+                   legs=cls._legs_from(data["legs"]) if "legs" in data else None)
+
+    @staticmethod
+    def _legs_from(tables) -> tuple:
+        """``[[legs]]`` -> the legs: each table's ``kind`` (:data:`~uav_pyomo.scenarios.legs.LEG_KINDS`)
+        and that leg's fields; errors name ``legs[i].<key>``."""
+        if not isinstance(tables, list) or not tables:
+            raise ConfigError("legs", tables, "a non-empty array of tables [[legs]], each with a kind")
+        legs = []
+        for i, table in enumerate(tables):
+            where = f"legs[{i}]"
+            if not isinstance(table, Mapping):
+                raise ConfigError(where, table, "must be a table with a kind")
+            table = dict(table)
+            kind = table.pop("kind", None)
+            if kind not in LEG_KINDS:
+                raise ConfigError(f"{where}.kind", kind, f"allowed: {', '.join(LEG_KINDS)}")
+            leg_class = LEG_KINDS[kind]
+            _check_keys(table, [f.name for f in dataclasses.fields(leg_class)], where)
+            try:
+                legs.append(leg_class(**table))
+            except ConfigError as err:  # the leg names its field as <kind>_leg.<field>
+                raise ConfigError(f"{where}.{err.field.split('.', 1)[-1]}", err.value, err.allowed) from None
+        return tuple(legs)
 
     @staticmethod
     def _objective_from(value) -> tuple[str, ObjectiveSpec | None]:
@@ -456,6 +526,9 @@ class Study:
             out["free_design"] = {name: bounds.get(name, True) for name in self.free_design}
         if self.level_leg is not None:
             out["level_leg"] = {k: v for k, v in dataclasses.asdict(self.level_leg).items() if v is not None}
+        if self.legs is not None:
+            out["legs"] = [{"kind": leg.kind, **{k: v for k, v in dataclasses.asdict(leg).items() if v is not None}}
+                           for leg in self.legs]
         out["overrides"] = dict(self.overrides)
         return out
 

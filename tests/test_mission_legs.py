@@ -1,0 +1,248 @@
+"""A mission as a list of legs (issue 26): a TP climb then cruise for range, one phase per leg,
+one airframe, posed from the shipped description ``tp_climb_then_range`` at a coarse setting
+(wing 2 x 7, 8 elements per leg, a 10 Wh budget: a 7-minute cruise), solved and certified,
+and checked against the single-leg range cruise; the leg list's validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+from pyomo.opt import check_optimal_termination
+
+from uav_pyomo.config import ConfigError, load_config
+from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
+from uav_pyomo.dae.simulate import resimulate
+from uav_pyomo.scenarios.airframe import AirframeOptions
+from uav_pyomo.scenarios.legs import ClimbLeg, LevelLeg, RangeLeg, resolve_legs
+from uav_pyomo.scenarios.mission import MissionOptions, MissionScenario
+from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
+from uav_pyomo.scenarios.study_description import Study, load_study
+from uav_pyomo.solver import assert_kkt
+
+#: Elements per leg: at 4 the climb's zoom re-integrates its airspeed to 15 % of its range, at 8
+#: to 0.9 % (measured).
+NFE = 8
+MESH = (2, 7)
+BUDGET_WH = 10.0
+TEST_BUDGET = {"mission.cruise.energy_budget_Wh": BUDGET_WH}
+BASE = {"problem": "TP", "objective": "max_range"}
+
+
+@pytest.fixture(scope="module")
+def mission():
+    study = load_study("tp_climb_then_range").with_resolution(nfe=NFE, wing_mesh=MESH)
+    scenario = MissionScenario(study.config(overrides=TEST_BUDGET), study.problem, study.scenario_options())
+    scenario.initialize()
+    return scenario, scenario.solve()
+
+
+@pytest.fixture(scope="module")
+def single_range(mission):
+    """The single-leg TP range cruise from the same altitude on the budget the mission's climb
+    leaves, at the same resolution."""
+    scenario, _ = mission
+    climb_Wh = scenario.summary()["legs"][0]["battery_energy_used_Wh"]
+    config = load_config(overrides={"mission.cruise.energy_budget_Wh": BUDGET_WH - climb_Wh,
+                                    "mission.problem": "TP", "mission.objective": "max_range"})
+    single = Scenario(config, "TP", "max_range",
+                      ScenarioOptions(nfe=NFE, airframe=AirframeOptions(wing_mesh=MESH), start="polar"))
+    single.initialize()
+    return single, single.solve()
+
+
+@pytest.mark.slow
+def test_the_climb_then_range_mission_is_a_certified_optimum(mission):
+    scenario, results = mission
+    assert check_optimal_termination(results)
+    assert_kkt(scenario.model, results)
+    assert list(scenario.phases) == ["leg1_climb", "leg2_range"]
+    # one airframe: the aerostructure at every node of both legs, the launch and the sizing point
+    nodes = sum(len(phase.block.nodes) for phase in scenario.phases.values())
+    assert len(scenario.airframe.flown_conditions) == nodes + 2
+    assert scenario.objective_value() == pytest.approx(scenario.summary()["legs"][1]["distance_m"], rel=1e-12)
+
+
+@pytest.mark.slow
+def test_the_states_are_continuous_across_the_link(mission):
+    scenario, _ = mission
+    climb, cruise = scenario.phases.values()
+    for name in climb.state_names:
+        end, start = pyo.value(climb.final(name)), pyo.value(cruise.initial(name))
+        assert start == pytest.approx(end, rel=1e-9, abs=1e-9), name
+    table = scenario.trajectory_table()
+    assert list(table["leg"].unique()) == ["leg1_climb", "leg2_range"]
+    link = table[(table["leg"] == "leg2_range") & (table["point"] == "initial state")].iloc[0]
+    assert link["time_s"] == pytest.approx(climb.duration_value(), rel=1e-12)
+    assert np.all(np.diff(table["time_s"].to_numpy()) >= 0.0)
+
+
+@pytest.mark.slow
+def test_the_climb_ends_level_at_the_cruise_altitude_and_the_mission_keeps_its_budget(mission):
+    scenario, _ = mission
+    climb, cruise = scenario.phases.values()
+    cruise_altitude = scenario.config.mission.cruise.altitude_m
+    assert pyo.value(climb.final("altitude")) == pytest.approx(cruise_altitude, abs=1e-9)
+    assert pyo.value(climb.final("flight_path_angle")) == 0.0
+    rates = climb.endpoint_rates()
+    assert abs(rates[("final", "airspeed")]) < 1e-8 and abs(rates[("final", "flight_path_angle")]) < 1e-8
+    assert np.ptp(cruise.values("altitude")) < 1e-6
+    assert cruise.values("altitude")[0] == pytest.approx(cruise_altitude, abs=1e-9)
+    # the whole mission on the budget, all of it used (more range for every joule)
+    used = pyo.value(cruise.final("battery_energy_used"))
+    assert used <= BUDGET_WH * 3600.0 * (1.0 + 1e-8)
+    assert used == pytest.approx(BUDGET_WH * 3600.0, rel=1e-6)
+    summary = scenario.summary()
+    assert sum(leg["battery_energy_used_Wh"] for leg in summary["legs"]) == pytest.approx(BUDGET_WH, rel=1e-6)
+    assert summary["flight_worthiness"]["launch_airspeed_over_stall_speed"] >= 1.2 - 1e-6
+
+
+@pytest.mark.slow
+def test_lift_balances_weight_along_the_cruise(mission):
+    """Level flight (gamma = 0 at every point): L + T sin(alpha) = W at every cruise node."""
+    scenario, _ = mission
+    b = scenario.phases["leg2_range"].block
+    weight = pyo.value(scenario.airframe.block.flight_weight)
+    for n in b.aircraft_points:
+        normal = pyo.value(b.aircraft.lift[n] + b.aircraft.thrust[n] * pyo.sin(b.angle_of_attack[n]))
+        assert normal == pytest.approx(weight, rel=1e-6), n
+    assert weight == pytest.approx(pyo.value(scenario.airframe.block.flight_mass) * STANDARD_GRAVITY_M_PER_S2)
+
+
+@pytest.mark.slow
+def test_each_leg_resimulates_with_scipy(mission):
+    """scipy re-integration of each leg's collocated controls with the airframe's numpy twin,
+    open loop from the leg's collocated start. The climb (a zoom: 20 m/s and 35 deg, a 0.5 g
+    pushover over the top) within 1 % of each state's range. The cruise: its figures of merit,
+    distance and energy, within 0.1 % of the range and of the budget, the level path within a
+    metre, the airspeed within 5 % of the cruise airspeed: its transients at the leg's ends (the
+    acceleration from the top of the climb, 11 to 14.7 m/s in about 20 s, and the deceleration
+    to the alpha limit at the end) are coarse on 8 elements of a 7-minute cruise (measured: 0.57
+    m/s; 20 elements: 2.8 % of the airspeed's range, element by element)."""
+    scenario, _ = mission
+    climb, cruise = scenario.phases.values()
+    for phase in (climb, cruise):
+        phase.aircraft.reset_twin()
+    summary = resimulate(climb, rtol=1e-8).summary
+    assert (summary["relative_difference"].dropna() < 1e-2).all(), summary
+    summary = resimulate(cruise, rtol=1e-8).summary
+    assert summary.loc["distance", "max_abs_difference"] < 1e-3 * scenario.objective_value(), summary
+    assert summary.loc["battery_energy_used", "max_abs_difference"] < 1e-3 * BUDGET_WH * 3600.0, summary
+    assert summary.loc["altitude", "max_abs_difference"] < 1.0, summary
+    assert summary.loc["airspeed", "max_abs_difference"] < 0.05 * np.median(cruise.values("airspeed")), summary
+
+
+@pytest.mark.slow
+def test_the_cruise_is_the_single_leg_range_short_of_the_kinetic_energy_it_must_regain(mission, single_range):
+    """Independent check. The single-leg range cruise from 100 m on the energy the mission's
+    climb leaves starts at the baseline's 15 m/s; the mission's cruise starts where the climb
+    leaves it, slower (11 m/s: the climb arrives at the alpha limit), and both cruise at the
+    same best-range airspeed. So the mission's cruise is shorter, by about the extra kinetic
+    energy bought from the battery at the cruise's propulsive efficiency and spent at its energy
+    per metre: dx = (m/2)(V_single^2 - V_mission^2) / eta / (P/V). Within 25 %: the acceleration
+    is flown at other throttle and efficiency than mid-cruise."""
+    scenario, _ = mission
+    single, single_results = single_range
+    assert check_optimal_termination(single_results)
+    mission_range, single_range_m = scenario.objective_value(), single.objective_value()
+    assert mission_range < single_range_m
+    cruise = scenario.trajectory_table()
+    cruise = cruise[(cruise["leg"] == "leg2_range") & (cruise["point"] == "collocation")]
+    middle = cruise.iloc[len(cruise) // 2]
+    mass = pyo.value(scenario.airframe.block.flight_mass)
+    v_mission = pyo.value(scenario.phases["leg2_range"].initial("airspeed"))
+    v_single = pyo.value(single.phase.initial("airspeed"))
+    kinetic = 0.5 * mass * (v_single**2 - v_mission**2)
+    per_metre = middle["battery_power_W"] / middle["airspeed_m_per_s"]
+    expected = kinetic / middle["propulsive_efficiency"] / per_metre
+    assert single_range_m - mission_range == pytest.approx(expected, rel=0.25)
+    # the same best-range airspeed in the middle of both cruises
+    single_middle = single.phase.values("airspeed")[len(single.phase.values("airspeed")) // 2]
+    assert middle["airspeed_m_per_s"] == pytest.approx(single_middle, rel=1e-3)
+
+
+# ---------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("legs, field, allowed", [
+    ([], "legs", "non-empty"),
+    ([RangeLeg(), ClimbLeg()], "legs[0].kind", "only as the last leg"),
+    ([ClimbLeg(target_altitude_m=0.0), RangeLeg()], "legs[0].target_altitude_m", "above the altitude the leg starts at, 0 m"),
+    ([ClimbLeg(), ClimbLeg(target_altitude_m=80.0)], "legs[1].target_altitude_m", "starts at, 100 m"),
+    ([ClimbLeg(), LevelLeg(altitude_m=50.0)], "legs[1].altitude_m", "the altitude it starts at, 100 m"),
+    ([ClimbLeg(), RangeLeg(airspeed_min_m_s=20.0, airspeed_max_m_s=15.0)], "legs[1].airspeed_min_m_s",
+     "below the upper bound 15 m/s"),
+])
+def test_a_bad_leg_list_is_refused_naming_the_leg(legs, field, allowed):
+    with pytest.raises(ConfigError) as caught:
+        resolve_legs(legs, load_config())
+    assert caught.value.field == field and allowed in caught.value.allowed
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: ClimbLeg(target_altitude_m=2e4), "climb_leg.target_altitude_m"),
+    (lambda: ClimbLeg(final_airspeed_m_s=-1.0), "climb_leg.final_airspeed_m_s"),
+    (lambda: RangeLeg(airspeed_max_m_s=400.0), "range_leg.airspeed_max_m_s"),
+    (lambda: MissionOptions(legs=(ClimbLeg(), "range")), "legs[1]"),
+])
+def test_a_leg_out_of_its_domain_is_named(make, field):
+    with pytest.raises(ConfigError) as caught:
+        make()
+    assert caught.value.field == field
+
+
+def test_a_mission_takes_one_number_of_elements_per_leg_or_one_for_all():
+    legs = (ClimbLeg(), RangeLeg())
+    assert MissionOptions(legs=legs, nfe=(8, 20)).leg_nfe(1) == 20
+    assert MissionOptions(legs=legs, nfe=6).leg_nfe(0) == 6
+    assert MissionOptions(legs=legs).leg_nfe(0) is None  # each kind's default grid
+    with pytest.raises(ConfigError, match="one number of elements per leg"):
+        MissionOptions(legs=legs, nfe=(8,))
+    with pytest.raises(ConfigError) as caught:
+        MissionOptions(legs=legs, nfe=(8, 0))
+    assert caught.value.field == "nfe[1]"
+
+
+def test_dp_is_not_posed_as_a_mission():
+    with pytest.raises(ConfigError, match="TP or DTP"):
+        MissionScenario(load_config(), "DP", MissionOptions(airframe=AirframeOptions(wing_mesh=MESH)))
+
+
+@pytest.mark.parametrize("data, key, allowed", [
+    ({"legs": [{"kind": "climb"}, {"kind": "level", "distance_m": 0.0}], "objective": "min_energy"},
+     "legs[1].distance_m", "(0, 1e+06] m"),
+    ({"legs": [{"kind": "climb"}, {"kind": "glide"}]}, "legs[1].kind", "allowed: climb, range, level"),
+    ({"legs": [{"kind": "climb", "height_m": 3.0}, {"kind": "range"}]}, "legs[0].height_m",
+     "allowed: target_altitude_m, final_airspeed_m_s"),
+    ({"legs": [{"kind": "climb"}, {"kind": "range"}], "objective": "min_energy"}, "objective", "'max_range'"),
+    ({"legs": [{"kind": "climb"}, {"kind": "level"}]}, "objective", "'min_energy'"),
+    ({"legs": []}, "legs", "non-empty array"),
+    ({"legs": [{"kind": "range"}, {"kind": "range"}]}, "legs[0].kind", "only as the last leg"),
+    ({"legs": [{"kind": "climb"}, {"kind": "range"}], "problem": "DP"}, "problem", "TP or DTP"),
+    ({"legs": [{"kind": "climb"}, {"kind": "range"}], "resolution": {"start": "coarse"}}, "resolution.start",
+     "polar trajectories"),
+    ({"legs": [{"kind": "climb", "target_altitude_m": 150.0}, {"kind": "range"}],
+      "overrides": {"mission.initial_state.altitude_m": 200.0}}, "legs[0].target_altitude_m", "starts at, 200 m"),
+])
+def test_a_bad_mission_description_names_the_key_path(data, key, allowed):
+    with pytest.raises(ConfigError) as caught:
+        Study.from_dict({**BASE, **data})
+    assert caught.value.field == key and allowed in caught.value.allowed
+
+
+def test_a_mission_description_round_trips_and_maps_onto_the_mission():
+    data = {"problem": "DTP", "objective": "min_energy", "resolution": {"nfe": 5, "wing_mesh": [3, 9]},
+            "legs": [{"kind": "climb", "target_altitude_m": 80.0, "final_airspeed_m_s": 15.0},
+                     {"kind": "level", "distance_m": 2000.0, "airspeed_min_m_s": 12.0}]}
+    study = Study.from_dict(data)
+    assert study.legs == (ClimbLeg(80.0, 15.0), LevelLeg(distance_m=2000.0, airspeed_min_m_s=12.0))
+    assert Study.from_dict(study.to_dict()) == study
+    assert study.to_dict()["legs"] == data["legs"]
+    options = study.scenario_options()
+    assert isinstance(options, MissionOptions) and (options.nfe, options.airframe.wing_mesh) == (5, (3, 9))
+    shipped = load_study("tp_climb_then_range")
+    assert [leg.kind for leg in shipped.legs] == ["climb", "range"] and shipped.objective == "max_range"
+    legs = resolve_legs(study.legs, study.config())
+    assert [(leg.name, leg.start_altitude_m, leg.end_altitude_m) for leg in legs] == [
+        ("leg1_climb", 0.0, 80.0), ("leg2_level", 80.0, 80.0)]
+    assert math.isclose(legs[1].airspeed_min_m_s, 12.0) and legs[1].distance_m == 2000.0
