@@ -18,7 +18,8 @@ from uav_pyomo.dae.simulate import resimulate
 from uav_pyomo.scenarios.airframe import AirframeOptions
 from uav_pyomo.scenarios.legs import ClimbLeg, LevelLeg, RangeLeg, resolve_legs
 from uav_pyomo.scenarios.mission import MissionOptions, MissionScenario
-from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
+from uav_pyomo.scenarios.problems import ScenarioOptions
+from uav_pyomo.scenarios.run import prepare
 from uav_pyomo.scenarios.study_description import Study, load_study
 from uav_pyomo.solver import assert_kkt
 
@@ -47,9 +48,8 @@ def single_range(mission):
     climb_Wh = scenario.summary()["legs"][0]["battery_energy_used_Wh"]
     config = load_config(overrides={"mission.cruise.energy_budget_Wh": BUDGET_WH - climb_Wh,
                                     "mission.problem": "TP", "mission.objective": "max_range"})
-    single = Scenario(config, "TP", "max_range",
-                      ScenarioOptions(nfe=NFE, airframe=AirframeOptions(wing_mesh=MESH), start="polar"))
-    single.initialize()
+    single = prepare(config, "TP", "max_range",
+                     ScenarioOptions(nfe=NFE, airframe=AirframeOptions(wing_mesh=MESH), start="polar"))
     return single, single.solve()
 
 
@@ -167,7 +167,8 @@ def test_the_cruise_is_the_single_leg_range_short_of_the_kinetic_energy_it_must_
 @pytest.mark.parametrize("legs, field, allowed", [
     ([], "legs", "non-empty"),
     ([RangeLeg(), ClimbLeg()], "legs[0].kind", "only as the last leg"),
-    ([ClimbLeg(target_altitude_m=0.0), RangeLeg()], "legs[0].target_altitude_m", "above the altitude the leg starts at, 0 m"),
+    ([ClimbLeg(target_altitude_m=0.0), RangeLeg()], "legs[0].target_altitude_m",
+     "above the altitude the leg starts at, 0 m"),
     ([ClimbLeg(), ClimbLeg(target_altitude_m=80.0)], "legs[1].target_altitude_m", "starts at, 100 m"),
     ([ClimbLeg(), LevelLeg(altitude_m=50.0)], "legs[1].altitude_m", "the altitude it starts at, 100 m"),
     ([ClimbLeg(), RangeLeg(airspeed_min_m_s=20.0, airspeed_max_m_s=15.0)], "legs[1].airspeed_min_m_s",
