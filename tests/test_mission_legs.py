@@ -1,7 +1,8 @@
 """A mission as a list of legs (issue 26): a TP climb then cruise for range, one phase per leg,
 one airframe, posed from the shipped description ``tp_climb_then_range`` at a coarse setting
 (wing 2 x 7, 8 elements per leg, a 10 Wh budget: a 7-minute cruise), solved and certified,
-and checked against the single-leg range cruise; the leg list's validation."""
+and checked against the single-leg range cruise; a TP climb then 1 km level flight for minimum
+energy, checked against the single-leg minimum-energy climb; the leg list's validation."""
 
 from __future__ import annotations
 
@@ -161,6 +162,34 @@ def test_the_cruise_is_the_single_leg_range_short_of_the_kinetic_energy_it_must_
     # the same best-range airspeed in the middle of both cruises
     single_middle = single.phase.values("airspeed")[len(single.phase.values("airspeed")) // 2]
     assert middle["airspeed_m_per_s"] == pytest.approx(single_middle, rel=1e-3)
+
+
+@pytest.mark.slow
+def test_a_climb_then_level_mission_climbs_as_the_single_leg_minimum_energy_climb():
+    """Climb to 100 m, then 1 km level between 13 and 20 m/s, minimum energy of the whole
+    mission (8 climb elements, 4 level ones). The level leg holds its 13 m/s lower bound from the
+    top of the climb (speeding up would buy kinetic energy that a 1 km leg ending in steady
+    flight cannot repay), so the mission's climb is the single-leg TP minimum-energy climb, which
+    arrives at the launch's 13 m/s: the same optimum, to the solver's tolerance."""
+    legs = (ClimbLeg(100.0), LevelLeg(distance_m=1000.0, airspeed_min_m_s=13.0, airspeed_max_m_s=20.0))
+    mission = MissionScenario(load_config(), "TP", MissionOptions(legs=legs, nfe=(8, 4),
+                                                                  airframe=AirframeOptions(wing_mesh=MESH)))
+    assert mission.objective == "min_energy"
+    mission.initialize()
+    results = mission.solve()
+    assert check_optimal_termination(results)
+    assert_kkt(mission.model, results)
+    climb, level = mission.phases.values()
+    assert pyo.value(level.final("distance") - level.initial("distance")) == pytest.approx(1000.0, rel=1e-9)
+    assert np.ptp(level.values("altitude")) < 1e-6
+    assert np.all(level.values("airspeed") >= 13.0 - 1e-6)
+    config = load_config(overrides={"mission.problem": "TP", "mission.objective": "min_energy"})
+    single = prepare(config, "TP", "min_energy",
+                     ScenarioOptions(nfe=8, airframe=AirframeOptions(wing_mesh=MESH), start="polar"))
+    assert check_optimal_termination(single.solve())
+    climb_energy = pyo.value(climb.final("battery_energy_used"))
+    assert climb_energy == pytest.approx(single.objective_value(), rel=1e-5)
+    assert mission.objective_value() > climb_energy
 
 
 # ---------------------------------------------------------------------------- validation
