@@ -101,6 +101,26 @@ def test_the_climb_ends_level_at_the_cruise_altitude_and_the_mission_keeps_its_b
 
 
 @pytest.mark.slow
+def test_a_watt_hour_more_of_budget_flies_the_cruise_further_by_its_airspeed_over_power(mission):
+    """The sensitivity of the range to the energy budget (the bound's multiplier) is the
+    distance one more joule flies at the best-range point, V / P_battery in the middle of the
+    cruise (within 1 %: the multiplier also carries the transients at the leg's ends); the
+    launch airspeed's is positive (kinetic energy the cruise need not buy)."""
+    from uav_pyomo.results.sensitivity import sensitivity_table
+
+    scenario, results = mission
+    table = sensitivity_table(scenario.model, results, scenario.requirements()).set_index("configuration_key")
+    per_Wh = table.loc["mission.cruise.energy_budget_Wh", "d_objective_d_parameter"]
+    cruise = scenario.trajectory_table()
+    cruise = cruise[(cruise["leg"] == "leg2_range") & (cruise["point"] == "collocation")]
+    middle = cruise.iloc[len(cruise) // 2]
+    assert per_Wh == pytest.approx(3600.0 * middle["airspeed_m_per_s"] / middle["battery_power_W"], rel=1e-2)
+    assert table.loc["mission.initial_state.airspeed_m_per_s", "d_objective_d_parameter"] > 0.0
+    figures = scenario.figures()
+    assert [line.get_label() for line in figures["trajectory_plot"].axes[0].get_lines()] == list(scenario.phases)
+
+
+@pytest.mark.slow
 def test_lift_balances_weight_along_the_cruise(mission):
     """Level flight (gamma = 0 at every point): L + T sin(alpha) = W at every cruise node."""
     scenario, _ = mission

@@ -54,6 +54,7 @@ from uav_pyomo.dae.phase import PathLimits, Phase
 from uav_pyomo.dae.simulate import transfer_solution
 from uav_pyomo.dae.trajectory import (ClimbRequirement, RangeRequirement, Trajectory, build_climb_problem,
                                       build_range_problem, set_objective)
+from uav_pyomo.results.plots import controls_figure, power_energy_figure, trajectory_figure
 from uav_pyomo.scenarios.airframe import Airframe, AirframeOptions
 from uav_pyomo.scenarios.flight_worthiness import (FlightWorthinessReport, flight_worthiness, node_table,
                                                    strip_table)
@@ -448,6 +449,37 @@ class MissionScenario:
             frames.append(table)
             elapsed += view.phase.duration_value()
         return pd.concat(frames, ignore_index=True)
+
+    def figures(self) -> dict:
+        """Flight path, controls, and battery power and energy against the mission's time, one
+        line per leg (file stem -> Figure)."""
+        table = self.trajectory_table()
+        legs = {name: rows.drop(columns="leg") for name, rows in table.groupby("leg", sort=False)}
+        title = f"{self.problem}, mission of {len(self.legs)} legs ({self.objective.replace('_', ' ')})"
+        return {"trajectory_plot": trajectory_figure(legs, f"{title}: flight path"),
+                "controls_plot": controls_figure(legs, f"{title}: controls"),
+                "power_energy_plot": power_energy_figure(legs, f"{title}: battery power and energy")}
+
+    def requirements(self) -> list:
+        """The requirements sensitivities are reported for, as the configuration states them: the
+        energy budget (the bound on the mission's energy; not on the whole battery, whose minimum
+        state of charge is a number in the battery's equations) and the launch airspeed (the
+        first leg's start).
+
+        Returns
+        -------
+        list of uav_pyomo.results.sensitivity.Requirement
+        """
+        from uav_pyomo.results.sensitivity import Requirement
+
+        first = self.phases[self.legs[0].name]
+        requirements = [Requirement((first.initial("airspeed"),), "mission.initial_state.airspeed_m_per_s",
+                                    "airspeed at launch", u.m / u.s)]
+        if not self.config.mission.cruise.on_usable_battery:
+            requirements.insert(0, Requirement((self.last_phase.final("battery_energy_used"),),
+                                               "mission.cruise.energy_budget_Wh", "energy budget", u.W * u.hour,
+                                               bound="upper"))
+        return requirements
 
     def tables(self) -> dict:
         """``design``, ``trajectory`` (:meth:`trajectory_table`), ``spanwise``, ``planform``
