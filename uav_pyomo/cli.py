@@ -356,7 +356,8 @@ def _resource_check(scenario_options, objective: str, force: bool, printer: _Pri
 def _prepare(args) -> tuple[list, dict, dict, RunOptions, object, str]:
     """Everything checked before a build: (problems, builders, configs, run options, scenario
     options, objective)."""
-    from uav_pyomo.scenarios.run import package_builder, scenario_options
+    from uav_pyomo.scenarios.problems import ScenarioOptions
+    from uav_pyomo.scenarios.registry import default_registry
 
     resolution = RunOptions(nfe=args.nfe, mesh=tuple(args.mesh) if args.mesh else None,
                             start=args.start or "auto", free_design=args.free_design)
@@ -369,15 +370,15 @@ def _prepare(args) -> tuple[list, dict, dict, RunOptions, object, str]:
         problems = posable_problems(objective)
     else:
         problems = [problem]
-    builders = {p: args.registry.get(p, objective) if args.registry is not None
-                else package_builder(p, objective, options) for p in problems}
+    registry = args.registry if args.registry is not None else default_registry()
+    builders = {p: registry.get(p, objective) for p in problems}
     overrides = _overrides(args.overrides)
     configs = {
         p: load_config(args.config, overrides={**overrides, "mission.problem": p,
                                                "mission.objective": objective})
         for p in problems
     }
-    return problems, builders, configs, options, scenario_options(options), objective
+    return problems, builders, configs, options, ScenarioOptions.from_run_options(options), objective
 
 
 def _with_components(options: RunOptions, components, spec) -> RunOptions:

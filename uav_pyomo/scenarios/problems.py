@@ -185,9 +185,15 @@ class ScenarioOptions:
 
     @classmethod
     def from_run_options(cls, options: RunOptions) -> "ScenarioOptions":
-        airframe = AirframeOptions(wing_mesh=options.mesh or DEFAULT_WING_MESH, free_design=options.free_design,
-                                   free_design_bounds=options.free_design_bounds)
-        return cls(nfe=options.nfe, airframe=airframe, start=options.start)
+        """The options a run's :class:`RunOptions` pose: its resolution and design list, its
+        airframe components (``RunOptions.components``; None: the default airframe) and its
+        objective spec."""
+        design = dict(wing_mesh=options.mesh or DEFAULT_WING_MESH, free_design=options.free_design,
+                      free_design_bounds=options.free_design_bounds)
+        airframe = AirframeOptions(**design) if options.components is None \
+            else options.components.airframe_options(**design)
+        return cls(nfe=options.nfe, airframe=airframe, start=options.start,
+                   objective_spec=options.objective_spec)
 
     def starts_from_coarse(self) -> bool:
         """Whether the initialization starts from the solved :meth:`coarse` scenario (``auto``:

@@ -28,7 +28,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import pyomo.environ as pyo
 
@@ -159,44 +159,6 @@ def initialize(scenario: Scenario, start: Scenario | None = None,
         timings["initialization"] += coarse_seconds
         scenario.timings.update(timings)
     return timings
-
-
-def scenario_options(options: RunOptions) -> ScenarioOptions:
-    """The :class:`ScenarioOptions` a run's options pose: those of
-    :meth:`ScenarioOptions.from_run_options` (resolution and design list) with the airframe
-    components and the objective spec :class:`RunOptions` carries."""
-    posed = ScenarioOptions.from_run_options(options)
-    airframe = posed.airframe
-    if options.components is not None:
-        airframe = options.components.airframe_options(wing_mesh=airframe.wing_mesh, free_design=airframe.free_design,
-                                                       free_design_bounds=airframe.free_design_bounds)
-    return replace(posed, airframe=airframe, objective_spec=options.objective_spec)
-
-
-def package_builder(problem: str, objective: str, options: RunOptions) -> Callable:
-    """The builder of the pair in the package's registry, for a run with ``options``.
-
-    The registered scenario builders map a :class:`RunOptions` by
-    :meth:`ScenarioOptions.from_run_options`, which knows the resolution and the design list
-    only; for options carrying airframe components or an objective spec the builder of the
-    same :class:`Scenario` posed by :func:`scenario_options` is returned instead.
-
-    Raises
-    ------
-    ConfigError
-        For unknown names or a pair that cannot be posed.
-    """
-    from uav_pyomo.scenarios.registry import canonical_names, default_registry
-
-    name, goal = canonical_names(problem, objective)
-    if options.components is None and options.objective_spec is None:
-        return default_registry().get(name, goal)
-
-    def build(config, run_options: RunOptions) -> Scenario:
-        return Scenario(config, name, goal, scenario_options(run_options))
-
-    build.__name__ = build.__qualname__ = f"build_{name.lower()}_{goal}_with_components"
-    return build
 
 
 def prepare(config, problem: str, objective: str, options: ScenarioOptions | None = None,
@@ -446,9 +408,9 @@ def run(config, problem: str, objective: str, options: RunOptions | None = None,
         **keywords) -> RunRecord:
     """:func:`run_problem` for a problem of the package's registry, e.g.
     ``run(load_config(), "DTP", "min_energy")``."""
-    from uav_pyomo.scenarios.registry import canonical_names
+    from uav_pyomo.scenarios.registry import canonical_names, default_registry
 
     name, goal = canonical_names(problem, objective)
-    builder = package_builder(name, goal, options or RunOptions())
+    builder = default_registry().get(name, goal)
     return run_problem(builder, config, options, label=keywords.pop("label", f"{name} {goal}"),
                        **keywords)

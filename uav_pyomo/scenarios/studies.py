@@ -66,8 +66,7 @@ import pandas as pd
 from uav_pyomo.config import ConfigError, UavConfig, config_from_dict, parse_override
 from uav_pyomo.results.files import config_hash
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
-from uav_pyomo.scenarios.registry import ProblemRegistry, RunOptions, canonical_names
-from uav_pyomo.scenarios.run import package_builder, scenario_options
+from uav_pyomo.scenarios.registry import ProblemRegistry, RunOptions, canonical_names, default_registry
 
 STUDY_TABLE = "study.csv"
 SOLUTION_FILE = "solution.json"
@@ -342,7 +341,7 @@ def bounded_duration_builder(duration_max_s: float) -> Callable:
     (the problem is the configuration's ``mission.problem``)."""
 
     def build(config: UavConfig, options: RunOptions) -> BoundedDurationScenario:
-        return BoundedDurationScenario(config, config.mission.problem, scenario_options(options),
+        return BoundedDurationScenario(config, config.mission.problem, ScenarioOptions.from_run_options(options),
                                        duration_max_s=duration_max_s)
 
     return build
@@ -433,7 +432,7 @@ def start_from_solution(configuration: Mapping, problem: str, objective: str,
     """
     from uav_pyomo.scenarios.initialization import load_solution
 
-    start = Scenario(config_from_dict(configuration), problem, objective, scenario_options(options))
+    start = Scenario(config_from_dict(configuration), problem, objective, ScenarioOptions.from_run_options(options))
     load_solution(start.model, path)
     return start
 
@@ -441,9 +440,7 @@ def start_from_solution(configuration: Mapping, problem: str, objective: str,
 def _builder_of(point: StudyPoint, registry: ProblemRegistry | None) -> Callable:
     if point.duration_max_s is not None:
         return bounded_duration_builder(point.duration_max_s)
-    if registry is None:
-        return package_builder(point.problem, point.objective, point.options)
-    return registry.get(point.problem, point.objective)
+    return (registry or default_registry()).get(point.problem, point.objective)
 
 
 def run_point(point: StudyPoint, study_dir: str | Path, start_row: Mapping | None = None,
