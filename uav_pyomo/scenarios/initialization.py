@@ -72,6 +72,16 @@ TRIMMED_FLIGHT_TOLERANCE = 1e-6
 #: was scaled only after this stage) before the stage gave up and kept its start anyway
 #: (benchmarks/TUNING.md).
 TRIMMED_FLIGHT_MAX_ITERATIONS = 30
+#: Smallest group of same-shaped named-Expression entries the scenario's NLP makes a template
+#: kernel of (:class:`~uav_pyomo.solver.CasadiNLP`'s ``min_template_size``): every group. An
+#: entry left flat is a sub-graph of the design variables inside the rows that read it, and the
+#: rows of one flight condition are differentiated as a row template evaluated once per
+#: condition: at the default mesh a third of the wing's influence coefficients and all the
+#: tail's sat in groups of fewer than the solver's default 32 and were so computed, with their
+#: Hessians, once per condition (28 times). As kernels they are computed once and the rows read
+#: them as placeholders: the main job's NLP stage 10.4 -> 6.5 CPU s, its Hessian evaluations
+#: 4.0 -> 1.0 s, the same optimum to 1e-14 in the same 23 iterations (benchmarks/TUNING.md).
+SCENARIO_MIN_TEMPLATE_SIZE = 1
 STAGES = ("design", "polar", "requirements", "polar trajectory", "propulsion", "aerostructure", "nlp",
           "scaling", "trimmed flight")
 COARSE_START_STAGES = ("coarse solve", "design", "polar", "requirements", "coarse trajectory", "propulsion",
@@ -573,7 +583,8 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
 
     _stage("aerostructure", timings, aerostructure, log)
     nlp_log = None if log is None else (lambda step, seconds: log(f"nlp {step}", seconds))
-    scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(scenario.model, log=nlp_log), log)
+    scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(
+        scenario.model, min_template_size=SCENARIO_MIN_TEMPLATE_SIZE, log=nlp_log), log)
     _stage("scaling", timings, lambda: _scale_trajectory(scenario), log)
     _stage("trimmed flight", timings, lambda: _trimmed_flight_or_keep(scenario), log)
     timings["initialization"] = sum(timings.values())
