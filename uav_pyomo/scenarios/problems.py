@@ -206,7 +206,7 @@ class Scenario:
         self.nlp = None
         self.coarse_objective = None
         self.initialization_notes: list[str] = []
-        self._flight_worthiness = None
+        self._at_point: dict[str, tuple] = {}  # name -> (point, value): :meth:`computed_at_point`
         began = time.perf_counter()
         self.model = pyo.ConcreteModel(name=f"{problem}_{objective}")
         self.airframe = Airframe(self.model, config, self.options.airframe)
@@ -521,16 +521,23 @@ class Scenario:
 
         return scenario_figures(self)
 
+    def computed_at_point(self, name: str, compute):
+        """``compute()`` for the current point of the model's variables, computed once per point
+        under ``name`` (a run's tables, figures and summary read the same reports)."""
+        point = hash(tuple(var.value for var in self.model.component_data_objects(pyo.Var)))
+        cached = self._at_point.get(name)
+        if cached is None or cached[0] != point:
+            cached = self._at_point[name] = (point, compute())
+        return cached[1]
+
     def flight_worthiness(self):
         """:class:`~uav_pyomo.scenarios.flight_worthiness.FlightWorthinessReport` at the current
         point, computed once per point (tables, figures and summary of a run all read it; the
         static margin at every node costs two numpy aerostructure solves)."""
         from uav_pyomo.scenarios.flight_worthiness import FlightWorthinessReport, flight_worthiness_tables
 
-        point = hash(tuple(var.value for var in self.model.component_data_objects(pyo.Var)))
-        if self._flight_worthiness is None or self._flight_worthiness[0] != point:
-            self._flight_worthiness = (point, FlightWorthinessReport(*flight_worthiness_tables(self)))
-        return self._flight_worthiness[1]
+        return self.computed_at_point(
+            "flight worthiness", lambda: FlightWorthinessReport(*flight_worthiness_tables(self)))
 
     def summary(self) -> dict:
         from uav_pyomo.scenarios.reporting import scenario_summary

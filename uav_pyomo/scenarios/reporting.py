@@ -218,16 +218,28 @@ def planform_table(scenario) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)[columns]
 
 
+def point_tables(scenario) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``(trajectory_table, spanwise_table)`` at the scenario's current point, computed once per
+    point (:meth:`~uav_pyomo.scenarios.problems.Scenario.computed_at_point`): the run's tables,
+    figures and summary all read them. Copies: a reader may change its own."""
+    def both():
+        values = _Values()
+        return trajectory_table(scenario, values), spanwise_table(scenario, values)
+
+    trajectory, spanwise = scenario.computed_at_point("trajectory and spanwise tables", both)
+    return trajectory.copy(), spanwise.copy()
+
+
 def scenario_tables(scenario) -> dict:
     airframe = scenario.airframe
     variables = [var for _, var, _ in airframe.design_variables()]
     if not any(var is airframe.block.mass.battery_mass for var in variables):
         variables.append(airframe.block.mass.battery_mass)
-    values = _Values()
+    trajectory, spanwise = point_tables(scenario)
     return {
         "design": design_table(variables, baseline=baseline_values(scenario)),
-        "trajectory": trajectory_table(scenario, values),
-        "spanwise": spanwise_table(scenario, values),
+        "trajectory": trajectory,
+        "spanwise": spanwise,
         "planform": planform_table(scenario),
     }
 
@@ -257,10 +269,8 @@ def _spanwise_node_labels(scenario, trajectory: pd.DataFrame) -> dict:
 def scenario_figures(scenario) -> dict:
     """Figures of the solved scenario (file stem -> Figure), each titled with problem and
     objective; the planform shows the baseline beside the optimum."""
-    values = _Values()
-    trajectory = trajectory_table(scenario, values)
-    spanwise = spanwise_table(scenario, values)
-    semi_span = 0.5 * values(scenario.airframe.block.aero.wing.span)
+    trajectory, spanwise = point_tables(scenario)
+    semi_span = 0.5 * pyo.value(scenario.airframe.block.aero.wing.span)
     return {
         "trajectory_plot": trajectory_figure(trajectory, figure_title(scenario, "flight path")),
         "controls_plot": controls_figure(trajectory, figure_title(scenario, "controls")),
@@ -284,8 +294,7 @@ def scenario_summary(scenario) -> dict:
     mass = airframe.block.mass
     phase = scenario.phase
     value = _Values()
-    spanwise = spanwise_table(scenario, value)
-    trajectory = trajectory_table(scenario, value)
+    trajectory, spanwise = point_tables(scenario)
     summary = {
         "problem": scenario.problem, "objective_name": scenario.objective,
         "phase": scenario.phase_name, "duration_s": value(phase.block.duration),
