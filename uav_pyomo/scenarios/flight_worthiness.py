@@ -46,6 +46,7 @@ import pyomo.environ as pyo
 from uav_pyomo.blocks.section_polar import section_cd_numpy, section_cl_max_numpy, section_cl_min_numpy
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.scenarios.airframe import SIZING, AirframeTwin
+from uav_pyomo.solver import ReverseTape
 
 KEYS = ("stall_speed_m_per_s", "launch_airspeed_over_stall_speed", "min_static_margin_percent_mac",
         "min_trim_margin_deg", "max_cl_over_cl_max", "min_load_factor", "max_load_factor",
@@ -64,14 +65,17 @@ def strip_table(scenario) -> pd.DataFrame:
     airframe = scenario.airframe
     b = airframe.block
     vlm = b.aero.vlm
+    # one tape for all strips: Pyomo's value() would walk the geometry Expressions every strip's
+    # cl and Reynolds number share again for each of them
+    tape = ReverseTape([])
     rows = []
     for name in airframe.surfaces:
         polar = airframe.section_polars[name]
         strips = list(vlm.surface[name].strips)
         reynolds_of = b.component(f"{name}_strip_reynolds")
         for c in airframe.flown_conditions:
-            cl = np.array([pyo.value(vlm.surface[name].sectional_cl[c, j]) for j in strips])
-            reynolds = np.array([pyo.value(reynolds_of[c, j]) for j in strips])
+            cl = np.array([tape.value(vlm.surface[name].sectional_cl[c, j]) for j in strips])
+            reynolds = np.array([tape.value(reynolds_of[c, j]) for j in strips])
             cl_max, cl_min = section_cl_max_numpy(polar, reynolds), section_cl_min_numpy(polar, reynolds)
             cd = section_cd_numpy(polar, cl, reynolds)
             ratio = _cl_ratio(cl, cl_max, cl_min)
