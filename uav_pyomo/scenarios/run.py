@@ -23,6 +23,8 @@ iteration, the content is built from that iterate, with no certificate; before t
 
 from __future__ import annotations
 
+import functools
+import gc
 import os
 import signal
 import sys
@@ -301,6 +303,28 @@ def _figures(problem, history) -> dict:
     return content
 
 
+def _model_frozen_for_the_run(run: Callable) -> Callable:
+    """``run`` (which freezes its model's objects, :func:`gc.freeze`, once built and once
+    initialised) followed by :func:`gc.unfreeze` however it ends.
+
+    The model and its converted NLP (about 600,000 Python objects for the main job) live for the
+    whole run; the cyclic garbage collector scanned all of them again at every full collection:
+    the main job 24.6 -> 23.4 CPU s (benchmarks/TUNING.md). Frozen, they are left out of the
+    collections; unfrozen at the end, they are collected as before once the caller drops them
+    (a trade study runs many problems in one process). Objects frozen by the caller before the
+    run are unfrozen with them.
+    """
+    @functools.wraps(run)
+    def frozen_for_the_run(*args, **kwargs):
+        try:
+            return run(*args, **kwargs)
+        finally:
+            gc.unfreeze()
+
+    return frozen_for_the_run
+
+
+@_model_frozen_for_the_run
 def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
                 label: str = "", progress: Callable[[dict], None] | None = None,
                 log: StageLog | None = None, guard: InterruptGuard | None = None,
@@ -348,6 +372,7 @@ def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
     try:
         problem = builder(config, options)
         ended("build", began)
+        gc.freeze()
         stage = "initialization"
         if start is not None and not isinstance(problem, Scenario):
             raise TypeError(f"{label}: start= needs a builder returning a Scenario, "
@@ -361,6 +386,7 @@ def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
             started = time.perf_counter()
             problem.initialize()
             ended("initialization", started)
+        gc.freeze()
     except InitializationError as err:
         timings["total"] = time.perf_counter() - began
         if signalled() is not None:  # a stage's IPOPT solve was asked to stop
