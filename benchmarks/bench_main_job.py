@@ -72,14 +72,14 @@ NLP_PARTS = ("uav_pyomo.solver.nlp", "uav_pyomo.solver.row_templates")
 IPOPT_OWN = "  IPOPT without callbacks"
 
 
-def command_seconds(out: str) -> tuple[float, float]:
-    """``(wall, CPU)`` seconds of the main job in a fresh process, started in the folder of
-    ``out`` (``python -m`` puts its working directory first on the module path: a checkout's
-    there would shadow ``PYTHONPATH``)."""
+def command_seconds(out: str, working_directory: str) -> tuple[float, float]:
+    """``(wall, CPU)`` seconds of the main job in a fresh process started in
+    ``working_directory`` (``python -m`` puts its working directory first on the module path: a
+    checkout there would shadow ``PYTHONPATH``)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     began = time.perf_counter()
     subprocess.run([sys.executable, "-m", "uav_pyomo.cli", *MAIN_JOB, "--out", out, "--quiet"],
-                   check=True, stdout=subprocess.DEVNULL, cwd=os.path.dirname(out))
+                   check=True, stdout=subprocess.DEVNULL, cwd=working_directory)
     wall = time.perf_counter() - began
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -210,11 +210,11 @@ def main() -> None:
                         help="only the split, not the command in a fresh process")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
-        out = args.out or os.path.join(scratch, "main_job")
+        out = os.path.abspath(args.out) if args.out else os.path.join(scratch, "main_job")
         print(f"load average before: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} CPUs")
         if not args.skip_command:
             for _ in range(args.repeat):
-                wall, cpu = command_seconds(out)
+                wall, cpu = command_seconds(out, scratch)
                 print(f"command in a fresh process: wall {wall:.2f} s, CPU {cpu:.2f} s")
         print_split(split(out))
         with open(os.path.join(out, "summary.json")) as file:
