@@ -2,11 +2,13 @@
 one airframe, posed from the shipped description ``tp_climb_then_range`` at a coarse setting
 (wing 2 x 7, 8 elements per leg, a 10 Wh budget: a 7-minute cruise), solved and certified,
 and checked against the single-leg range cruise; a TP climb then 1 km level flight for minimum
-energy, checked against the single-leg minimum-energy climb; the leg list's validation."""
+energy, checked against the single-leg minimum-energy climb; the requirements stages of a mission
+that cannot be flown (a leg, the whole mission's energy); the leg list's validation."""
 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pyomo.environ as pyo
@@ -64,6 +66,13 @@ def test_the_climb_then_range_mission_is_a_certified_optimum(mission):
     nodes = sum(len(phase.block.nodes) for phase in scenario.phases.values())
     assert len(scenario.airframe.flown_conditions) == nodes + 2
     assert scenario.objective_value() == pytest.approx(scenario.summary()["legs"][1]["distance_m"], rel=1e-12)
+    # a flyable mission: every requirement of every leg and of the whole mission met
+    stages = scenario.requirement_findings
+    assert list(stages) == ["leg1_climb requirements", "leg2_range requirements", "mission requirements"]
+    assert all(finding.met for findings in stages.values() for finding in findings)
+    assert {f.name for f in stages["leg1_climb requirements"]} == {
+        "launch stall", "level flight at launch", "level flight at leg1_climb arrival", "climb"}
+    assert {f.name for f in stages["mission requirements"]} == {"mission energy", "energy"}
 
 
 @pytest.mark.slow
@@ -210,6 +219,50 @@ def test_a_climb_then_level_mission_climbs_as_the_single_leg_minimum_energy_clim
     climb_energy = pyo.value(climb.final("battery_energy_used"))
     assert climb_energy == pytest.approx(single.objective_value(), rel=1e-5)
     assert mission.objective_value() > climb_energy
+
+
+# ---------------------------------------------------------------------------- requirements
+#: The drive chain held to 150 W of motor power (888 W in the data): about 130 W at the shaft, enough
+#: for the hand launch and the climb (37 W level at 13 m/s) but not for level flight at 25-28 m/s
+#: (the polar's 160-240 W). At 200 W (172 W at the shaft) the check passes and the NLP flies the
+#: leg at 25 m/s (measured: optimal).
+WEAK_MOTOR = {"motor.max_power_W": 150.0}
+FAST_LEG = {"kind": "level", "distance_m": 1000.0, "airspeed_min_m_s": 25.0, "airspeed_max_m_s": 28.0}
+
+
+def mission_study(legs, overrides):
+    return Study.from_dict({"problem": "TP", "objective": "min_energy", "legs": legs, "overrides": overrides,
+                            "resolution": {"nfe": 4, "wing_mesh": list(MESH)}})
+
+
+def test_a_level_leg_faster_than_the_drive_chain_holds_fails_in_its_requirements_stage():
+    """The run stops before any NLP (no polar trajectory, no conversion), its failure record
+    naming the leg's stage and the requirement with its numbers."""
+    record = mission_study([{"kind": "climb", "target_altitude_m": 100.0}, FAST_LEG], WEAK_MOTOR).run()
+    assert record.outcome == "failed"
+    status = record.summary["status"]
+    assert status["stage"] == "leg2_level requirements"
+    assert re.search(r"the drive chain's maximum shaft power 1\d\d W \(the motor's power limit of 150 W\) is "
+                     r"below the 1\d\d W needed for level flight at 25(\.\d+)? m/s \(along leg2_level, 100 m\)",
+                     status["message"]), status["message"]
+    assert "leg1_climb" not in status["message"]  # the climb's findings are met
+    mission = record.problem
+    assert all(f.met for f in mission.requirement_findings["leg1_climb requirements"])
+    assert not any("polar trajectory" in stage for stage in mission.timings)
+
+
+def test_a_mission_beyond_its_energy_budget_fails_in_the_mission_requirements_stage():
+    """1000 km level at 13-20 m/s takes at least 777 Wh of shaft energy (the polar's least power
+    per metre), beyond the 100 Wh budget: each leg is flyable, the mission is not."""
+    legs = [{"kind": "climb", "target_altitude_m": 100.0}, {**FAST_LEG, "distance_m": 1e6,
+                                                            "airspeed_min_m_s": 13.0, "airspeed_max_m_s": 20.0}]
+    record = mission_study(legs, {}).run()
+    assert record.outcome == "failed"
+    status = record.summary["status"]
+    assert status["stage"] == "mission requirements"
+    assert re.search(r"the legs' least energies, \d{3}\.?\d* Wh \(leg1_climb 1\.\d+ Wh \(the potential energy of its "
+                     r"100 m climb\), leg2_level \d{3}\.?\d* Wh \(its least shaft energy over 1e\+06 m\)\), are above "
+                     r"the mission's energy budget, 100 Wh", status["message"]), status["message"]
 
 
 # ---------------------------------------------------------------------------- validation

@@ -289,9 +289,15 @@ def _check_requirements(scenario, polar: PolarConfig) -> None:
     findings = check_requirements(scenario.config, polar, float(pyo.value(airframe.block.flight_mass)),
                                   scenario.problem, scenario.objective, airframe.performance().propulsion,
                                   level_leg=scenario.leg)
+    raise_unmet_requirements("requirements", findings)
+
+
+def raise_unmet_requirements(stage: str, findings) -> None:
+    """Raise :class:`InitializationError` for ``stage`` with the message of every finding
+    (:class:`~uav_pyomo.scenarios.requirements_check.Finding`) that is not met, if any."""
     unmet = [finding.message for finding in findings if not finding.met]
     if unmet:
-        raise InitializationError("requirements", "; ".join(unmet))
+        raise InitializationError(stage, "; ".join(unmet))
 
 
 #: Airspeeds sampled within a level leg's bounds for its guess (:func:`_level_leg_guess`).

@@ -27,9 +27,14 @@ almost the whole range); else the battery energy of the whole mission, minimised
 TP (baseline aircraft) and DTP (design free, :meth:`Airframe.free_design`); DP's prescribed
 baseline path is one phase and is not posed here.
 
-:meth:`MissionScenario.initialize` follows the legs: for each, its polar (``<leg> polar``, at
-the leg's altitude and airspeed) and its polar-trajectory optimum from where the previous leg's
-guess ended (``<leg> polar trajectory``: :func:`~uav_pyomo.dae.trajectory.build_climb_problem`
+:meth:`MissionScenario.initialize` follows the legs. First, before any NLP, for each leg its
+polar (``<leg> polar``, at the leg's altitude and airspeed) and its physical requirements
+(``<leg> requirements``: stall, level-flight power, climb capability, each naming the leg;
+:func:`~uav_pyomo.scenarios.requirements_check.check_leg_requirements`), then the mission's
+energy (``mission requirements``: the legs' least energies against the energy limit, the budget
+against the usable battery; :func:`~uav_pyomo.scenarios.requirements_check.check_mission_energy`);
+a requirement not met fails its stage, naming it. Then for each leg its polar-trajectory optimum
+from where the previous leg's guess ended (``<leg> polar trajectory``: :func:`~uav_pyomo.dae.trajectory.build_climb_problem`
 (minimum energy) or :func:`~uav_pyomo.dae.trajectory.build_range_problem` (on the budget left),
 or a level leg's trimmed steady point), transferred into its phase; then the combined
 airframe's stages, each named as in :mod:`uav_pyomo.scenarios.initialization`: ``propulsion``,
@@ -49,7 +54,7 @@ import pandas as pd
 import pyomo.environ as pyo
 
 from uav_pyomo.config import ConfigError, UavConfig
-from uav_pyomo.dae.performance import PolarAircraft
+from uav_pyomo.dae.performance import PolarAircraft, ThrustControlPropulsion
 from uav_pyomo.dae.phase import PathLimits, Phase
 from uav_pyomo.dae.simulate import transfer_solution
 from uav_pyomo.dae.trajectory import (ClimbRequirement, RangeRequirement, Trajectory, build_climb_problem,
@@ -59,11 +64,12 @@ from uav_pyomo.scenarios.airframe import Airframe, AirframeOptions
 from uav_pyomo.scenarios.flight_worthiness import (FlightWorthinessReport, flight_worthiness, node_table,
                                                    strip_table)
 from uav_pyomo.scenarios.initialization import (InitializationError, StageLog, _level_leg_guess, _stage,
-                                                _usable_polar_solution, fit_polar)
+                                                _usable_polar_solution, fit_polar, raise_unmet_requirements)
 from uav_pyomo.scenarios.legs import LEG_KINDS, ClimbLeg, LegPoint, MissionLeg, RangeLeg, resolve_legs
 from uav_pyomo.scenarios.problems import (DEFAULT_NFE, IPOPT_OPTIONS, mission_energy_budget_J,
                                           scenario_phase_config)
 from uav_pyomo.scenarios.reporting import JOULE_PER_WH, scenario_tables, spanwise_table, trajectory_table
+from uav_pyomo.scenarios.requirements_check import LegFindings, check_leg_requirements, check_mission_energy
 from uav_pyomo.scenarios.resolution import ResourceEstimate, check_nfe, estimate_resources
 
 u = pyo.units
@@ -174,6 +180,9 @@ class MissionScenario:
     timings : dict
         Seconds of ``build`` and, once initialised, of each stage and ``initialization``.
     initialization_notes : list of str
+    requirement_findings : dict of str to list of Finding
+        The findings of each requirements stage that ran (``<leg> requirements``, ``mission
+        requirements``; :mod:`uav_pyomo.scenarios.requirements_check`), by stage.
 
     Parameters
     ----------
@@ -201,6 +210,7 @@ class MissionScenario:
         self.nlp = None
         self.initialized = False
         self.initialization_notes: list[str] = []
+        self.requirement_findings: dict[str, list] = {}
         self._flight_worthiness = None
         self.model = pyo.ConcreteModel(name=f"{problem}_mission")
         self.airframe = Airframe(self.model, config, self.options.airframe)
@@ -305,12 +315,20 @@ class MissionScenario:
         airframe = self.airframe
         _stage("design", timings, airframe.initialize_design, log)
         state = self.config.mission.initial_state
+        polars, found, speed = [], [], state.airspeed_m_per_s
+        for i, leg in enumerate(self.legs):
+            altitude, speed = 0.5 * (leg.start_altitude_m + leg.end_altitude_m), self._polar_airspeed(leg, speed)
+            polars.append(_stage(f"{leg.name} polar", timings,
+                                 lambda a=altitude, v=speed: fit_polar(airframe, a, v), log))
+            found.append(_stage(f"{leg.name} requirements", timings,
+                                lambda leg=leg, first=i == 0: self._leg_requirements(leg, polars[-1], first), log))
+            if leg.kind == "climb" and leg.final_airspeed_m_s is not None:
+                speed = leg.final_airspeed_m_s
+        if not self.thrust_control:
+            _stage("mission requirements", timings, lambda: self._mission_requirements(found), log)
         start = LegStart(state.x_m, state.altitude_m, state.airspeed_m_per_s,
                          math.radians(state.flight_path_angle_deg), 0.0)
-        for leg in self.legs:
-            altitude, speed = 0.5 * (leg.start_altitude_m + leg.end_altitude_m), self._polar_airspeed(leg, start)
-            polar = _stage(f"{leg.name} polar", timings,
-                           lambda a=altitude, v=speed: fit_polar(airframe, a, v), log)
+        for leg, polar in zip(self.legs, polars):
             start = _stage(f"{leg.name} polar trajectory", timings,
                            lambda leg=leg, polar=polar, start=start: self._polar_leg(leg, polar, start), log)
 
@@ -335,16 +353,43 @@ class MissionScenario:
         self.initialized = True
         return timings
 
-    def _polar_airspeed(self, leg: MissionLeg, start: LegStart) -> float:
-        """Airspeed of a leg's polar: a climb's start, a range leg's baseline cruise airspeed, a
-        level leg's mid-bounds (each within the leg's bounds)."""
+    def _polar_airspeed(self, leg: MissionLeg, start_airspeed_m_s: float) -> float:
+        """Airspeed of a leg's polar, within the leg's bounds: a climb's at its start (the launch,
+        or the airspeed the leg before was fitted at or, a climb, its stated top airspeed), a range
+        leg's the baseline cruise airspeed, a level leg's mid-bounds."""
         if leg.kind == "climb":
-            speed = start.airspeed_m_s
+            speed = start_airspeed_m_s
         elif leg.kind == "range":
             speed = self.config.mission.baseline_trajectory.cruise_airspeed_m_per_s
         else:
             speed = 0.5 * (leg.airspeed_min_m_s + leg.airspeed_max_m_s)
         return min(max(speed, leg.airspeed_min_m_s), leg.airspeed_max_m_s)
+
+    @property
+    def thrust_control(self) -> bool:
+        """Whether the airframe flies the thrust-control model (no battery: no energy findings)."""
+        return isinstance(self.airframe.performance().propulsion, ThrustControlPropulsion)
+
+    def _leg_requirements(self, leg: MissionLeg, polar, first: bool) -> LegFindings:
+        """Stage ``<leg> requirements``: the leg's findings
+        (:func:`~uav_pyomo.scenarios.requirements_check.check_leg_requirements`); raises
+        :class:`InitializationError` naming every one not met."""
+        found = check_leg_requirements(self.config, polar, float(pyo.value(self.airframe.block.flight_mass)),
+                                       self.problem, leg, first, self.airframe.performance().propulsion)
+        self._found(f"{leg.name} requirements", found.findings)
+        return found
+
+    def _mission_requirements(self, leg_findings: list[LegFindings]) -> None:
+        """Stage ``mission requirements``: the legs' least energies against the mission's energy
+        limit, and the budget against the usable battery
+        (:func:`~uav_pyomo.scenarios.requirements_check.check_mission_energy`)."""
+        self._found("mission requirements", check_mission_energy(
+            self.config, self.legs, leg_findings, self.energy_budget_J() / JOULE_PER_WH))
+
+    def _found(self, stage: str, findings: list) -> None:
+        """Keep a requirements stage's findings; raise naming the unmet ones."""
+        self.requirement_findings[stage] = findings
+        raise_unmet_requirements(stage, findings)
 
     def _polar_leg(self, leg: MissionLeg, polar, start: LegStart) -> LegStart:
         """The leg's guess with the polar aircraft from ``start``, set on its phase; returns
@@ -517,5 +562,8 @@ class MissionScenario:
             "max_von_mises_over_allowable": float(spanwise_table(self)["von_mises_over_allowable"].max()),
             "flight_conditions": len(self.airframe.block.conditions),
             "flight_worthiness": dict(fw.values),
+            "requirements": {stage: [{"name": f.name, "required": f.required, "available": f.available,
+                                      "units": f.units, "met": f.met} for f in findings]
+                             for stage, findings in self.requirement_findings.items()},
             "initialization_notes": list(self.initialization_notes),
         }

@@ -28,6 +28,11 @@ A level leg (``min_energy_level``) is checked at its most favourable airspeeds: 
 its upper bound, level flight at the airspeed of its bounds with the most power to spare, and
 the battery's usable energy against the least shaft energy ``P_shaft(V) D / V`` over its bounds.
 
+A mission of several legs (:class:`~uav_pyomo.scenarios.mission.MissionScenario`) is checked
+leg by leg (:func:`check_leg_requirements`, at each leg's fixed airspeeds, else at its most
+favourable ones) and as a whole (:func:`check_mission_energy`: the sum of the legs' least
+energies against the mission's energy limit, and the budget against the usable battery).
+
 With the thrust-control model (:class:`~uav_pyomo.dae.performance.ThrustControlPropulsion`) in
 place of the electric chain, the power findings compare thrust powers ``T V``: the largest is
 ``T_max V``; it has no battery model, so there is no ``energy`` finding.
@@ -41,6 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -52,7 +58,7 @@ from uav_pyomo.config import UavConfig
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.performance import ElectricPropulsion, ThrustControlPropulsion
 from uav_pyomo.scenarios.airframe import electric_propulsion
-from uav_pyomo.scenarios.legs import LevelLeg
+from uav_pyomo.scenarios.legs import LevelLeg, MissionLeg
 
 #: A finding fails when its requirement exceeds what the aircraft has by more than this fraction:
 #: the polar is a two-point fit of the VLM and the level-flight lift leaves out the thrust's
@@ -197,20 +203,16 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
     """
     mission = config.mission
     weight = mass_kg * STANDARD_GRAVITY_M_PER_S2
-    propulsion = electric_propulsion(config) if propulsion is None else propulsion
-    thrust_control = isinstance(propulsion, ThrustControlPropulsion)
-    chain = _ThrustBound(propulsion) if thrust_control else _DriveChain(propulsion)
+    chain, thrust_control = _chain_of(config, propulsion)
     start = mission.initial_state
     leg_energy_Wh = None
     if objective == "min_energy_level":
         level_leg = LevelLeg().resolved(config) if level_leg is None else level_leg
         h = level_leg.altitude_m
-        speeds = np.linspace(level_leg.airspeed_min_m_s, level_leg.airspeed_max_m_s, AIRSPEED_SAMPLES)
-        shaft = np.array([chain.shaft_power_for(_level_drag_N(polar, weight, float(v), h), float(v), h)
-                          for v in speeds])
-        spare = [chain.maximum(float(v), h)[0] - p for v, p in zip(speeds, shaft)]
-        points = {"the level leg": (h, float(speeds[int(np.argmax(spare))]))}
-        leg_energy_Wh = float(np.min(shaft * level_leg.distance_m / speeds)) / 3600.0
+        speed, energy_per_metre = _best_level_airspeed(chain, polar, weight, h, level_leg.airspeed_min_m_s,
+                                                       level_leg.airspeed_max_m_s)
+        points = {"the level leg": (h, speed)}
+        leg_energy_Wh = energy_per_metre * level_leg.distance_m / 3600.0
         stall_point = (h, level_leg.airspeed_max_m_s)
     elif objective == "max_range":
         points = {"the cruise start": (mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s)}
@@ -220,23 +222,162 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
     if objective != "min_energy_level":
         stall_point = next(iter(points.values()))
     findings = [_stall(config, polar, weight, *stall_point)]
-    for where, (h, v) in points.items():
-        maximum, _, limited = chain.maximum(v, h)
-        needed = chain.shaft_power_for(_level_drag_N(polar, weight, v, h), v, h)
-        findings.append(Finding(
-            f"level flight at {where}", needed, maximum, "W",
-            f"{chain.what} {_power(maximum)} ({limited}) is "
-            f"{'below' if needed > maximum else 'within'} the {_power(needed)} needed for level flight "
-            f"at {v:g} m/s ({where}, {h:g} m)"))
+    findings += [_level_flight(chain, polar, weight, where, h, v) for where, (h, v) in points.items()]
     if objective in ("min_energy", "min_time"):
-        findings.append(_climb(config, polar, chain, weight, problem))
+        limits = mission.limits
+        findings.append(_climb(config, polar, chain, weight, problem, start.altitude_m,
+                               (limits.airspeed_min_m_per_s, limits.airspeed_max_m_per_s)))
     if not thrust_control:
         findings.append(_energy(config, mass_kg, objective, leg_energy_Wh))
     return findings
 
 
-def _stall(config: UavConfig, polar: PolarConfig, weight_N: float, altitude_m: float,
-           airspeed_m_s: float) -> Finding:
+class LegFindings(NamedTuple):
+    """The findings of one leg of a mission and the least energy it needs.
+
+    Attributes
+    ----------
+    findings : list of Finding
+    least_energy_Wh : float
+        A lower bound of the battery energy the leg uses: a climb's potential energy
+        ``m g dh``, a level leg's least shaft energy ``P_shaft(V) D / V`` over its airspeed
+        bounds, 0 for a range leg (it flies on what the legs before it leave).
+    energy_words : str
+        What ``least_energy_Wh`` is, for the mission's energy finding.
+    """
+
+    findings: list
+    least_energy_Wh: float
+    energy_words: str
+
+
+def check_leg_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, problem: str, leg: MissionLeg,
+                           first: bool, propulsion=None) -> LegFindings:
+    """The findings of one leg of a mission (:class:`~uav_pyomo.scenarios.legs.MissionLeg`),
+    each naming the leg:
+
+    - stall: the first leg's ``launch stall`` against the launch airspeed
+      (``mission.initial_state``), a later leg's ``stall`` against its upper airspeed bound
+      (the most favourable airspeed it may fly);
+    - ``level flight at launch`` (the first leg), at the leg's fixed airspeeds, else at the
+      airspeed of its bounds with the most power to spare: a climb's ``level flight at
+      <leg> arrival`` (at its target altitude and ``final_airspeed_m_s`` when it states one),
+      ``level flight along <leg>`` for a range or level leg;
+    - ``climb`` for a climb leg, at the altitude it starts at, within its airspeed bounds.
+
+    Parameters
+    ----------
+    config : UavConfig
+    polar : PolarConfig
+        The trimmed baseline polar at the leg (its ``<leg> polar`` stage).
+    mass_kg : float
+        Flight mass of the aircraft.
+    problem : str
+        ``TP`` or ``DTP``.
+    leg : MissionLeg
+    first : bool
+        Whether the leg is the mission's first (it starts at the launch).
+    propulsion : ElectricPropulsion or ThrustControlPropulsion, optional
+        None: the configuration's electric chain.
+
+    Returns
+    -------
+    LegFindings
+    """
+    weight = mass_kg * STANDARD_GRAVITY_M_PER_S2
+    chain, _ = _chain_of(config, propulsion)
+    launch = config.mission.initial_state.airspeed_m_per_s
+    bounds = (leg.airspeed_min_m_s, leg.airspeed_max_m_s)
+    if first:
+        findings = [_stall(config, polar, weight, leg.start_altitude_m, launch),
+                    _level_flight(chain, polar, weight, "launch", leg.start_altitude_m, launch)]
+    else:
+        findings = [_stall(config, polar, weight, leg.start_altitude_m, leg.airspeed_max_m_s, name="stall",
+                           against=f"{leg.name}'s upper airspeed bound")]
+    speed, energy_per_metre = _best_level_airspeed(chain, polar, weight, leg.end_altitude_m, *bounds)
+    if leg.kind == "climb":
+        arrival = speed if leg.final_airspeed_m_s is None else leg.final_airspeed_m_s
+        findings += [_level_flight(chain, polar, weight, f"{leg.name} arrival", leg.end_altitude_m, arrival),
+                     _climb(config, polar, chain, weight, problem, leg.start_altitude_m, bounds)]
+        rise = leg.end_altitude_m - leg.start_altitude_m
+        return LegFindings(findings, mass_kg * STANDARD_GRAVITY_M_PER_S2 * rise / 3600.0,
+                           f"the potential energy of its {rise:g} m climb")
+    findings.append(_level_flight(chain, polar, weight, f"along {leg.name}", leg.end_altitude_m, speed))
+    if leg.kind == "level":
+        return LegFindings(findings, energy_per_metre * leg.distance_m / 3600.0,
+                           f"its least shaft energy over {leg.distance_m:g} m")
+    return LegFindings(findings, 0.0, "none: it flies on what is left")
+
+
+def check_mission_energy(config: UavConfig, legs, leg_findings, energy_limit_Wh: float) -> list[Finding]:
+    """The energy findings of a mission of several legs (electric chain only): the mission's
+    ``energy`` (the sum of the legs' least energies, :attr:`LegFindings.least_energy_Wh`,
+    against the mission's energy limit) and, on an energy budget, the battery's ``energy`` (its
+    usable energy against the budget, as the single-leg range cruise's).
+
+    Parameters
+    ----------
+    config : UavConfig
+    legs : sequence of MissionLeg
+    leg_findings : sequence of LegFindings
+        Each leg's (:func:`check_leg_requirements`), in the order of ``legs``.
+    energy_limit_Wh : float
+        The energy the mission may use: ``mission.cruise.energy_budget_Wh`` or the usable battery.
+
+    Returns
+    -------
+    list of Finding
+    """
+    needed = sum(found.least_energy_Wh for found in leg_findings)
+    parts = ", ".join(f"{leg.name} {found.least_energy_Wh:.3g} Wh ({found.energy_words})"
+                      for leg, found in zip(legs, leg_findings))
+    budget = not config.mission.cruise.on_usable_battery
+    limit = "the mission's energy budget" if budget else "the battery's usable energy"
+    findings = [Finding("mission energy", needed, energy_limit_Wh, "Wh",
+                        f"the legs' least energies, {needed:.4g} Wh ({parts}), are "
+                        f"{'above' if needed > energy_limit_Wh else 'within'} {limit}, {energy_limit_Wh:.4g} Wh")]
+    if budget:
+        findings.append(_battery_energy(config, config.mission.cruise.energy_budget_Wh,
+                                        "the mission's energy budget"))
+    return findings
+
+
+def _chain_of(config: UavConfig, propulsion) -> tuple["_DriveChain | _ThrustBound", bool]:
+    """The numpy model of ``propulsion`` (None: the configuration's electric chain) and whether
+    it is the thrust-control model."""
+    propulsion = electric_propulsion(config) if propulsion is None else propulsion
+    thrust_control = isinstance(propulsion, ThrustControlPropulsion)
+    return (_ThrustBound(propulsion) if thrust_control else _DriveChain(propulsion)), thrust_control
+
+
+def _best_level_airspeed(chain: "_DriveChain | _ThrustBound", polar: PolarConfig, weight_N: float,
+                         altitude_m: float, low_m_s: float, high_m_s: float) -> tuple[float, float]:
+    """(the airspeed of ``[low, high]`` with the most power to spare in level flight, the least
+    shaft energy per metre ``P_shaft(V) / V`` over the bounds, J/m), on
+    :data:`AIRSPEED_SAMPLES` airspeeds."""
+    speeds = np.linspace(low_m_s, high_m_s, AIRSPEED_SAMPLES)
+    shaft = np.array([chain.shaft_power_for(_level_drag_N(polar, weight_N, float(v), altitude_m), float(v),
+                                            altitude_m) for v in speeds])
+    spare = [chain.maximum(float(v), altitude_m)[0] - p for v, p in zip(speeds, shaft)]
+    return float(speeds[int(np.argmax(spare))]), float(np.min(shaft / speeds))
+
+
+def _level_flight(chain: "_DriveChain | _ThrustBound", polar: PolarConfig, weight_N: float, where: str,
+                  altitude_m: float, airspeed_m_s: float) -> Finding:
+    """``level flight at <where>``: the shaft power of steady level flight against the chain's maximum."""
+    maximum, _, limited = chain.maximum(airspeed_m_s, altitude_m)
+    needed = chain.shaft_power_for(_level_drag_N(polar, weight_N, airspeed_m_s, altitude_m), airspeed_m_s,
+                                   altitude_m)
+    return Finding(
+        f"level flight at {where}", needed, maximum, "W",
+        f"{chain.what} {_power(maximum)} ({limited}) is "
+        f"{'below' if needed > maximum else 'within'} the {_power(needed)} needed for level flight "
+        f"at {airspeed_m_s:g} m/s ({where}, {altitude_m:g} m)")
+
+
+def _stall(config: UavConfig, polar: PolarConfig, weight_N: float, altitude_m: float, airspeed_m_s: float,
+           name: str = "launch stall", against: str = "the start's airspeed") -> Finding:
+    """``name``: the 1 g stall speed at the altitude against ``airspeed_m_s`` (``against`` says which)."""
     state = isa_troposphere(altitude_m)
     rho = float(state.density_kg_m3)
     reynolds = rho * airspeed_m_s * config.wing.mean_aerodynamic_chord_m / float(state.dynamic_viscosity_Pa_s)
@@ -245,17 +386,19 @@ def _stall(config: UavConfig, polar: PolarConfig, weight_N: float, altitude_m: f
     section_cl = float(section_cl_max_numpy(config.section_polar("wing"), reynolds))
     cl_max = min(polar_cl, section_cl)
     stall = math.sqrt(2.0 * weight_N / (rho * polar.reference_area_m2 * cl_max)) if cl_max > 0.0 else math.inf
-    return Finding("launch stall", stall, airspeed_m_s, "m/s",
+    return Finding(name, stall, airspeed_m_s, "m/s",
                    f"the 1 g stall speed {stall:.3g} m/s (CL_max {cl_max:.2f}, the smaller of {polar_cl:.2f} at "
                    f"the {config.mission.limits.alpha_max_deg:g} deg alpha limit and the wing section's "
                    f"{section_cl:.2f}; {weight_N:.3g} N on {polar.reference_area_m2:.3g} m^2) is "
-                   f"{'above' if stall > airspeed_m_s else 'below'} the start's airspeed {airspeed_m_s:g} m/s")
+                   f"{'above' if stall > airspeed_m_s else 'below'} {against} {airspeed_m_s:g} m/s")
 
 
 def _climb(config: UavConfig, polar: PolarConfig, chain: "_DriveChain | _ThrustBound", weight_N: float,
-           problem: str) -> Finding:
-    mission, limits = config.mission, config.mission.limits
-    altitude = mission.initial_state.altitude_m
+           problem: str, altitude: float, airspeed_bounds: tuple[float, float]) -> Finding:
+    """``climb`` from ``altitude`` (m): DP's steepest baseline point, else some airspeed of
+    ``airspeed_bounds`` (m/s) with power beyond level flight's."""
+    mission = config.mission
+    low, high = airspeed_bounds
     if problem == "DP":
         v = mission.initial_state.airspeed_m_per_s
         gamma = math.radians(mission.baseline_trajectory.climb_max_flight_path_angle_deg)
@@ -267,35 +410,44 @@ def _climb(config: UavConfig, polar: PolarConfig, chain: "_DriveChain | _ThrustB
                        f"{'below' if needed > maximum else 'within'} the {_power(needed)} the baseline "
                        f"climb needs at its steepest point ({math.degrees(gamma):g} deg at {v:g} m/s)")
     best = None
-    for v in np.linspace(limits.airspeed_min_m_per_s, limits.airspeed_max_m_per_s, AIRSPEED_SAMPLES):
+    for v in np.linspace(low, high, AIRSPEED_SAMPLES):
         maximum = chain.maximum(float(v), altitude)[0]
         needed = chain.shaft_power_for(_level_drag_N(polar, weight_N, float(v), altitude), float(v), altitude)
         if best is None or maximum - needed > best[1] - best[2]:
             best = (float(v), maximum, needed)
     v, maximum, needed = best
     return Finding("climb", needed, maximum, "W",
-                   f"at its best airspeed in the [{limits.airspeed_min_m_per_s:g}, "
-                   f"{limits.airspeed_max_m_per_s:g}] m/s envelope ({v:.3g} m/s) {chain.what} "
+                   f"at its best airspeed in the [{low:g}, {high:g}] m/s envelope ({v:.3g} m/s) {chain.what} "
                    f"{_power(maximum)} {'leaves nothing' if needed >= maximum else 'leaves power'} to "
                    f"climb beyond the {_power(needed)} of level flight")
 
 
 def _energy(config: UavConfig, mass_kg: float, objective: str, leg_energy_Wh: float | None = None) -> Finding:
     """The energy finding; ``leg_energy_Wh``: the level leg's least shaft energy (its objective)."""
-    battery, mission = config.battery, config.mission
-    usable = (mission.initial_state.state_of_charge - battery.min_state_of_charge) * battery.energy_Wh
+    mission = config.mission
     if objective == "min_energy_level":
         needed, what = leg_energy_Wh, "the least shaft energy of the level leg"
     elif objective == "max_range" and mission.cruise.on_usable_battery:
-        needed, what = usable, "the cruise's energy (the whole usable battery)"
+        needed, what = usable_energy_Wh(config), "the cruise's energy (the whole usable battery)"
     elif objective == "max_range":
         needed, what = mission.cruise.energy_budget_Wh, "the cruise's energy budget"
     else:
         rise = mission.climb.target_altitude_m - mission.initial_state.altitude_m
         needed = mass_kg * STANDARD_GRAVITY_M_PER_S2 * rise / 3600.0
         what = f"the potential energy of the {rise:g} m climb"
+    return _battery_energy(config, needed, what)
+
+
+def usable_energy_Wh(config: UavConfig) -> float:
+    """The configured battery's usable energy (Wh), from the initial state of charge down to its minimum."""
+    return (config.mission.initial_state.state_of_charge - config.battery.min_state_of_charge) * config.battery.energy_Wh
+
+
+def _battery_energy(config: UavConfig, needed: float, what: str) -> Finding:
+    """``energy``: the battery's usable energy against ``needed`` (Wh), which is ``what``."""
+    usable = usable_energy_Wh(config)
     return Finding("energy", needed, usable, "Wh",
                    f"the battery's usable energy {usable:.4g} Wh (from a state of charge of "
-                   f"{mission.initial_state.state_of_charge:g} down to {battery.min_state_of_charge:g}) is "
+                   f"{config.mission.initial_state.state_of_charge:g} down to {config.battery.min_state_of_charge:g}) is "
                    f"{'below' if needed > usable else 'equal to' if needed == usable else 'above'} {what}, "
                    f"{needed:.4g} Wh")
