@@ -1,12 +1,14 @@
 """A mission as a list of legs (issue 26): a TP climb then cruise for range, one phase per leg,
 one airframe, posed from the shipped description ``tp_climb_then_range`` at a coarse setting
 (wing 2 x 7, 8 elements per leg, a 10 Wh budget: a 7-minute cruise), solved and certified,
-and checked against the single-leg range cruise; a TP climb then 1 km level flight for minimum
+and checked against the single-leg range cruise; the same mission as DTP, certified, flyable and
+no shorter than TP's; a TP climb then 1 km level flight for minimum
 energy, checked against the single-leg minimum-energy climb; the requirements stages of a mission
 that cannot be flown (a leg, the whole mission's energy); the leg list's validation."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -20,7 +22,8 @@ from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.simulate import resimulate
 from uav_pyomo.scenarios.airframe import AirframeOptions
 from uav_pyomo.scenarios.legs import ClimbLeg, LevelLeg, RangeLeg, resolve_legs
-from uav_pyomo.scenarios.mission import MissionOptions, MissionScenario
+from uav_pyomo.scenarios.flight_worthiness import check_limits
+from uav_pyomo.scenarios.mission import LegView, MissionOptions, MissionScenario
 from uav_pyomo.scenarios.problems import ScenarioOptions
 from uav_pyomo.scenarios.run import prepare
 from uav_pyomo.scenarios.study_description import Study, load_study
@@ -36,8 +39,22 @@ BASE = {"problem": "TP", "objective": "max_range"}
 
 
 @pytest.fixture(scope="module")
-def mission():
+def mission_run():
+    """The shipped description run through the run pipeline (as ``uav-pyomo run --study``)."""
     study = load_study("tp_climb_then_range").with_resolution(nfe=NFE, wing_mesh=MESH)
+    return study.run(load_config(overrides=TEST_BUDGET))
+
+
+@pytest.fixture(scope="module")
+def mission(mission_run):
+    return mission_run.problem, mission_run.problem.results
+
+
+@pytest.fixture(scope="module")
+def dtp_mission():
+    """The same mission posed as DTP (the design free within its data bounds)."""
+    study = dataclasses.replace(load_study("tp_climb_then_range").with_resolution(nfe=NFE, wing_mesh=MESH),
+                                problem="DTP")
     scenario = MissionScenario(study.config(overrides=TEST_BUDGET), study.problem, study.scenario_options())
     scenario.initialize()
     return scenario, scenario.solve()
@@ -73,6 +90,24 @@ def test_the_climb_then_range_mission_is_a_certified_optimum(mission):
     assert {f.name for f in stages["leg1_climb requirements"]} == {
         "launch stall", "level flight at launch", "level flight at leg1_climb arrival", "climb"}
     assert {f.name for f in stages["mission requirements"]} == {"mission energy", "energy"}
+
+
+@pytest.mark.slow
+def test_the_run_records_each_stage_of_the_missions_initialization(mission_run):
+    """The summary's timings split the initialization by stage, each leg's in flight order,
+    the nlp stage as its conversion and derivatives (as a single-leg scenario's)."""
+    assert mission_run.outcome == "optimal" and mission_run.summary["kkt"]["passed"]
+    timings = mission_run.summary["timings_s"]
+    stages = [key.removeprefix("initialization_") for key in timings if key.startswith("initialization_")]
+    assert stages == ["design", "leg1_climb_polar", "leg1_climb_requirements", "leg2_range_polar",
+                      "leg2_range_requirements", "mission_requirements", "leg1_climb_polar_trajectory",
+                      "leg2_range_polar_trajectory", "propulsion", "aerostructure", "nlp_conversion",
+                      "nlp_derivatives", "scaling"]
+    assert all(timings[f"initialization_{stage}"] >= 0.0 for stage in stages)
+    mission = mission_run.problem
+    assert timings["initialization_nlp_conversion"] + timings["initialization_nlp_derivatives"] <= \
+        mission.timings["initialization_nlp"] * (1.0 + 1e-9)
+    assert mission_run.summary["details"]["requirements"]["mission requirements"][0]["met"]
 
 
 @pytest.mark.slow
@@ -191,6 +226,24 @@ def test_the_cruise_is_the_single_leg_range_short_of_the_kinetic_energy_it_must_
     # the same best-range airspeed in the middle of both cruises
     single_middle = single.phase.values("airspeed")[len(single.phase.values("airspeed")) // 2]
     assert middle["airspeed_m_per_s"] == pytest.approx(single_middle, rel=1e-3)
+
+
+@pytest.mark.slow
+def test_the_dtp_mission_is_a_certified_flyable_optimum_no_shorter_than_tp(mission, dtp_mission):
+    """DTP's feasible set holds TP's (TP is DTP with the design fixed at the baseline), so on the
+    same mission, budget and resolution its range is no shorter (to IPOPT's relative tolerance);
+    its optimum keeps every flight-worthiness limit of the data at every node of both legs."""
+    tp, _ = mission
+    dtp, results = dtp_mission
+    assert check_optimal_termination(results)
+    assert_kkt(dtp.model, results)
+    assert dtp.objective_value() >= tp.objective_value() * (1.0 - 1e-8)
+    first = LegView(dtp.config, dtp.airframe, dtp.phases["leg1_climb"])
+    values = dtp.flight_worthiness().values
+    assert check_limits(first, values) == [], values
+    assert all(finding.met for findings in dtp.requirement_findings.values() for finding in findings)
+    used = pyo.value(dtp.last_phase.final("battery_energy_used"))
+    assert used == pytest.approx(BUDGET_WH * 3600.0, rel=1e-6)
 
 
 @pytest.mark.slow

@@ -178,7 +178,9 @@ class MissionScenario:
     objective : str
         ``max_range`` or ``min_energy`` (:func:`mission_objective`).
     timings : dict
-        Seconds of ``build`` and, once initialised, of each stage and ``initialization``.
+        Seconds of ``build`` and, once initialised, of each stage (``initialization_<stage>``),
+        ``initialization`` (their sum) and the ``nlp`` stage's split (``nlp_conversion``,
+        ``nlp_derivatives``), as a single-leg scenario's.
     initialization_notes : list of str
     requirement_findings : dict of str to list of Finding
         The findings of each requirements stage that ran (``<leg> requirements``, ``mission
@@ -346,9 +348,13 @@ class MissionScenario:
 
         _stage("propulsion", timings, propulsion, log)
         _stage("aerostructure", timings, aerostructure, log)
-        self.nlp = _stage("nlp", timings, lambda: CasadiNLP(self.model), log)
+        nlp_log = None if log is None else (lambda step, seconds: log(f"nlp {step}", seconds))
+        self.nlp = _stage("nlp", timings, lambda: CasadiNLP(self.model, log=nlp_log), log)
         _stage("scaling", timings, scaling, log)
         timings["initialization"] = sum(timings.values())
+        # the split of the nlp stage, as a single-leg scenario's (the solve reuses that NLP)
+        timings["nlp_conversion"] = self.nlp.times.conversion
+        timings["nlp_derivatives"] = self.nlp.times.derivatives
         self.timings.update(timings)
         self.initialized = True
         return timings

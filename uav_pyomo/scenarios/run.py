@@ -39,6 +39,7 @@ from uav_pyomo.results.files import (
     package_versions,
 )
 from uav_pyomo.scenarios.initialization import InitializationError, StageLog, stage_timing_key
+from uav_pyomo.scenarios.mission import MissionScenario
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.registry import RunOptions
 from uav_pyomo.solver.interruption import ipopt_running, stop_when
@@ -352,10 +353,13 @@ def run_problem(builder: Callable, config, options: RunOptions | None = None, *,
         if start is not None and not isinstance(problem, Scenario):
             raise TypeError(f"{label}: start= needs a builder returning a Scenario, "
                             f"not {type(problem).__name__}")
-        if isinstance(problem, Scenario):
+        if isinstance(problem, (Scenario, MissionScenario)):
             from uav_pyomo.scenarios.reporting import scenario_stage_times
 
-            initialize(problem, start=start, log=log)
+            if isinstance(problem, Scenario):
+                initialize(problem, start=start, log=log)
+            else:
+                problem.initialize(log=log)
             timings.update({k: v for k, v in scenario_stage_times(problem).items() if k != "build"})
         elif hasattr(problem, "initialize"):
             started = time.perf_counter()
