@@ -9,12 +9,16 @@ Kinds (markers, one per test file, listed here so that each file's kind is state
 ``slow`` marks the long tests inside any kind (set in the files); ``pytest -m "not slow"`` builds
 no full scenario. Tests run on one worker per core (pytest-xdist ``loadgroup``): a file's tests
 stay on one worker, so that its session fixtures (solved scenarios) are shared as in a serial
-run, except the scenario tests, whose climbs and cruises are two groups on two workers.
+run, except the scenario tests, whose climbs and cruises are two groups on two workers; files that
+share a session fixture's results are one group (``SHARED_GROUPS``).
 
 Fixtures (below the hook): the OpenAeroStruct wing aerostructure and its reference data
 (``wing_aerostructure``, ``oas_aerostruct_cases``, ``oas_aerostruct_case``, ``oas_optimization``)
-and the derivative comparisons of the solver tests (``compare_derivatives``, ``dense_matrix``,
-``row_scaled_difference``) and the wing meshes of the template tests (``kernel_mesh``).
+the derivative comparisons of the solver tests (``compare_derivatives``, ``dense_matrix``,
+``row_scaled_difference``, and ``compared_once``, the comparisons that several template tests
+read), the wing meshes of the template tests (``kernel_mesh``), and the solve of any test that
+ends in an optimum (``solve_and_certify``: optimal termination and the independent KKT
+certificate, asserted in one place; ``certified_once``, the same solve shared by several tests).
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pyomo.environ as pyo
@@ -32,6 +36,7 @@ import pytest
 from uav_pyomo.blocks.aerostructure import AerostructureConfig, build_aerostructure
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig
 from uav_pyomo.blocks.structures import SparMaterial, TubeSparConfig
+from uav_pyomo.solver import KKTReport, assert_kkt, solve
 from uav_pyomo.solver.nlp import CasadiNLP
 from uav_pyomo.solver.templates import DEFAULT_MIN_TEMPLATE_SIZE
 
@@ -54,6 +59,9 @@ KINDS = {
                     "test_study_description.py", "test_objectives.py"),
 }
 KIND_OF_FILE = {name: kind for kind, names in KINDS.items() for name in names}
+#: Files that share session fixtures (``compared_once``, ``certified_once``): one worker group, so
+#: that what they share is computed once.
+SHARED_GROUPS = {"test_templates.py": "templates", "test_template_declarations.py": "templates"}
 #: The scenario tests of the cruise (range) objective: their own worker group.
 CRUISE_WORDS = ("max_range", "cruise")
 
@@ -65,7 +73,7 @@ def pytest_collection_modifyitems(config, items):
         if kind is None:
             raise pytest.UsageError(f"{name}: add it to one of the kinds in tests/conftest.py")
         item.add_marker(getattr(pytest.mark, kind))
-        group = name
+        group = SHARED_GROUPS.get(name, name)
         if name == "test_scenarios.py":
             group += "::cruise" if any(w in item.nodeid for w in CRUISE_WORDS) else "::climb"
         item.add_marker(pytest.mark.xdist_group(group))
@@ -303,6 +311,34 @@ def compare_derivatives():
     return compare_at_random_points
 
 
+def _call_key(build, arguments, options=None, **keywords) -> tuple:
+    """A hashable key of one call ``build(*arguments)`` and its options (module-level builders)."""
+    return (build.__module__, build.__qualname__, tuple(arguments),
+            tuple(sorted((options or {}).items())), tuple(sorted(keywords.items())))
+
+
+@pytest.fixture(scope="session")
+def compared_once():
+    """:func:`compare_at_random_points` of a built model, done once per worker for every test
+    that compares the same model the same way (the template test files, one worker group).
+
+    ``compared_once(build, arguments, n_points=..., min_template_size=...)`` builds
+    ``build(*arguments)``, compares it (the comparison's assertions run on the first call) and
+    returns its ``(flat, templated)`` conversions; later calls with the same builder, arguments
+    and settings return the same conversions. Callers read them, never change them.
+    """
+    comparisons = {}
+
+    def compared(build, arguments, n_points=3, min_template_size=DEFAULT_MIN_TEMPLATE_SIZE):
+        key = _call_key(build, arguments, n_points=n_points, min_template_size=min_template_size)
+        if key not in comparisons:
+            comparisons[key] = compare_at_random_points(build(*arguments), n_points=n_points,
+                                                        min_template_size=min_template_size)
+        return comparisons[key]
+
+    return compared
+
+
 class KernelMesh(NamedTuple):
     """A wing mesh of the template tests and the smallest group that becomes a kernel on it."""
 
@@ -319,3 +355,94 @@ def kernel_mesh(request) -> KernelMesh:
     same-shaped entries) become kernels from 8 entries, quick; 3 x 11, the coarsest mesh with
     kernels of the default size, slow."""
     return request.param
+
+
+class CertifiedSolve(NamedTuple):
+    """What :func:`solve_and_certify` returns.
+
+    Attributes
+    ----------
+    results : CyipoptCasadiResults
+        IPOPT's results (termination, iterations, multipliers).
+    certificate : KKTReport
+        The independent KKT certificate of the optimum, within the tolerances asked for.
+    report : object
+        What the problem's own ``solve`` returned: a trajectory problem's ``SolveReport``
+        (objective value, message); for a Pyomo model or a scenario, ``results`` again.
+    """
+
+    results: Any
+    certificate: KKTReport
+    report: Any
+
+
+def certified_solve(problem, options: dict | None = None, *, feasibility_tol: float = 1e-6,
+                    stationarity_tol: float = 1e-6, complementarity_tol: float = 1e-6,
+                    **solve_arguments) -> CertifiedSolve:
+    """Solve ``problem`` and assert that IPOPT ended optimal and that the optimum passes the
+    independent KKT certificate (:func:`uav_pyomo.solver.assert_kkt`).
+
+    Parameters
+    ----------
+    problem : pyomo Block, Scenario or trajectory problem
+        A Pyomo model, solved with :func:`uav_pyomo.solver.solve`; or any object with a
+        ``model`` and a ``solve(options=...)`` method (a :class:`~uav_pyomo.scenarios.problems.
+        Scenario`, initialised; a problem of :mod:`uav_pyomo.dae.trajectory`, whose report must
+        also say ``optimal``).
+    options : dict, optional
+        IPOPT options of the solve (None: the solve's own defaults).
+    feasibility_tol, stationarity_tol, complementarity_tol : float
+        The certificate's tolerances (:func:`~uav_pyomo.solver.assert_kkt`'s defaults, 1e-6).
+    **solve_arguments
+        Further arguments of :func:`uav_pyomo.solver.solve` (``templates``,
+        ``min_template_size``, ...); for a Pyomo model only.
+
+    Returns
+    -------
+    CertifiedSolve
+        The results, the certificate and the solve's own report.
+    """
+    if isinstance(problem, pyo.Block):
+        model = problem
+        report = results = solve(model, options=options, **solve_arguments)
+    else:
+        if solve_arguments:
+            raise TypeError(f"solve arguments {sorted(solve_arguments)} apply to a Pyomo model only")
+        model = problem.model
+        report = problem.solve(options=options)
+        results = getattr(report, "results", report)
+        if hasattr(report, "optimal"):
+            assert report.optimal, report.message
+    assert pyo.check_optimal_termination(results), results.solver.termination_condition
+    certificate = assert_kkt(model, results, feasibility_tol=feasibility_tol,
+                             stationarity_tol=stationarity_tol,
+                             complementarity_tol=complementarity_tol)
+    return CertifiedSolve(results, certificate, report)
+
+
+@pytest.fixture(scope="session")
+def solve_and_certify():
+    """:func:`certified_solve`: solve, assert optimal termination and the KKT certificate."""
+    return certified_solve
+
+
+@pytest.fixture(scope="session")
+def certified_once():
+    """:func:`certified_solve` of a built Pyomo model, done once per worker for every test that
+    solves the same model at the same settings (the template test files, one worker group).
+
+    ``certified_once(build, arguments, options, **solve_arguments)`` builds ``build(*arguments)``,
+    solves and certifies it on the first call and returns ``(model, CertifiedSolve)``; later calls
+    with the same builder, arguments, options and solve arguments return the same pair. Callers
+    read the optimum, never change the model.
+    """
+    solves = {}
+
+    def certified(build, arguments, options=None, **solve_arguments):
+        key = _call_key(build, arguments, options, **solve_arguments)
+        if key not in solves:
+            model = build(*arguments)
+            solves[key] = model, certified_solve(model, options, **solve_arguments)
+        return solves[key]
+
+    return certified

@@ -23,7 +23,7 @@ import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.blocks.aerostructure import AerostructureConfig, build_aerostructure, initialize_aerostructure
 from uav_pyomo.blocks.geometry import LiftingSurfaceConfig
 from uav_pyomo.blocks.structures import TubeSparConfig, spar_results
-from uav_pyomo.solver import assert_kkt, degrees_of_freedom, solve
+from uav_pyomo.solver import degrees_of_freedom
 
 u = pyo.units
 
@@ -74,10 +74,8 @@ def differences(m, case):
     return out
 
 
-def solve_checked(m):
-    results = solve(m, options={"tol": 1e-10})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+#: IPOPT's options of the analyses: tight, so that the comparisons with OpenAeroStruct read the model.
+ANALYSIS_OPTIONS = {"tol": 1e-10}
 
 
 @pytest.mark.parametrize("mesh", [(2, 7), pytest.param((3, 11), marks=pytest.mark.slow)],
@@ -117,12 +115,13 @@ def test_linear_mode_structure_units_and_zero_dof(mesh, linear_model, wing_aeros
 
 
 @pytest.mark.slow
-def test_linear_mode_retrimmed_to_oas_lift_is_within_half_a_percent(linear_model, oas_aerostruct_case):
+def test_linear_mode_retrimmed_to_oas_lift_is_within_half_a_percent(
+        linear_model, oas_aerostruct_case, solve_and_certify):
     """Re-trimmed to OpenAeroStruct's lift: CL, CD, tip deflection and max von Mises within 0.5 %
     (the issue), and alpha within 0.1 deg."""
     _, case = oas_aerostruct_case
     m = linear_model(case, same_lift=True)
-    solve_checked(m)
+    solve_and_certify(m, ANALYSIS_OPTIONS)
     d = differences(m, case)
     for key in ("CL", "CD", "tip_z", "max_von_mises"):
         assert abs(d[key]) < 5e-3, (key, d[key])
@@ -131,7 +130,8 @@ def test_linear_mode_retrimmed_to_oas_lift_is_within_half_a_percent(linear_model
 
 
 @pytest.mark.slow
-def test_linear_mode_at_oas_alpha_differs_by_the_wake_direction(linear_model, oas_aerostruct_cases):
+def test_linear_mode_at_oas_alpha_differs_by_the_wake_direction(
+        linear_model, oas_aerostruct_cases, solve_and_certify):
     """At OpenAeroStruct's alpha the body-fixed wake lowers the lift by a relative amount that grows
     like alpha^2 (ratio of the 10.3 deg to the 4 deg case within 25 % of (10.3/4)^2) and stays
     below 0.7 % in CL, 1.2 % in CD; a body-fixed wake turned to that alpha (wake_angle) leaves
@@ -142,20 +142,20 @@ def test_linear_mode_at_oas_alpha_differs_by_the_wake_direction(linear_model, oa
     body = {}
     for key, case in (("low", low), ("high", high)):
         m = linear_model(case, same_lift=False)
-        solve_checked(m)
+        solve_and_certify(m, ANALYSIS_OPTIONS)
         body[key] = differences(m, case)
         assert -7e-3 < body[key]["CL"] < 0 and -1.2e-2 < body[key]["CD"] < 0
     ratio = body["high"]["CL"] / body["low"]["CL"]
     assert ratio == pytest.approx((high["alpha_deg"] / low["alpha_deg"]) ** 2, rel=0.25)
     m = linear_model(high, same_lift=False, wake_angle=math.radians(high["alpha_deg"]))
-    solve_checked(m)
+    solve_and_certify(m, ANALYSIS_OPTIONS)
     turned = differences(m, high)
     assert all(abs(value) < 1.5e-3 for value in turned.values()), turned
     assert abs(turned["CD"]) < abs(body["high"]["CD"]) / 5
 
 
 @pytest.mark.slow
-def test_coupled_linear_state_conserves_virtual_work(linear_model, oas_aerostruct_cases):
+def test_coupled_linear_state_conserves_virtual_work(linear_model, oas_aerostruct_cases, solve_and_certify):
     """At the solved linear-mode state the spar's nodal loads and the VLM panel forces do the same
     virtual work (1e-10) on any virtual spar motion carried to the force points by rigid links
     (half by each spar node of the strip): the transfer is conservative. (On the bilinearly
@@ -163,7 +163,7 @@ def test_coupled_linear_state_conserves_virtual_work(linear_model, oas_aerostruc
     ``moment_arm_points = 'station'``: see tests/test_transfer.py.)"""
     data = oas_aerostruct_cases
     m = linear_model(data["cases"]["wing_a_nx3_ny11_al_oas_trim_n3"], same_lift=True)
-    solve_checked(m)
+    solve_and_certify(m, ANALYSIS_OPTIONS)
     a = m.aero
     t, s, point = a.transfer, a.spar, a.conditions.first()
     nx, ny = data["num_x"], (data["num_y"] + 1) // 2
@@ -186,7 +186,8 @@ def test_coupled_linear_state_conserves_virtual_work(linear_model, oas_aerostruc
     assert work_aero == pytest.approx(work_spar, rel=1e-10)
 
 
-def test_builder_with_a_tail_and_several_conditions(wing_aerostructure, oas_aerostruct_cases):
+def test_builder_with_a_tail_and_several_conditions(
+        wing_aerostructure, oas_aerostruct_cases, solve_and_certify):
     """Wing + rigid tail at two conditions (linear mode by default): tail incidence per condition,
     square analysis, and a positive tail incidence raises the lift and lowers the pitching
     moment (tail aft of the reference point)."""
@@ -216,7 +217,7 @@ def test_builder_with_a_tail_and_several_conditions(wing_aerostructure, oas_aero
     a.vlm.cd0.fix(0.01)
     assert degrees_of_freedom(m) == 0
     initialize_aerostructure(a, passes=2)
-    solve_checked(m)
+    solve_and_certify(m, ANALYSIS_OPTIONS)
     assert pyo.value(a.vlm.lift["cruise"]) > pyo.value(a.vlm.lift["climb"])
     assert pyo.value(a.vlm.pitching_moment["cruise"]) < pyo.value(a.vlm.pitching_moment["climb"])
     assert pyo.value(a.spar.displacement["climb", 0, 2]) > 0.0

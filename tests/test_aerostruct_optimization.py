@@ -17,7 +17,7 @@ from pyomo.util.check_units import assert_units_consistent
 import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.blocks.aerostructure import initialize_aerostructure
 from uav_pyomo.blocks.structures import spar_results
-from uav_pyomo.solver import assert_kkt, degrees_of_freedom, solve
+from uav_pyomo.solver import degrees_of_freedom
 
 
 def initialize_wing_aerostructure(m, trim=False):
@@ -82,16 +82,14 @@ def test_analysis_model_is_square_and_unit_consistent(mesh, analysis_model):
 
 
 @pytest.mark.slow
-def test_nonlinear_coupled_analysis_reproduces_oas(analysis_model, oas_aerostruct_case):
+def test_nonlinear_coupled_analysis_reproduces_oas(analysis_model, oas_aerostruct_case, solve_and_certify):
     """CL, CD, CM, tip displacement and rotations, max von Mises, KS failure and spar mass of each
     OpenAeroStruct case (alpha = 4 deg, trimmed to L = W and to L = 3 W) within 1e-5 relative."""
     name, case = oas_aerostruct_case
     m, trim = analysis_model(name)
     point, v = m.aero.conditions.first(), m.aero.vlm
     initialize_wing_aerostructure(m, trim=trim)
-    results = solve(m, options={"tol": 1e-10})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_and_certify(m, {"tol": 1e-10})
     r = spar_results(m.aero.spar, point)
     assert math.degrees(pyo.value(v.alpha[point])) == pytest.approx(case["alpha_deg"], rel=1e-5)
     for reference, value in (("CL", v.CL[point]), ("CD", v.CD[point]), ("CM_pitch", v.CM[point]),
@@ -153,9 +151,11 @@ def spar_mass_problem(wing_aerostructure, oas_optimization):
     return build
 
 
-def solve_spar_mass_problem(m):
+def solve_spar_mass_problem(m, solve_and_certify):
+    """Solve the spar-mass problem with its constraint multipliers imported (``m.dual``):
+    optimal and certified (the ``solve_and_certify`` fixture); returns IPOPT's results."""
     m.dual = pyo.Suffix(direction=pyo.Suffix.IMPORT)
-    return solve(m, options={"tol": 1e-9})
+    return solve_and_certify(m, {"tol": 1e-9}).results
 
 
 def weight_of(m):
@@ -176,7 +176,8 @@ def test_spar_mass_problem_has_the_oas_degrees_of_freedom(mesh, spar_mass_proble
     assert len(m.aero.spar.ks_failure_within_limit) == 1
 
 
-def test_oas_optimum_design_is_reproduced_by_the_analysis(spar_mass_problem, oas_optimization):
+def test_oas_optimum_design_is_reproduced_by_the_analysis(spar_mass_problem, oas_optimization,
+                                                          solve_and_certify):
     """At OpenAeroStruct's optimal design (twist, thickness control points; alpha trimmed by
     L = 3 W) the coupled analysis gives OAS's spar mass, alpha, CL, CD and tip deflection, with
     the KS constraint active: the optimization problems are the same. This needs OAS 2.12's
@@ -192,9 +193,7 @@ def test_oas_optimum_design_is_reproduced_by_the_analysis(spar_mass_problem, oas
         var.fix(value)
     m.spar_mass_objective.deactivate()
     assert degrees_of_freedom(m) == 0
-    results = solve(m, options={"tol": 1e-10})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_and_certify(m, {"tol": 1e-10})
     r = spar_results(m.aero.spar, point)
     assert r.spar_mass_kg == pytest.approx(optimum["structural_mass_kg"], rel=1e-12)
     assert math.degrees(pyo.value(v.alpha[point])) == pytest.approx(optimum["alpha_deg"], rel=1e-8)
@@ -206,7 +205,7 @@ def test_oas_optimum_design_is_reproduced_by_the_analysis(spar_mass_problem, oas
 
 
 @pytest.mark.slow
-def test_spar_mass_optimization_reproduces_oas(spar_mass_problem, oas_optimization):
+def test_spar_mass_optimization_reproduces_oas(spar_mass_problem, oas_optimization, solve_and_certify):
     """Same optimum as OpenAeroStruct/SLSQP: spar mass within 0.5 % (the issue; found within
     2e-5, the gap being IPOPT's 1e-8 m relaxation of the 0.1 mm thickness bounds), the same active
     set (twist -5, -5, +5 deg, tip and middle wall at 0.1 mm), root wall and alpha; optimal
@@ -214,9 +213,7 @@ def test_spar_mass_optimization_reproduces_oas(spar_mass_problem, oas_optimizati
     optimum = oas_optimization["optimum"]
     m = spar_mass_problem()
     point, v = m.aero.conditions.first(), m.aero.vlm
-    results = solve_spar_mass_problem(m)
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_spar_mass_problem(m, solve_and_certify)
     r = spar_results(m.aero.spar, point)
     assert r.spar_mass_kg == pytest.approx(optimum["structural_mass_kg"], rel=5e-3)
     assert r.spar_mass_kg == pytest.approx(optimum["structural_mass_kg"], rel=1e-4)
@@ -236,15 +233,14 @@ def test_spar_mass_optimization_reproduces_oas(spar_mass_problem, oas_optimizati
 
 
 @pytest.mark.slow
-def test_per_element_failure_optimum_is_lighter_than_ks(spar_mass_problem, oas_optimization):
+def test_per_element_failure_optimum_is_lighter_than_ks(spar_mass_problem, oas_optimization,
+                                                        solve_and_certify):
     """Per-element stress constraints (project default) bound the true maximum stress, where KS
     over-estimates it: the optimum is at most the KS optimum and every element end is within the
     allowable, the most loaded exactly at it."""
     m = spar_mass_problem(failure="element")
     point = m.aero.conditions.first()
-    results = solve_spar_mass_problem(m)
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_spar_mass_problem(m, solve_and_certify)
     r = spar_results(m.aero.spar, point)
     ks_optimum = oas_optimization["optimum"]["structural_mass_kg"]
     assert r.spar_mass_kg <= ks_optimum * (1.0 + 1e-3)

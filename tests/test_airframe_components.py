@@ -75,6 +75,7 @@ def test_thrust_control_power_is_thrust_power_over_efficiency_and_braking_is_fre
     assert power[2] == pytest.approx(40.0 * 30.0 / 0.5, abs=1e-4)
 
 
+@pytest.mark.slow  # builds a scenario
 def test_a_wing_only_thrust_control_airframe_builds_without_tail_sizing_or_battery(config):
     scenario = Scenario(config, "DTP", "min_energy", coarse(**WING_ONLY))
     b = scenario.airframe.block
@@ -95,6 +96,7 @@ def test_a_wing_only_thrust_control_airframe_builds_without_tail_sizing_or_batte
         assert con.doc, con.name
 
 
+@pytest.mark.slow  # builds a scenario
 def test_the_default_airframe_keeps_every_component(config):
     scenario = Scenario(config, "TP", "min_energy", coarse())
     b = scenario.airframe.block
@@ -112,6 +114,7 @@ def test_trim_needs_the_tail_and_defaults_to_it():
     assert not AirframeOptions(trim=False).trimmed
 
 
+@pytest.mark.slow  # builds a scenario
 def test_an_untrimmed_tail_is_built_at_a_fixed_incidence_without_trim_rows(config):
     scenario = Scenario(config, "TP", "min_energy", coarse(trim=False))
     airframe = scenario.airframe

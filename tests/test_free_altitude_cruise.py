@@ -58,6 +58,7 @@ def test_the_default_cruise_is_level_on_the_explicit_budget(config):
         config.with_overrides({"mission.cruise.altitude_min_m": 120.0, "mission.cruise.altitude_m": 120.0})
 
 
+@pytest.mark.slow  # builds a scenario
 def test_free_altitude_cruise_frees_gamma_after_a_steady_level_start(config):
     data = config.with_overrides(FREE_ON_BATTERY)
     scenario = Scenario(data, "TP", "max_range", ScenarioOptions(nfe=4, airframe=MESH))
@@ -138,6 +139,7 @@ def test_the_descent_is_not_power_limited(free_range):
     assert current.max() < 0.2 * config.battery.max_c_rate_per_h * config.battery.capacity_Ah
 
 
+@pytest.mark.slow  # builds a scenario
 def test_the_phase_state_of_charge_limit_starts_from_the_initial_state_of_charge(config):
     """A cruise started at 60 % state of charge on its explicit budget: the phase's limit allows
     the energy down to the minimum from there, (0.6 - 0.2) E_pack, not from a full pack."""

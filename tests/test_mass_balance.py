@@ -8,7 +8,7 @@ from pyomo.util.check_units import assert_units_consistent
 import uav_pyomo  # noqa: F401  (registers the solver)
 from uav_pyomo.blocks.mass_balance import build_mass_balance, initialize_mass_balance
 from uav_pyomo.config import load_config
-from uav_pyomo.solver import assert_kkt, solve
+from uav_pyomo.solver import solve
 
 SPAR_MASS_KG = 0.171  # carbon tube r ~ 9 mm, t = 1 mm, 2 m: 1600 * pi (r^2 - (r-t)^2) * 2
 SPAR_CG_X_M = 0.17
@@ -56,7 +56,7 @@ def test_units_counts_and_square(cfg):
     assert len(free) == sum(1 for c in constraints if c.equality) == 2
 
 
-def test_baseline_totals_and_cg_match_hand_calculation(cfg):
+def test_baseline_totals_and_cg_match_hand_calculation(cfg, solve_and_certify):
     m = _model(cfg.mass)
     initialize_mass_balance(m.mass)
     total, cg = _hand_totals(cfg)
@@ -65,9 +65,7 @@ def test_baseline_totals_and_cg_match_hand_calculation(cfg):
     # start away from the answer; the square solve must recover it
     m.mass.total_mass.set_value(4.0)
     m.mass.cg_x.set_value(0.0)
-    results = solve(m, options={"tol": 1e-12})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_and_certify(m, {"tol": 1e-12})
     assert pyo.value(m.mass.total_mass) == pytest.approx(total, rel=1e-10)
     assert pyo.value(m.mass.cg_x) == pytest.approx(cg, rel=1e-10)
     assert pyo.value(m.mass.weight) == pytest.approx(9.80665 * total, rel=1e-10)
@@ -77,15 +75,13 @@ def test_baseline_totals_and_cg_match_hand_calculation(cfg):
     assert 0.15 < (pyo.value(m.mass.cg_x) - 0.095) / mac < 0.30
 
 
-def test_largest_battery_fills_the_mtow(cfg):
+def test_largest_battery_fills_the_mtow(cfg, solve_and_certify):
     """Optimization: the heaviest battery that fits is MTOW - empty - payload - spar."""
     m = _model(cfg.mass, fix_battery=False)
     m.dual = pyo.Suffix(direction=pyo.Suffix.IMPORT)
     m.obj = pyo.Objective(expr=m.mass.battery_mass, sense=pyo.maximize)
     initialize_mass_balance(m.mass)
-    results = solve(m, options={"tol": 1e-10})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_and_certify(m, {"tol": 1e-10})
     assert pyo.value(m.mass.battery_mass) == pytest.approx(4.0 - 1.2 - 1.0 - SPAR_MASS_KG, rel=1e-6)
     assert pyo.value(m.mass.total_mass) == pytest.approx(4.0, rel=1e-6)  # IPOPT relaxes bounds by 1e-8
     # d(max battery mass)/d(MTOW) = 1 (Pyomo sign: maximisation, active upper bound -> >= 0)

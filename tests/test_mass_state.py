@@ -56,17 +56,15 @@ class FuelPolarAircraft:
             STANDARD_GRAVITY_M_PER_S2 * self.specific_impulse_s))
 
 
-def _solved(aircraft):
+def _solved(aircraft, solve_and_certify):
+    """The minimum-time climb of ``aircraft`` on the tests' grid, optimal and certified."""
     problem = build_climb_problem(aircraft, objective="min_time", config=CONFIG)
-    report = problem.solve()
-    assert report.optimal, report.message
-    assert_kkt(problem.model, report.results)
-    return problem, report
+    return problem, solve_and_certify(problem).report
 
 
 @pytest.fixture(scope="module")
-def fuel_climb():
-    return _solved(FuelPolarAircraft())
+def fuel_climb(solve_and_certify):
+    return _solved(FuelPolarAircraft(), solve_and_certify)
 
 
 def test_fuel_burning_climb_is_certified_and_unit_consistent(fuel_climb):
@@ -94,9 +92,9 @@ def test_mass_falls_by_the_integrated_fuel_flow(fuel_climb):
     assert 0.01 * mass[0] < burnt < 0.2 * mass[0]
 
 
-def test_lightening_aircraft_climbs_faster_than_at_take_off_mass(fuel_climb):
+def test_lightening_aircraft_climbs_faster_than_at_take_off_mass(fuel_climb, solve_and_certify):
     _, fuel_report = fuel_climb
-    constant_problem, constant_report = _solved(PolarAircraft())
+    constant_problem, constant_report = _solved(PolarAircraft(), solve_and_certify)
     assert constant_problem.trajectory.phases["climb"].state_names == STATE_NAMES
     assert constant_problem.model.climb.component(MASS_STATE) is None
     assert fuel_report.objective_value < constant_report.objective_value

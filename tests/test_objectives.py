@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import pyomo.environ as pyo
 import pytest
-from pyomo.environ import check_optimal_termination
 from pyomo.util.check_units import assert_units_consistent
 
 from uav_pyomo.config import ConfigError, load_config
@@ -15,7 +14,6 @@ from uav_pyomo.scenarios.airframe import AirframeOptions
 from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.study_description import Study
-from uav_pyomo.solver import assert_kkt
 
 COARSE = {"nfe": 4, "airframe": AirframeOptions(wing_mesh=(2, 7))}
 
@@ -95,12 +93,11 @@ def test_the_weighted_sum_is_dimensionless_and_consistent_in_units():
     assert scenario.objective_units == "" == units_text(scenario.model.objective.expr)
 
 
-def _solved(objective: str, spec: ObjectiveSpec | None = None) -> Scenario:
+def _solved(solve_and_certify, objective: str, spec: ObjectiveSpec | None = None) -> Scenario:
+    """The TP climb of ``objective`` (and ``spec``) at :data:`COARSE`, optimal and certified."""
     scenario = Scenario(load_config(), "TP", objective, ScenarioOptions(objective_spec=spec, **COARSE))
     scenario.initialize()
-    results = scenario.solve()
-    assert check_optimal_termination(results), (objective, spec)
-    assert_kkt(scenario.model, results)
+    solve_and_certify(scenario)
     return scenario
 
 
@@ -110,11 +107,14 @@ def _energy_and_time(scenario: Scenario) -> tuple[float, float]:
 
 
 @pytest.fixture(scope="module")
-def climbs():
-    return {"min_energy": _solved("min_energy"), "min_time": _solved("min_time"),
-            "energy_end": _solved("min_energy", weighted(1.0, 0.0)),
-            "time_end": _solved("min_energy", weighted(0.0, 1.0)),
-            "middle": _solved("min_energy", weighted(0.5, 0.5))}
+def climbs(solve_and_certify):
+    def solved(*arguments):
+        return _solved(solve_and_certify, *arguments)
+
+    return {"min_energy": solved("min_energy"), "min_time": solved("min_time"),
+            "energy_end": solved("min_energy", weighted(1.0, 0.0)),
+            "time_end": solved("min_energy", weighted(0.0, 1.0)),
+            "middle": solved("min_energy", weighted(0.5, 0.5))}
 
 
 @pytest.mark.slow

@@ -27,7 +27,6 @@ from uav_pyomo.blocks.propulsion import (
     solve_operating_point,
 )
 from uav_pyomo.config import load_config
-from uav_pyomo.solver import assert_kkt, solve
 
 RHO_SEA_LEVEL = 1.225  # kg/m^3, ISA
 
@@ -37,11 +36,8 @@ def cfg():
     return load_config()
 
 
-def _solve_square(model):
-    results = solve(model, options={"tol": 1e-10})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(model, results)
-    return results
+#: IPOPT's options of the chain's solves: tight, so that the closed forms compare with the model.
+CHAIN_SOLVE_OPTIONS = {"tol": 1e-10}
 
 
 def _free_vars_and_equalities(model):
@@ -97,7 +93,7 @@ def test_chain_is_square_with_its_inputs_fixed(cfg):
 # --- motor -----------------------------------------------------------------------------------
 
 
-def test_motor_block_matches_closed_form(cfg):
+def test_motor_block_matches_closed_form(cfg, solve_and_certify):
     kv = cfg.motor.kv_rpm_per_V * 2 * math.pi / 60  # rad/s/V
     r, i0 = cfg.motor.resistance_ohm, cfg.motor.no_load_current_A
     # within the 60 A and 888 W limits; the last point generates (back-EMF above the voltage)
@@ -113,7 +109,7 @@ def test_motor_block_matches_closed_form(cfg):
     for c in range(len(points)):
         m.motor.current[c].set_value(1.0)
         m.motor.shaft_torque[c].set_value(0.0)
-    _solve_square(m)
+    solve_and_certify(m, CHAIN_SOLVE_OPTIONS)
     for c, (voltage, omega) in enumerate(points):
         current = (voltage - omega / kv) / r
         assert pyo.value(m.motor.current[c]) == pytest.approx(current, rel=1e-9, abs=1e-9)
@@ -128,7 +124,7 @@ def test_motor_block_matches_closed_form(cfg):
 # --- propeller -------------------------------------------------------------------------------
 
 
-def _propeller_sweep(cfg, airspeeds, omega):
+def _propeller_sweep(cfg, airspeeds, omega, solve_and_certify):
     m = pyo.ConcreteModel()
     m.prop = pyo.Block()
     build_propeller(m.prop, range(len(airspeeds)), cfg.propeller)
@@ -140,17 +136,17 @@ def _propeller_sweep(cfg, airspeeds, omega):
     for c in range(len(airspeeds)):  # perturb: the solve does the work
         m.prop.thrust[c].set_value(1.1 * m.prop.thrust[c].value)
         m.prop.induced_velocity[c].set_value(1.2 * m.prop.induced_velocity[c].value + 0.1)
-    _solve_square(m)
+    solve_and_certify(m, CHAIN_SOLVE_OPTIONS)
     return m
 
 
-def test_propeller_efficiency_below_momentum_ideal_over_advance_ratio_sweep(cfg):
+def test_propeller_efficiency_below_momentum_ideal_over_advance_ratio_sweep(cfg, solve_and_certify):
     d = cfg.propeller.diameter_m
     area = math.pi * d**2 / 4
     omega = 800.0  # rad/s
     n = omega / (2 * math.pi)
     advance_ratios = np.linspace(0.05, 0.78, 25)
-    m = _propeller_sweep(cfg, advance_ratios * n * d, omega)
+    m = _propeller_sweep(cfg, advance_ratios * n * d, omega, solve_and_certify)
     efficiencies = []
     for c, j in enumerate(advance_ratios):
         v = j * n * d
@@ -168,11 +164,11 @@ def test_propeller_efficiency_below_momentum_ideal_over_advance_ratio_sweep(cfg)
     assert 0.45 < advance_ratios[int(np.argmax(efficiencies))] < 0.75
 
 
-def test_static_thrust_and_figure_of_merit(cfg):
+def test_static_thrust_and_figure_of_merit(cfg, solve_and_certify):
     prop = cfg.propeller
     d, area = prop.diameter_m, math.pi * prop.diameter_m**2 / 4
     omega = 900.0
-    m = _propeller_sweep(cfg, [0.0], omega)
+    m = _propeller_sweep(cfg, [0.0], omega, solve_and_certify)
     n = omega / (2 * math.pi)
     static_thrust = prop.thrust_coefficients[0] * RHO_SEA_LEVEL * n**2 * d**4
     assert pyo.value(m.prop.thrust[0]) == pytest.approx(static_thrust, rel=1e-9)
@@ -228,14 +224,14 @@ def _hand_operating_point(cfg, throttle, airspeed, soc):
 POINTS = [(0.5, 15.0, 0.9), (0.8, 12.0, 0.6), (1.0, 0.0, 0.3), (0.6, 20.0, 1.0)]
 
 
-def test_operating_point_solve_matches_hand_calculation(cfg):
+def test_operating_point_solve_matches_hand_calculation(cfg, solve_and_certify):
     m = _chain(cfg, POINTS)
     initialize_electric_propulsion(m.prop)
     p = m.prop
     for var in (p.motor.rotational_speed, p.propeller.rotational_speed):  # 15 % off the answer
         for c in var:
             var[c].set_value(0.85 * var[c].value)
-    _solve_square(m)
+    solve_and_certify(m, CHAIN_SOLVE_OPTIONS)
     for c, point in enumerate(POINTS):
         omega, thrust, i_b = _hand_operating_point(cfg, *point)
         assert pyo.value(p.motor.rotational_speed[c]) == pytest.approx(omega, rel=1e-8)
@@ -292,7 +288,7 @@ def test_operating_point_newton_over_the_flight_envelope(cfg):
         assert float(single["rotational_speed"]) == pytest.approx(omega[i], rel=1e-13)
 
 
-def test_max_thrust_is_at_full_throttle_or_at_the_battery_current_limit(cfg):
+def test_max_thrust_is_at_full_throttle_or_at_the_battery_current_limit(cfg, solve_and_certify):
     """Optimization: maximise thrust at 15 m/s over the throttle."""
     for c_rate, limit_active in ((2.5, False), (0.9, True)):
         battery = dataclasses.replace(cfg.battery, max_c_rate_per_h=c_rate)
@@ -304,9 +300,7 @@ def test_max_thrust_is_at_full_throttle_or_at_the_battery_current_limit(cfg):
         m.prop.esc.throttle[0].set_value(0.5)
         m.obj = pyo.Objective(expr=m.prop.propeller.thrust[0], sense=pyo.maximize)
         m.dual = pyo.Suffix(direction=pyo.Suffix.IMPORT)
-        results = solve(m, options={"tol": 1e-10})
-        assert pyo.check_optimal_termination(results)
-        assert_kkt(m, results)
+        solve_and_certify(m, CHAIN_SOLVE_OPTIONS)
         current_max = c_rate * battery.capacity_Ah
         if limit_active:
             assert full_throttle_current > current_max
@@ -374,7 +368,7 @@ def _discharge_model(battery_config, power_W, duration_s, nfe):
     return m
 
 
-def test_constant_power_discharge_matches_analytic_energy(cfg):
+def test_constant_power_discharge_matches_analytic_energy(cfg, solve_and_certify):
     """R = 0: P t = Q n_s int_{s_f}^{1} V_oc ds exactly (closed form)."""
     ideal = cfg.with_overrides({"battery.cell_resistance_ohm": 0.0}).battery
     power, s_final = 150.0, 0.3  # above the 0.2 minimum: the limit stays inactive
@@ -383,7 +377,7 @@ def test_constant_power_discharge_matches_analytic_energy(cfg):
     duration = energy_J / power
     m = _discharge_model(ideal, power, duration, nfe=8)
     assert_units_consistent(m)
-    _solve_square(m)
+    solve_and_certify(m, CHAIN_SOLVE_OPTIONS)
     assert pyo.value(m.bat.state_of_charge[1.0]) == pytest.approx(s_final, abs=1e-6)
     # the analytic energy, by hand from the Chen & Rincon-Mora polynomial
     a, b = -1.031, -35.0
@@ -396,13 +390,13 @@ def test_constant_power_discharge_matches_analytic_energy(cfg):
     assert 0.7 * 315.0 < energy_J / 3600 < 0.7 * 315.0 * v_full_over_mean
 
 
-def test_constant_power_discharge_with_resistance_loses_energy(cfg):
+def test_constant_power_discharge_with_resistance_loses_energy(cfg, solve_and_certify):
     """R > 0: the same power for the same time drains more charge (I^2 R losses)."""
     power = 150.0
     ideal = cfg.with_overrides({"battery.cell_resistance_ohm": 0.0}).battery
     duration = ideal.capacity_Ah * 3600 * 4 * 0.7 * ideal.mean_cell_ocv_V(0.3, 1.0) / power
     m = _discharge_model(cfg.battery, power, duration, nfe=8)
-    _solve_square(m)
+    solve_and_certify(m, CHAIN_SOLVE_OPTIONS)
     s_final = pyo.value(m.bat.state_of_charge[1.0])
     # chemical energy drawn = delivered + losses; losses ~ I^2 R t with I ~ P / V_mean
     current = power / (4 * ideal.mean_cell_ocv_V(0.3, 1.0))
@@ -419,7 +413,7 @@ def test_builders_reject_untyped_options(cfg):
         build_battery(m.b, [0], {"mass_kg": 1.5})
 
 
-def test_chain_reads_external_inputs_and_names_its_outputs(cfg):
+def test_chain_reads_external_inputs_and_names_its_outputs(cfg, solve_and_certify):
     """Inputs supplied by a larger model become Expressions; outputs keep the dynamics' names."""
     m = pyo.ConcreteModel()
     m.nodes = pyo.Set(initialize=[0, 1])
@@ -442,7 +436,7 @@ def test_chain_reads_external_inputs_and_names_its_outputs(cfg):
     n_free, n_equalities = _free_vars_and_equalities(m)
     assert n_free == n_equalities == 2 * 14
     initialize_electric_propulsion(m.prop)
-    _solve_square(m)
+    solve_and_certify(m, CHAIN_SOLVE_OPTIONS)
     for n, point in zip(m.nodes, POINTS[:2]):
         omega, thrust, i_b = _hand_operating_point(cfg, *point)
         assert pyo.value(m.prop.thrust[n]) == pytest.approx(thrust, rel=1e-8)

@@ -44,6 +44,7 @@ def default_polars():
     return config, {objective: polar_of(config, objective) for objective in ("min_energy", "max_range")}
 
 
+@pytest.mark.slow  # builds a scenario
 @pytest.mark.parametrize("objective", OBJECTIVES)
 def test_no_default_problem_has_an_unmet_requirement(default_polars, objective):
     config, polars = default_polars
@@ -55,6 +56,7 @@ def test_no_default_problem_has_an_unmet_requirement(default_polars, objective):
         assert all(f.required > 0.0 and f.available > 0.0 for f in findings)
 
 
+@pytest.mark.slow  # builds a scenario
 def test_a_launch_below_the_stall_speed_is_named(default_polars):
     """The 3.9 kg baseline stalls at about 11 m/s (its polar at the 12 deg alpha limit):
     launched at 10 m/s it cannot fly level."""
@@ -66,6 +68,7 @@ def test_a_launch_below_the_stall_speed_is_named(default_polars):
     assert re.search(r"1 g stall speed 1\d(\.\d)? m/s .* is above the start's airspeed 10 m/s", stall.message)
 
 
+@pytest.mark.slow  # builds a scenario
 def test_an_energy_budget_beyond_the_usable_battery_is_named(default_polars):
     config, polars = default_polars
     greedy = config.with_overrides({"mission.cruise.energy_budget_Wh": 300.0})
@@ -75,6 +78,7 @@ def test_an_energy_budget_beyond_the_usable_battery_is_named(default_polars):
     assert "usable energy 252 Wh" in energy.message and "energy budget, 300 Wh" in energy.message
 
 
+@pytest.mark.slow  # builds a scenario
 def test_the_issues_aircraft_fails_in_the_requirements_stage_naming_the_drive_chain():
     """The peer's 7.2 kg aircraft at 30 m/s needs more shaft power than the 4 kg-class chain
     delivers there: the initialization stops before the trajectory stages (without the check

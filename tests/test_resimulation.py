@@ -21,7 +21,6 @@ from uav_pyomo.dae.phase import PhaseConfig
 from uav_pyomo.dae.simulate import exact_tau, integrate_phase, resimulate, state_jacobian, transfer_solution
 from uav_pyomo.dae.trajectory import build_climb_problem
 from uav_pyomo.dae.transcription import TranscriptionConfig
-from uav_pyomo.solver import assert_kkt
 
 BRAKE_DRAG_COEFFICIENT = 0.02  # two thirds of the baseline CD0 (0.03) at full brake
 
@@ -98,16 +97,14 @@ def test_extra_controls_drive_the_integrator_as_collocation_polynomials():
 
 
 @pytest.fixture(scope="module")
-def braked_climb():
+def braked_climb(solve_and_certify):
     """Minimum-time climb with the brake prescribed at the nodes (fixed after discretisation)."""
     problem = build_climb_problem(DragBrakeAircraft(), objective="min_time")
     climb = problem.trajectory.phases["climb"]
     brake = climb.control("brake")
     for key, tau in zip(climb.grid.collocation_keys(), climb.grid.exact_nodes().ravel()):
         brake[key].fix(float(_brake_profile(tau)))
-    report = problem.solve()
-    assert report.optimal, report.message
-    assert_kkt(problem.model, report.results)
+    solve_and_certify(problem)
     return problem
 
 

@@ -53,6 +53,20 @@ def config():
 RANGE_TEST_BUDGET = {"mission.cruise.energy_budget_Wh": 10.0}
 
 
+@pytest.fixture(scope="module")
+def built(config):
+    """``built(problem, objective)``: the scenario at :data:`COARSE`, built and not initialised,
+    once for every test that only reads its structure or its guards (never solve or change it)."""
+    cache = {}
+
+    def get(problem, objective):
+        if (problem, objective) not in cache:
+            cache[problem, objective] = Scenario(config, problem, objective, COARSE)
+        return cache[problem, objective]
+
+    return get
+
+
 @pytest.fixture(scope="session")
 def solved(config):
     cache = {}
@@ -69,8 +83,9 @@ def solved(config):
     return get
 
 
-def test_dtp_model_is_consistent_and_has_the_design_freedom(config):
-    scenario = Scenario(config, "DTP", "min_energy", COARSE)  # built, not initialised
+@pytest.mark.slow  # builds a scenario
+def test_dtp_model_is_consistent_and_has_the_design_freedom(built):
+    scenario = built("DTP", "min_energy")  # built, not initialised
     m = scenario.model
     # Units: the scenario's own links and the phase (each discipline block checks its own units in
     # its tests; walking the symbolic influence coefficients of the whole VLM again takes minutes)
@@ -122,10 +137,11 @@ def test_the_initialization_leaves_the_aircraft_trimmed_at_every_node(config):
     assert airspeed.value == airspeed.ub
 
 
-def test_tp_keeps_the_baseline_design_and_dp_the_baseline_path(config):
-    tp = Scenario(config, "TP", "min_energy", COARSE)
+@pytest.mark.slow  # builds a scenario
+def test_tp_keeps_the_baseline_design_and_dp_the_baseline_path(built):
+    tp = built("TP", "min_energy")
     assert all(var.fixed for _, var, _ in tp.airframe.design_variables())
-    dp = Scenario(config, "DP", "min_energy", COARSE)
+    dp = built("DP", "min_energy")
     phase = dp.phase
     # the path, but for the second-to-last flight-path angle, which makes the end steady
     free = list(phase.block.tau)[-2]
@@ -302,13 +318,12 @@ def test_free_design_bounds_outside_the_physical_domain_are_named(config):
 
 
 @pytest.mark.slow
-def test_dtp_min_energy_with_only_twist_and_spar_thickness_free_lies_between_tp_and_dtp(solved, config):
+def test_dtp_min_energy_with_only_twist_and_spar_thickness_free_lies_between_tp_and_dtp(
+        solved, config, solve_and_certify):
     """Issue 26 (item 1, point 5): a chosen subset of the design variables, the published
     study's twist (every control point, the root's too, within its own bounds) and spar wall
     thickness, solves to a certified optimum; its feasible set lies between TP's (nothing free)
     and DTP's (everything free), and so does its optimum."""
-    from uav_pyomo.solver import kkt_certificate
-
     free = ("wing_twist_cp", "wing_twist_root", "spar_thickness_cp")
     options = replace(COARSE, airframe=replace(COARSE.airframe, free_design=free,
                                                free_design_bounds={"wing_twist_root": (-5.0, 8.0)}))
@@ -319,9 +334,7 @@ def test_dtp_min_energy_with_only_twist_and_spar_thickness_free_lies_between_tp_
                                                "spar_thickness_cp[0]", "spar_thickness_cp[1]"}
     assert aero.wing.twist_cp[1].bounds == pytest.approx((math.radians(-5.0), math.radians(8.0)))
     assert aero.wing.span.fixed and aero.spar.radius_cp[0].fixed and aero.tail.span.fixed
-    results = scenario.solve()
-    assert pyo.check_optimal_termination(results)
-    assert kkt_certificate(scenario.model, results).passed()
+    solve_and_certify(scenario)
     energy = scenario.objective_value()
     dtp, tp = solved("DTP", "min_energy").objective_value(), solved("TP", "min_energy").objective_value()
     assert dtp * (1 - 1e-7) <= energy <= tp * (1 + 1e-7)
@@ -334,7 +347,7 @@ def test_dtp_minimum_time_is_no_worse_than_tp(solved):
 
 
 @pytest.mark.slow
-def test_warm_start_from_a_saved_solution(solved, config, tmp_path):
+def test_warm_start_from_a_saved_solution(solved, config, tmp_path, solve_and_certify):
     source = solved("TP", "min_energy")
     path = save_solution(source.model, tmp_path / "tp.json")
     again = prepare(config, "TP", "min_energy", COARSE)
@@ -342,9 +355,7 @@ def test_warm_start_from_a_saved_solution(solved, config, tmp_path):
     assert count > 1000
     # the restored point is the optimum (IPOPT's barrier restarts from it: no multipliers saved)
     assert again.objective_value() == pytest.approx(source.objective_value(), rel=1e-12)
-    results = again.solve()
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(again.model, results)
+    solve_and_certify(again)
     assert again.objective_value() == pytest.approx(source.objective_value(), rel=1e-7)
     other = Scenario(config, "TP", "min_time", COARSE)
     with pytest.raises(ValueError, match="saved for model"):
@@ -367,14 +378,17 @@ def test_the_start_follows_the_wing_mesh_unless_chosen():
         ScenarioOptions(start="warm")
 
 
-def test_a_start_of_another_problem_is_refused(config):
-    target = Scenario(config, "DTP", "min_energy", COARSE)
+@pytest.mark.slow  # builds a scenario
+def test_a_start_of_another_problem_is_refused(built):
+    target = built("DTP", "min_energy")
     with pytest.raises(ValueError, match="start: a TP min_energy scenario cannot start a DTP"):
-        target.initialize(start=Scenario(config, "TP", "min_energy", COARSE))
+        target.initialize(start=built("TP", "min_energy"))
+    assert not target.initialized
 
 
 @pytest.mark.slow
-def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_optimum(solved, config):
+def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_optimum(
+        solved, config, solve_and_certify):
     coarse = solved("DTP", "min_energy")
     finer = ScenarioOptions(nfe=10, airframe=AirframeOptions(wing_mesh=(3, 9)))
     warm = prepare(config, "DTP", "min_energy", finer, start=coarse)
@@ -390,7 +404,8 @@ def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_o
     low, high = airspeed.bounds
     assert airspeed.value == min(max(source_airspeed.value, low), high)
     cold = prepare(config, "DTP", "min_energy", replace(finer, start="polar"))
-    _solve_certified(warm, cold)
+    solve_and_certify(warm)
+    solve_and_certify(cold)
     assert warm.objective_value() == pytest.approx(cold.objective_value(), rel=1e-6)
     _assert_trimmed_and_sized(warm, config)
     for (name, var, _), (_, other, _) in zip(warm.airframe.design_variables(),
@@ -399,7 +414,8 @@ def test_a_finer_mesh_started_from_the_coarse_optimum_reaches_the_polar_starts_o
 
 
 @pytest.mark.slow
-def test_a_finer_cruise_started_from_the_coarse_optimum_reaches_the_polar_starts_optimum(solved, config):
+def test_a_finer_cruise_started_from_the_coarse_optimum_reaches_the_polar_starts_optimum(
+        solved, config, solve_and_certify):
     data = config.with_overrides(RANGE_TEST_BUDGET)
     coarse = solved("DTP", "max_range")
     finer = replace(COARSE_CRUISE, airframe=AirframeOptions(wing_mesh=(3, 9)))
@@ -408,7 +424,8 @@ def test_a_finer_cruise_started_from_the_coarse_optimum_reaches_the_polar_starts
     budget = RANGE_TEST_BUDGET["mission.cruise.energy_budget_Wh"] * 3600.0
     assert pyo.value(warm.phase.final("battery_energy_used")) <= budget
     cold = prepare(data, "DTP", "max_range", replace(finer, start="polar"))
-    _solve_certified(warm, cold)
+    solve_and_certify(warm)
+    solve_and_certify(cold)
     # The finer cruise has (at least) two certified local optima 1.15e-4 apart: 10,088.55 m from
     # the coarse optimum, 10,089.71 m from the polar start (2026-12-25, since the trajectory is
     # scaled before the trimmed flight). The starts agree to a designer's resolution, 0.05 % of
@@ -419,7 +436,7 @@ def test_a_finer_cruise_started_from_the_coarse_optimum_reaches_the_polar_starts
 
 
 @pytest.mark.slow
-def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, config):
+def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, config, solve_and_certify):
     scenario = prepare(config, "TP", "min_time", replace(COARSE, start="coarse"))
     assert "initialization_coarse_solve" in scenario.timings
     assert "initialization_polar_trajectory" not in scenario.timings
@@ -427,7 +444,7 @@ def test_the_coarse_solve_stage_solves_the_default_resolution_first(solved, conf
     # resolved, within a few percent of the coarse mesh's
     polar_start = solved("TP", "min_time")
     assert scenario.coarse_objective == pytest.approx(polar_start.objective_value(), rel=0.05)
-    _solve_certified(scenario)
+    solve_and_certify(scenario)
     assert scenario.objective_value() == pytest.approx(polar_start.objective_value(), rel=1e-6)
     _assert_trimmed_and_sized(scenario, config)
 
@@ -457,14 +474,6 @@ def test_a_cruise_start_past_its_energy_budget_is_shortened_into_it():
         after = [pyo.value(con.body) for con in component.values()]
         assert after == pytest.approx([k * r for r in residuals], rel=1e-12, abs=1e-7), component.name
     assert not fit_energy_budget(phase)
-
-
-def _solve_certified(*scenarios):
-    """Solve each scenario: optimal termination and the independent KKT certificate."""
-    for scenario in scenarios:
-        results = scenario.solve()
-        assert pyo.check_optimal_termination(results)
-        assert_kkt(scenario.model, results)
 
 
 def _assert_trimmed_and_sized(scenario, config):

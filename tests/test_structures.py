@@ -29,7 +29,7 @@ from uav_pyomo.blocks.structures import (
     tube_section_properties,
     von_mises_stress,
 )
-from uav_pyomo.solver import assert_kkt, solve
+from uav_pyomo.solver import solve
 
 OAS = json.loads((Path(__file__).parent / "data" / "oas_aerostruct_structure.json").read_text())
 _M = OAS["material_al_oas"]
@@ -366,7 +366,7 @@ def test_numpy_twin_matches_oas():
 # ---------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("failure", ["element", "ks"])
-def test_minimum_mass_wall_is_fully_stressed(failure):
+def test_minimum_mass_wall_is_fully_stressed(failure, solve_and_certify):
     """Minimise spar mass over a uniform wall under OpenAeroStruct's 3 g loads. With per-element
     stress constraints the optimum puts the root von Mises stress exactly at the allowable; with KS
     the aggregate is exactly 0 and the wall slightly thicker (KS >= max). The walls that do so are
@@ -384,9 +384,7 @@ def test_minimum_mass_wall_is_fully_stressed(failure):
     s.thickness_cp[0].set_value(WALL)
     m.objective = pyo.Objective(expr=s.spar_mass / pyo.units.kg)
     initialize_tube_spar(s)
-    results = solve(m, options={"tol": 1e-10})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_and_certify(m, {"tol": 1e-10})
 
     def stress_ratio(wall):
         radius, walls = np.full(5, RADIUS), np.full(5, wall)

@@ -4,7 +4,6 @@ the shipped descriptions posing the same scenarios as the command line's flags, 
 import importlib.util
 from pathlib import Path
 
-import pyomo.environ as pyo
 import pytest
 
 from uav_pyomo.cli import _check_run_arguments, _prepare, build_parser, main
@@ -15,7 +14,6 @@ from uav_pyomo.scenarios.legs import LevelLeg
 from uav_pyomo.scenarios.problems import ScenarioOptions
 from uav_pyomo.scenarios.run import prepare
 from uav_pyomo.scenarios.study_description import Components, Resolution, Study, load_study
-from uav_pyomo.solver import assert_kkt
 from uav_pyomo.studies import shipped_studies
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -101,6 +99,7 @@ def test_explicit_resolution_flags_override_the_studys():
     assert configs["DTP"].battery.mass_kg == 1.3
 
 
+@pytest.mark.slow  # builds a scenario
 def test_the_level_flight_description_poses_the_examples_study():
     spec = importlib.util.spec_from_file_location("level_flight_min_energy",
                                                   EXAMPLES / "level_flight_min_energy.py")
@@ -191,17 +190,14 @@ def test_a_bad_description_on_the_command_line_exits_2_and_writes_nothing(tmp_pa
 
 
 @pytest.mark.slow
-def test_the_shipped_dtp_min_energy_description_gives_the_flags_optimum():
+def test_the_shipped_dtp_min_energy_description_gives_the_flags_optimum(solve_and_certify):
     study = load_study("dtp_min_energy").with_resolution(**COARSE)
     by_study = study.prepare()
-    by_study_results = by_study.solve()
+    solve_and_certify(by_study)
     options = ScenarioOptions(nfe=COARSE["nfe"], airframe=AirframeOptions(wing_mesh=COARSE["wing_mesh"]))
     config = load_config(overrides={"mission.problem": "DTP", "mission.objective": "min_energy"})
     direct = prepare(config, "DTP", "min_energy", options)
-    direct_results = direct.solve()
-    for scenario, results in ((by_study, by_study_results), (direct, direct_results)):
-        assert pyo.check_optimal_termination(results)
-        assert_kkt(scenario.model, results)
+    solve_and_certify(direct)
     assert by_study.objective_value() == pytest.approx(direct.objective_value(), rel=1e-9)
 
 

@@ -9,10 +9,8 @@ from pathlib import Path
 import numpy as np
 import pyomo.environ as pyo
 import pytest
-from pyomo.opt import check_optimal_termination
 
 import uav_pyomo  # noqa: F401
-from uav_pyomo.solver import assert_kkt, solve
 from uav_pyomo.solver.nlp import CasadiNLP
 from uav_pyomo.solver.templates import (
     DECLARATION_ATTRIBUTE,
@@ -26,6 +24,9 @@ from bench_aero import WEIGHT_N, build_model as wing_and_tail  # noqa: E402
 from bench_aerostruct import build_model as spar_mass_problem  # noqa: E402
 
 N_ENTRIES = 80  # two groups of 40, above the default kernel size
+#: IPOPT's options of the free-planform VLM solves (the same in test_templates.py, whose templated
+#: solve is this file's declared one).
+VLM_SOLVE_OPTIONS = {"tol": 1e-8}
 
 
 def two_shape_model(n=N_ENTRIES, declare=True):
@@ -105,27 +106,24 @@ def test_declared_groups_equal_flat_with_a_sample_walked(compare_derivatives):
     assert declared.signature_walks["kernel"] == 2 * (DECLARATION_SAMPLES + 2)
 
 
-def test_declared_groups_give_the_automatic_functions_and_iterations():
+def test_declared_groups_give_the_automatic_functions_and_iterations(solve_and_certify):
     assert_same_functions(CasadiNLP(two_shape_model()), CasadiNLP(two_shape_model(declare=False)))
     iterations, optima = [], []
     for model, templates in ((two_shape_model(), True), (two_shape_model(declare=False), True),
                              (two_shape_model(), False)):
-        results = solve(model, options={"tol": 1e-9}, templates=templates)
-        assert check_optimal_termination(results)
-        assert_kkt(model, results)
+        results = solve_and_certify(model, {"tol": 1e-9}, templates=templates).results
         iterations.append(results.solver.iterations)
         optima.append(pyo.value(model.obj))
     assert iterations[0] == iterations[1] == iterations[2]
     assert optima[0] == pytest.approx(optima[2], rel=1e-10) and optima[1] == pytest.approx(optima[2], rel=1e-10)
 
 
-def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked(kernel_mesh,
-                                                                        compare_derivatives):
+def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked(kernel_mesh, compared_once):
     """The free-planform wing and tail: the declared aic and force influence give the automatic
-    walk's kernels, flat-equal values and patterns, and only samples are walked."""
+    walk's kernels, flat-equal values and patterns, and only samples are walked (the comparison
+    with the flat path is shared with test_templates.py)."""
     mesh, size = kernel_mesh[:2], kernel_mesh.min_template_size
-    _, declared = compare_derivatives(wing_and_tail(*mesh, 2, "free"), n_points=2,
-                                      min_template_size=size)
+    _, declared = compared_once(wing_and_tail, (*mesh, 2, "free"), n_points=2, min_template_size=size)
     assert declared.declaration_fallbacks == []
     automatic = CasadiNLP(without_declarations(wing_and_tail(*mesh, 2, "free")),
                           min_template_size=size)
@@ -136,16 +134,21 @@ def test_vlm_declarations_equal_automatic_and_flat_with_a_sample_walked(kernel_m
         assert 0 < walked <= n_kernels * (DECLARATION_SAMPLES + 2) < walked_without
 
 
-def test_vlm_declared_solve_takes_the_automatic_iterations(kernel_mesh):
-    iterations, mesh, size = [], kernel_mesh[:2], kernel_mesh.min_template_size
-    for model in (wing_and_tail(*mesh, 2, "free"),
-                  without_declarations(wing_and_tail(*mesh, 2, "free"))):
-        results = solve(model, options={"tol": 1e-8}, min_template_size=size)
-        assert check_optimal_termination(results)
-        assert_kkt(model, results)
+def test_vlm_declared_solve_takes_the_automatic_iterations(kernel_mesh, solve_and_certify,
+                                                           certified_once):
+    """The declared and the automatic (declarations removed) templates: both optima fly, in as
+    many iterations (the declared solve is shared with test_templates.py)."""
+    mesh, size = kernel_mesh[:2], kernel_mesh.min_template_size
+    declared = certified_once(wing_and_tail, (*mesh, 2, "free"), VLM_SOLVE_OPTIONS,
+                              min_template_size=size)
+    automatic_model = without_declarations(wing_and_tail(*mesh, 2, "free"))
+    automatic = automatic_model, solve_and_certify(automatic_model, VLM_SOLVE_OPTIONS,
+                                                   min_template_size=size)
+    iterations = []
+    for model, solved in (declared, automatic):
         for c in model.aero.conditions:  # the optimum flies: lift equals the weight
             assert pyo.value(model.aero.lift[c]) == pytest.approx(WEIGHT_N, rel=1e-8)
-        iterations.append(results.solver.iterations)
+        iterations.append(solved.results.solver.iterations)
     assert iterations[0] == iterations[1]
 
 
@@ -156,9 +159,10 @@ def test_vlm_declared_solve_takes_the_automatic_iterations(kernel_mesh):
                    "force_wake_influence_from_wing")),
     # panel rotations on the jig: vector collocation influence
     ("linear", ("collocation_influence", "force_influence"))])
-def test_aerostructure_influence_is_declared(coupling, declared, kernel_mesh):
+def test_aerostructure_influence_is_declared(coupling, declared, kernel_mesh, compared_once):
     mesh, size = kernel_mesh[:2], kernel_mesh.min_template_size
-    nlp = CasadiNLP(spar_mass_problem(*mesh, coupling), min_template_size=size)
+    # the templated conversion of the comparison with the flat path (shared with test_templates.py)
+    _, nlp = compared_once(spar_mass_problem, (*mesh, coupling), n_points=2, min_template_size=size)
     assert nlp.declaration_fallbacks == []
     for name in (f"aero.vlm.surface[wing].{local}" for local in declared):
         n_kernels = sum(b.name == name for b in nlp.template_blocks)

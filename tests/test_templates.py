@@ -93,14 +93,19 @@ def dense_system_model(n=12):
     return m
 
 
+#: IPOPT's options of the free-planform VLM solves (the same in test_template_declarations.py, whose
+#: declared solve is this file's templated one).
+VLM_SOLVE_OPTIONS = {"tol": 1e-8}
+
+
 def _objective_value(model):
     return pyo.value(next(model.component_data_objects(pyo.Objective, active=True)))
 
 
-def _solve_both_ways(flat_model, templated_model, options,
+def _solve_both_ways(flat_model, templated_model, options, solve_and_certify,
                      min_template_size=DEFAULT_MIN_TEMPLATE_SIZE):
     """Solve two copies of one initialised model, flat and templated: both end optimal, pass
-    :func:`assert_kkt` and take as many iterations.
+    the KKT certificate (``solve_and_certify``) and take as many iterations.
 
     Parameters
     ----------
@@ -108,6 +113,8 @@ def _solve_both_ways(flat_model, templated_model, options,
         Two separately built, identical models.
     options : dict
         IPOPT options of both solves.
+    solve_and_certify : callable
+        The fixture of ``tests/conftest.py``.
     min_template_size : int
         Smallest group of same-shaped entries that becomes a kernel in the templated solve.
 
@@ -118,10 +125,8 @@ def _solve_both_ways(flat_model, templated_model, options,
     """
     objectives, iterations = [], []
     for model, templates in ((flat_model, False), (templated_model, True)):
-        results = solve(model, options=options, templates=templates,
-                        min_template_size=min_template_size)
-        assert check_optimal_termination(results), templates
-        assert_kkt(model, results)
+        results = solve_and_certify(model, options, templates=templates,
+                                    min_template_size=min_template_size).results
         objectives.append(_objective_value(model))
         iterations.append(results.solver.iterations)
     assert iterations[1] == iterations[0]
@@ -170,13 +175,12 @@ def test_entries_reading_one_argument_in_two_roles_equal_flat(compare_derivative
     assert bridge.nu == 3 * (bridge.nv - 1)
 
 
-def test_free_planform_wing_and_tail_vlm_equals_flat(kernel_mesh, compare_derivatives):
+def test_free_planform_wing_and_tail_vlm_equals_flat(kernel_mesh, compared_once):
     """The vortex-lattice block with the wing planform free (span, chord, taper, sweep, twist)
     and a tail, two conditions sharing the body-fixed wake: AIC . n and force influence of
     both surfaces (mutual interference) become kernels; everything else stays flat."""
-    model = wing_and_tail(kernel_mesh.num_x, kernel_mesh.num_y, 2, "free")
-    _, templated = compare_derivatives(model, n_points=2,
-                                       min_template_size=kernel_mesh.min_template_size)
+    _, templated = compared_once(wing_and_tail, (kernel_mesh.num_x, kernel_mesh.num_y, 2, "free"),
+                                 n_points=2, min_template_size=kernel_mesh.min_template_size)
     names = {b.name for b in templated.template_blocks}
     assert names == {"aero.surface[wing].aic", "aero.surface[wing].force_influence"}
 
@@ -192,10 +196,16 @@ def test_free_planform_vlm_kernels_hold_most_influence_entries():
     assert sum(b.n_entries for b in templated.template_blocks) >= 0.6 * 10 * 12 * 4
 
 
-def test_free_planform_vlm_same_iterations_as_flat(kernel_mesh):
-    models = (wing_and_tail(kernel_mesh.num_x, kernel_mesh.num_y, 2, "free") for _ in range(2))
-    flat, templated = _solve_both_ways(*models, {"tol": 1e-8}, kernel_mesh.min_template_size)
-    assert templated == pytest.approx(flat, rel=1e-10)
+def test_free_planform_vlm_same_iterations_as_flat(kernel_mesh, solve_and_certify, certified_once):
+    """Flat and templated solves of the free-planform wing and tail: as many iterations, the
+    same optimum (the templated solve is shared with test_template_declarations.py)."""
+    arguments, size = (kernel_mesh.num_x, kernel_mesh.num_y, 2, "free"), kernel_mesh.min_template_size
+    flat_model = wing_and_tail(*arguments)
+    flat = solve_and_certify(flat_model, VLM_SOLVE_OPTIONS, templates=False, min_template_size=size)
+    templated_model, templated = certified_once(wing_and_tail, arguments, VLM_SOLVE_OPTIONS,
+                                                min_template_size=size)
+    assert templated.results.solver.iterations == flat.results.solver.iterations
+    assert _objective_value(templated_model) == pytest.approx(_objective_value(flat_model), rel=1e-10)
 
 
 def test_bilinear_sums_equal_flat(compare_derivatives):
@@ -253,8 +263,8 @@ def test_min_template_size_is_validated(size):
 # infeasibility 1e8) where derivative rounding at 1e-16 moves the iterates at 1e-9 after seven
 # iterations, so its iteration count is a property of the rounding, not of the derivatives.
 @pytest.mark.parametrize("build", [lambda: vortex_lattice_like(12, 3), curved_model])
-def test_same_iterations_and_optimum_as_flat(build):
-    flat, templated = _solve_both_ways(build(), build(), {"tol": 1e-9})
+def test_same_iterations_and_optimum_as_flat(build, solve_and_certify):
+    flat, templated = _solve_both_ways(build(), build(), {"tol": 1e-9}, solve_and_certify)
     assert templated == pytest.approx(flat, rel=1e-10)
 
 
@@ -271,12 +281,11 @@ AEROSTRUCTURE_KERNELS = {"nonlinear": {"aic", "force_influence", "collocation_wa
 
 
 @pytest.mark.parametrize("coupling", sorted(AEROSTRUCTURE_KERNELS))
-def test_aerostructure_derivatives_equal_flat(coupling, kernel_mesh, compare_derivatives):
+def test_aerostructure_derivatives_equal_flat(coupling, kernel_mesh, compared_once):
     """The spar-mass problem of the coupled wing (VLM, tube-spar FEM, load and displacement
     transfer, lift balance): only the wing's influence coefficients become kernels."""
-    model = spar_mass_problem(kernel_mesh.num_x, kernel_mesh.num_y, coupling)
-    _, templated = compare_derivatives(model, n_points=2,
-                                       min_template_size=kernel_mesh.min_template_size)
+    _, templated = compared_once(spar_mass_problem, (kernel_mesh.num_x, kernel_mesh.num_y, coupling),
+                                 n_points=2, min_template_size=kernel_mesh.min_template_size)
     assert {b.name for b in templated.template_blocks} == {
         f"aero.vlm.surface[wing].{name}" for name in AEROSTRUCTURE_KERNELS[coupling]}
     assert all(b.n_entries >= kernel_mesh.min_template_size for b in templated.template_blocks)
@@ -284,11 +293,11 @@ def test_aerostructure_derivatives_equal_flat(coupling, kernel_mesh, compare_der
 
 @pytest.mark.slow
 @pytest.mark.parametrize("coupling", sorted(AEROSTRUCTURE_KERNELS))
-def test_aerostructure_same_iterations_and_optimum_as_flat(coupling):
+def test_aerostructure_same_iterations_and_optimum_as_flat(coupling, solve_and_certify):
     # tol 1e-9 bounds each optimum's scaled KKT error, so the masses agree to 1e-8 whatever the
     # rounding of the two derivative paths does to the iterates
     models = (spar_mass_problem(*AEROSTRUCTURE_MESH, coupling) for _ in range(2))
-    flat, templated = _solve_both_ways(*models, {"tol": 1e-9})
+    flat, templated = _solve_both_ways(*models, {"tol": 1e-9}, solve_and_certify)
     assert templated == pytest.approx(flat, rel=1e-8)
 
 
@@ -317,14 +326,15 @@ def test_small_dtp_derivatives_equal_flat(compare_derivatives):
 
 
 @pytest.mark.slow
-def test_small_dtp_same_iterations_and_optimum_as_flat():
+def test_small_dtp_same_iterations_and_optimum_as_flat(solve_and_certify):
     """With 11 elements the flight conditions reach the default kernel size: each surface's
     sectional lift coefficient is a kernel in the solve."""
     templated_model = small_dtp(11)
     detected = CasadiNLP(templated_model, exact_hessian=False).template_blocks
     assert {b.name for b in detected} == {f"{DTP_SURFACES}[{s}].sectional_cl" for s in ("wing", "tail")}
     # the scenarios' tol 1e-8 bounds each optimum's scaled KKT error: the energies agree to 1e-7
-    flat, templated = _solve_both_ways(small_dtp(11), templated_model, IPOPT_OPTIONS)
+    flat, templated = _solve_both_ways(small_dtp(11), templated_model, IPOPT_OPTIONS,
+                                       solve_and_certify)
     assert templated == pytest.approx(flat, rel=1e-7)
 
 

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 import pyomo.environ as pyo
 import pytest
-from pyomo.opt import check_optimal_termination
 from pyomo.util.check_units import assert_units_consistent
 
 import uav_pyomo  # noqa: F401  (registers the solver)
@@ -32,30 +31,22 @@ PROPULSION = AIRCRAFT.propulsion.config
 MAX_BATTERY_POWER_W = PROPULSION.max_shaft_power_W / PROPULSION.chain_efficiency
 
 
-def _solved(problem):
-    report = problem.solve()
-    assert report.optimal, report.message
-    assert check_optimal_termination(report.results)
-    assert_kkt(problem.model, report.results)
-    return report
-
-
 @pytest.fixture(scope="module")
-def min_time():
+def min_time(solve_and_certify):
     problem = build_climb_problem(AIRCRAFT, objective="min_time")
-    return problem, _solved(problem)
+    return problem, solve_and_certify(problem).report
 
 
 @pytest.fixture(scope="module")
-def min_energy():
+def min_energy(solve_and_certify):
     problem = build_climb_problem(AIRCRAFT, objective="min_energy")
-    return problem, _solved(problem)
+    return problem, solve_and_certify(problem).report
 
 
 @pytest.fixture(scope="module")
-def max_range():
+def max_range(solve_and_certify):
     problem = build_range_problem(AIRCRAFT)
-    return problem, _solved(problem)
+    return problem, solve_and_certify(problem).report
 
 
 def test_min_time_climb_uses_full_throttle(min_time):
@@ -136,11 +127,11 @@ def test_objective_converged_under_grid_refinement(fixture, request):
     assert refinement.relative_change < 1e-3
 
 
-def test_legendre_with_smooth_low_order_controls(min_time):
+def test_legendre_with_smooth_low_order_controls(min_time, solve_and_certify):
     config = PhaseConfig(transcription=TranscriptionConfig(
         nfe=20, scheme="LAGRANGE-LEGENDRE", control_degree=1, control_continuity=True))
     problem = build_climb_problem(AIRCRAFT, objective="min_time", config=config)
-    report = _solved(problem)
+    report = solve_and_certify(problem).report
     climb = problem.trajectory.phases["climb"]
     grid = climb.grid
     alpha = climb.node_values("angle_of_attack")
@@ -158,14 +149,14 @@ def _element_value(grid, values, element, local):
     return float(lagrange_weights(grid.local_nodes, np.array([local]))[0] @ values[element])
 
 
-def test_initial_guess_from_simulation_starts_on_the_dynamics():
+def test_initial_guess_from_simulation_starts_on_the_dynamics(solve_and_certify):
     problem = build_climb_problem(AIRCRAFT, objective="min_time")
     climb = problem.trajectory.phases["climb"]
     initialize_from_simulation(climb, {}, 25.0, {"angle_of_attack": math.radians(6.0), "throttle": 1.0})
     assert climb.final("altitude").value == pytest.approx(100.0)  # fixed values are kept
     altitude = climb.values("altitude")
     assert altitude[-2] > 30.0 and np.all(np.diff(altitude[:-1]) > -1e-9)
-    _solved(problem)
+    solve_and_certify(problem)
 
 
 # ---------------------------------------------------------------------- electric propulsion
@@ -184,22 +175,22 @@ CHAIN = ElectricPropulsion(
 ELECTRIC_AIRCRAFT = PolarAircraft(propulsion=CHAIN)
 
 
-def _electric_climb(objective):
+def _electric_climb(objective, solve_and_certify):
     problem = build_climb_problem(ELECTRIC_AIRCRAFT, objective=objective)
     assert_units_consistent(problem.model)
-    return problem, _solved(problem)
+    return problem, solve_and_certify(problem).report
 
 
 @pytest.fixture(scope="module")
-def electric_min_time():
-    return _electric_climb("min_time")
+def electric_min_time(solve_and_certify):
+    return _electric_climb("min_time", solve_and_certify)
 
 
 # The minimum-energy climb's tests are slow (a second solve of the chain); the minimum-time climb
 # keeps each behaviour in the quick selection.
 @pytest.fixture(scope="module")
-def electric_min_energy():
-    return _electric_climb("min_energy")
+def electric_min_energy(solve_and_certify):
+    return _electric_climb("min_energy", solve_and_certify)
 
 
 def test_min_time_climb_with_the_electric_chain(electric_min_time):

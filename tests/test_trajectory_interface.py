@@ -23,7 +23,7 @@ from uav_pyomo.dae import (ControlBoundWarning, PathLimits, PhaseConfig, PolarAi
                            build_range_problem, refine_grid, resimulate, set_objective)
 from uav_pyomo.dae.transcription import TranscriptionConfig
 from uav_pyomo.results.files import run_summary
-from uav_pyomo.solver import assert_kkt, kkt_certificate
+from uav_pyomo.solver import kkt_certificate
 
 AIRCRAFT = PolarAircraft()
 COARSE = TranscriptionConfig(nfe=4)
@@ -35,17 +35,10 @@ EXTRA_LIMIT_COMPONENTS = ("load_factor_max_limit", "load_factor_min_limit", "lif
                           "stall_speed_margin", "state_of_charge_limit", "battery_current_limit")
 
 
-def _optimal(problem, options=None):
-    report = problem.solve(options)
-    assert report.optimal, report.message
-    assert_kkt(problem.model, report.results)
-    return report
-
-
 @pytest.fixture(scope="module")
-def min_time():
+def min_time(solve_and_certify):
     problem = build_climb_problem(AIRCRAFT, objective="min_time")
-    return problem, _optimal(problem)
+    return problem, solve_and_certify(problem).report
 
 
 # ---------------------------------------------------------------------- path limits
@@ -95,7 +88,7 @@ def test_a_deactivated_limit_leaves_the_summary():
     assert "state of charge" not in problem.summary()
 
 
-def test_the_default_stall_margin_binds_and_switches_off(min_time):
+def test_the_default_stall_margin_binds_and_switches_off(min_time, solve_and_certify):
     """Measured: the default 1.2 stall margin holds the polar minimum-time climb at 24.73 s; off,
     23.68 s (4.3 % faster); every added limit off, 23.20 s (CL_max binds next)."""
     problem, default = min_time
@@ -106,10 +99,11 @@ def test_the_default_stall_margin_binds_and_switches_off(min_time):
                                 * craft.reference_area * craft.lift_coefficient_max) / weight
                       for n in climb.aircraft_points]
     assert min(margin_squared) == pytest.approx(1.2**2, rel=1e-7)  # active
-    no_stall = _optimal(build_climb_problem(AIRCRAFT, config=PhaseConfig(
-        limits=PathLimits(stall_speed_margin=None))))
+    no_stall = solve_and_certify(build_climb_problem(AIRCRAFT, config=PhaseConfig(
+        limits=PathLimits(stall_speed_margin=None)))).report
     assert no_stall.objective_value < 0.97 * default.objective_value
-    none = _optimal(build_climb_problem(AIRCRAFT, config=PhaseConfig(limits=NO_EXTRA_LIMITS)))
+    none = solve_and_certify(build_climb_problem(AIRCRAFT, config=PhaseConfig(
+        limits=NO_EXTRA_LIMITS))).report
     assert none.objective_value < no_stall.objective_value
 
 
@@ -153,10 +147,10 @@ def _own_climb(mach: float):
                                       name="min_time_to_mach"), climb
 
 
-def test_own_problem_with_a_final_mach_number():
+def test_own_problem_with_a_final_mach_number(solve_and_certify):
     problem, climb = _own_climb(mach=0.06)
     assert_units_consistent(problem.model)
-    report = _optimal(problem)
+    report = solve_and_certify(problem).report
     final = climb.block.tau.last()
     sound = float(isa_troposphere(50.0).speed_of_sound_m_s)
     assert climb.final("airspeed").value / sound == pytest.approx(0.06, rel=1e-8)
@@ -190,7 +184,7 @@ def _dynamic_pressure(b, t):
     return 0.5 * b.atmosphere.density[t] * b.airspeed[t] ** 2
 
 
-def test_user_path_limits_hold_at_every_point_and_are_listed(min_time):
+def test_user_path_limits_hold_at_every_point_and_are_listed(min_time, solve_and_certify):
     """CL <= 0.8 (an aircraft output by name) and q <= 140 Pa (an expression) at every aircraft
     point: optimal and certified, each active somewhere (the unconstrained climb's CL reaches
     the stall margin's 1.2 / 1.2^2 = 0.83, its q exceeds 140 Pa), satisfied everywhere, slower
@@ -202,7 +196,7 @@ def test_user_path_limits_hold_at_every_point_and_are_listed(min_time):
     pressure = climb.require_path(_dynamic_pressure, upper=140.0, label="dynamic_pressure")
     assert_units_consistent(problem.model)
     assert list(lift) == list(climb.block.aircraft_points) == list(pressure)
-    report = _optimal(problem)
+    report = solve_and_certify(problem).report
     assert report.objective_value > free.objective_value
     points = climb.block.aircraft_points
     cl = np.array([pyo.value(climb.block.aircraft.lift_coefficient[n]) for n in points])

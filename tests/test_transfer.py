@@ -26,7 +26,7 @@ from uav_pyomo.blocks.structures import (
     initialize_tube_spar,
     solve_clamped_spar,
 )
-from uav_pyomo.solver import assert_kkt, solve
+from uav_pyomo.solver import solve
 
 NX, NY, SPAR_FRACTION = 3, 6, 0.35
 OAS = json.loads((Path(__file__).parent / "data" / "oas_aerostruct_structure.json").read_text())
@@ -360,7 +360,7 @@ def test_numpy_aerostructural_fixed_point_reproduces_oas():
         assert lift_coefficient == pytest.approx(case["CL"], rel=1e-5)
 
 
-def test_pyomo_transfer_and_spar_reproduce_oas_with_converged_panel_forces():
+def test_pyomo_transfer_and_spar_reproduce_oas_with_converged_panel_forces(solve_and_certify):
     """Transfer and spar blocks sharing their coupling Vars (the transfer refers to the spar's node
     positions, displacements, rotations and load inputs: no linking constraints) with
     OpenAeroStruct's converged panel forces fixed: IPOPT's solution of the nonlinear square system
@@ -392,9 +392,7 @@ def test_pyomo_transfer_and_spar_reproduce_oas_with_converged_panel_forces():
     assert len(free) == len(equalities)
     initialize_transfer(t)            # jig point: no deformation, loads on the jig mesh
     initialize_tube_spar(s)           # the spar's response to them
-    results = solve(m, options={"tol": 1e-12})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_and_certify(m, {"tol": 1e-12})
     reference = np.array(case["disp_nodes_tip_to_root"])
     disp = np.array([[pyo.value(s.displacement["n3", j, k]) for k in range(3)] for j in range(6)])
     rot = np.array([[pyo.value(s.rotation["n3", j, k]) for k in range(3)] for j in range(6)])

@@ -26,7 +26,7 @@ from uav_pyomo.blocks.vlm import (
     mirrored_vortex_mesh,
     solve_vlm_numpy,
 )
-from uav_pyomo.solver import assert_kkt, degrees_of_freedom, solve
+from uav_pyomo.solver import degrees_of_freedom, solve
 
 OAS = json.loads((Path(__file__).parent / "data" / "oas_aero.json").read_text())
 FLIGHT = OAS["flight_condition"]
@@ -372,7 +372,7 @@ def span_efficiency(m):
 
 
 @pytest.mark.slow
-def test_minimum_drag_design_twist_gives_elliptic_lift():
+def test_minimum_drag_design_twist_gives_elliptic_lift(solve_and_certify):
     """Min total drag at L = 30 N; twist (root fixed), alpha and chord in [0.2, 0.4] m free.
 
     Viscous drag grows with the chord and induced drag does not depend on it at fixed lift and
@@ -390,9 +390,7 @@ def test_minimum_drag_design_twist_gives_elliptic_lift():
     m.drag_objective = pyo.Objective(expr=m.aero.drag[0] / pyo.units.N)
     assert degrees_of_freedom(m) == 1 + 4 + 1 - 1  # chord, 4 twist points, alpha; lift requirement
     initialize_vlm(m.aero)
-    results = solve(m, options={"tol": 1e-10})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
+    solve_and_certify(m, {"tol": 1e-10})
     assert pyo.value(w.root_chord) == pytest.approx(0.2, abs=1e-6)
     assert pyo.value(m.aero.lift[0]) == pytest.approx(DESIGN_LIFT, rel=1e-8)
     twist = [pyo.value(w.twist_cp[k]) for k in w.twist_points]

@@ -18,7 +18,7 @@ from uav_pyomo.blocks.vlm import (
     solve_vlm_numpy,
     wake_leg_direction,
 )
-from uav_pyomo.solver import assert_kkt, degrees_of_freedom, solve
+from uav_pyomo.solver import degrees_of_freedom
 
 SPEED, DENSITY = 18.0, 1.225
 u = pyo.units
@@ -64,14 +64,12 @@ def rotated_model(alphas, rotations, incidences, wake="body_fixed"):
     return m
 
 
-def solve_cold(m):
+def solve_cold(m, solve_and_certify):
+    """Solve ``m`` from zero in every free variable: optimal and certified."""
     for v in m.component_data_objects(pyo.Var):
         if not v.fixed:
             v.set_value(0.0)
-    results = solve(m, options={"tol": 1e-12})
-    assert pyo.check_optimal_termination(results)
-    assert_kkt(m, results)
-    return results
+    return solve_and_certify(m, {"tol": 1e-12}).results
 
 
 def rotated_numpy(meshes, alpha, rotation=None, incidence=None, surface=0, **kwargs):
@@ -98,7 +96,7 @@ def test_rotation_of_vectors_is_right_handed_about_y_and_linear_part_agrees():
         assert np.abs(gap).max() == pytest.approx(1 - np.cos(d), rel=1e-6)
 
 
-def test_uniform_rotation_and_incidence_equal_an_angle_of_attack_exactly():
+def test_uniform_rotation_and_incidence_equal_an_angle_of_attack_exactly(solve_and_certify):
     """Planar wing in the plane of the body-fixed wake: every induced velocity at its collocation
     points is normal to it, so (V + w) . n' = 0 with n' = z + t x (panel rotation t about y) is
     V t + w_z = 0, the equation of alpha = asin(t); with n' = R_y(d) z (incidence d) it is
@@ -133,7 +131,7 @@ def test_uniform_rotation_and_incidence_equal_an_angle_of_attack_exactly():
     residual = max(abs(pyo.value(c.body) - pyo.value(c.upper)) * m.aero.scaling_factor.get(c, 1.0)
                    for c in m.component_data_objects(pyo.Constraint, active=True))
     assert residual < 1e-10
-    solve_cold(m)
+    solve_cold(m, solve_and_certify)
     sb = m.aero.surface["wing"]
     for c in m.conditions:
         gamma = np.array([[pyo.value(sb.circulation[c, i, j]) for j in range(5)] for i in range(2)])
@@ -170,7 +168,7 @@ def test_tail_incidence_against_a_rotated_tail_mesh_is_second_order():
     assert 3.5 < errors[0] / errors[1] < 4.5
 
 
-def test_rotated_block_matches_its_numpy_twin_with_units_counts_and_zero_dof():
+def test_rotated_block_matches_its_numpy_twin_with_units_counts_and_zero_dof(solve_and_certify):
     """Two conditions, a non-uniform rotation field on the wing (about x, y and z) and different
     tail incidences: the solved block equals the numpy model with rotated vectors (1e-10); units
     consistent; collocation-velocity Vars only on rotated surfaces; square system."""
@@ -185,7 +183,7 @@ def test_rotated_block_matches_its_numpy_twin_with_units_counts_and_zero_dof():
     assert len(tail.collocation_velocity) == 2 * 3 * 3
     assert wing.panel_rotation[1, 0, 0, 2] is m.panel_rotation[1, 0, 0, 2]
     assert tail.incidence[1] is m.tail_incidence[1]
-    solve_cold(m)
+    solve_cold(m, solve_and_certify)
     for c in m.conditions:
         g_wing, g_tail = panel_geometry(WING), panel_geometry(TAIL)
         shape = g_wing["normals"].shape
@@ -205,7 +203,7 @@ def test_rotated_block_matches_its_numpy_twin_with_units_counts_and_zero_dof():
                                    atol=1e-10 * np.abs(reference["forces"][1]).max())
 
 
-def test_body_fixed_wake_at_the_angle_of_attack_is_the_freestream_wake():
+def test_body_fixed_wake_at_the_angle_of_attack_is_the_freestream_wake(solve_and_certify):
     alpha = np.radians(6.0)
     free = solve_vlm_numpy([WING, TAIL], alpha, SPEED, DENSITY, wake="freestream")
     body = solve_vlm_numpy([WING, TAIL], alpha, SPEED, DENSITY, wake="body_fixed", wake_angle=alpha)
@@ -223,7 +221,7 @@ def test_body_fixed_wake_at_the_angle_of_attack_is_the_freestream_wake():
     m.aero.cd0.fix(0.0)
     for sb in m.aero.surface.values():
         sb.t_over_c.fix(0.12)
-    solve_cold(m)
+    solve_cold(m, solve_and_certify)
     assert pyo.value(m.aero.CL[1]) == pytest.approx(free["CL"], rel=1e-10)
 
 
