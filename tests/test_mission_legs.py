@@ -3,8 +3,10 @@ one airframe, posed from the shipped description ``tp_climb_then_range`` at a co
 (wing 2 x 7, 8 elements per leg, a 10 Wh budget: a 7-minute cruise), solved and certified,
 and checked against the single-leg range cruise; the same mission as DTP, certified, flyable and
 no shorter than TP's; a TP climb then 1 km level flight for minimum
-energy, checked against the single-leg minimum-energy climb; the requirements stages of a mission
-that cannot be flown (a leg, the whole mission's energy); the leg list's validation."""
+energy, checked against the single-leg minimum-energy climb, and against the same mission flown
+for the least time (an objective over the mission); a climb then 60 s level flight, the objective
+a final quantity at a named leg; the requirements stages of a mission that cannot be flown (a leg,
+the whole mission's energy); the leg list's and the mission objective's validation."""
 
 from __future__ import annotations
 
@@ -23,7 +25,8 @@ from uav_pyomo.dae.simulate import resimulate
 from uav_pyomo.scenarios.airframe import AirframeOptions
 from uav_pyomo.scenarios.legs import ClimbLeg, LevelLeg, RangeLeg, resolve_legs
 from uav_pyomo.scenarios.flight_worthiness import check_limits
-from uav_pyomo.scenarios.mission import LegView, MissionOptions, MissionScenario
+from uav_pyomo.scenarios.mission import LegView, MissionOptions, MissionScenario, objective_leg
+from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import ScenarioOptions
 from uav_pyomo.scenarios.run import prepare
 from uav_pyomo.scenarios.study_description import Study, load_study
@@ -246,21 +249,37 @@ def test_the_dtp_mission_is_a_certified_flyable_optimum_no_shorter_than_tp(missi
     assert used == pytest.approx(BUDGET_WH * 3600.0, rel=1e-6)
 
 
+#: Climb to 100 m, then level between 13 and 20 m/s (8 climb elements, 4 level ones).
+CLIMB_THEN_LEVEL_NFE = (8, 4)
+LEVEL_AIRSPEEDS = {"airspeed_min_m_s": 13.0, "airspeed_max_m_s": 20.0}
+
+
+def climb_then_level(level: LevelLeg, spec: ObjectiveSpec | None = None) -> MissionScenario:
+    """The TP mission climb to 100 m then ``level``, initialised (``spec``: its objective)."""
+    options = MissionOptions(legs=(ClimbLeg(100.0), level), nfe=CLIMB_THEN_LEVEL_NFE,
+                             airframe=AirframeOptions(wing_mesh=MESH), objective_spec=spec)
+    mission = MissionScenario(load_config(), "TP", options)
+    mission.initialize()
+    return mission
+
+
+@pytest.fixture(scope="module")
+def min_energy_climb_then_km(solve_and_certify):
+    """Climb to 100 m then 1 km level, the mission's energy minimised: solved and certified."""
+    mission = climb_then_level(LevelLeg(distance_m=1000.0, **LEVEL_AIRSPEEDS))
+    assert mission.objective == "min_energy"
+    solve_and_certify(mission)
+    return mission
+
+
 @pytest.mark.slow
-def test_a_climb_then_level_mission_climbs_as_the_single_leg_minimum_energy_climb():
+def test_a_climb_then_level_mission_climbs_as_the_single_leg_minimum_energy_climb(min_energy_climb_then_km):
     """Climb to 100 m, then 1 km level between 13 and 20 m/s, minimum energy of the whole
     mission (8 climb elements, 4 level ones). The level leg holds its 13 m/s lower bound from the
     top of the climb (speeding up would buy kinetic energy that a 1 km leg ending in steady
     flight cannot repay), so the mission's climb is the single-leg TP minimum-energy climb, which
     arrives at the launch's 13 m/s: the same optimum, to the solver's tolerance."""
-    legs = (ClimbLeg(100.0), LevelLeg(distance_m=1000.0, airspeed_min_m_s=13.0, airspeed_max_m_s=20.0))
-    mission = MissionScenario(load_config(), "TP", MissionOptions(legs=legs, nfe=(8, 4),
-                                                                  airframe=AirframeOptions(wing_mesh=MESH)))
-    assert mission.objective == "min_energy"
-    mission.initialize()
-    results = mission.solve()
-    assert check_optimal_termination(results)
-    assert_kkt(mission.model, results)
+    mission = min_energy_climb_then_km
     climb, level = mission.phases.values()
     assert pyo.value(level.final("distance") - level.initial("distance")) == pytest.approx(1000.0, rel=1e-9)
     assert np.ptp(level.values("altitude")) < 1e-6
@@ -272,6 +291,53 @@ def test_a_climb_then_level_mission_climbs_as_the_single_leg_minimum_energy_clim
     climb_energy = pyo.value(climb.final("battery_energy_used"))
     assert climb_energy == pytest.approx(single.objective_value(), rel=1e-5)
     assert mission.objective_value() > climb_energy
+
+
+@pytest.mark.slow
+def test_a_level_leg_of_fixed_duration_flies_it_level_and_steady(solve_and_certify):
+    """Climb to 100 m, then 60 s level between 13 and 20 m/s, the mission's energy minimised,
+    posed with the objective as a final quantity at the level leg's end (the mission's energy,
+    by the leg's name): certified; the leg lasts its 60 s, its distance free. For the least
+    energy over a fixed time the leg flies at the least power: the baseline's minimum-power
+    airspeed is below 13 m/s, so at the 13 m/s bound, steady: lift balances weight at every
+    node and the distance is that airspeed times 60 s."""
+    spec = ObjectiveSpec(kind="final", quantity="battery_energy_used", leg="leg2_level")
+    mission = climb_then_level(LevelLeg(duration_s=60.0, **LEVEL_AIRSPEEDS), spec)
+    solve_and_certify(mission)
+    climb, level = mission.phases.values()
+    assert mission.objective_value() == pytest.approx(pyo.value(level.final("battery_energy_used")), rel=1e-12)
+    assert level.block.duration.fixed and level.duration_value() == 60.0
+    assert np.ptp(level.values("altitude")) < 1e-6 and np.all(level.values("flight_path_angle") == 0.0)
+    speeds = level.values("airspeed")
+    assert speeds == pytest.approx(13.0, abs=1e-5)
+    distance = pyo.value(level.final("distance") - level.initial("distance"))
+    assert distance == pytest.approx(13.0 * 60.0, rel=1e-6)
+    assert abs(level.endpoint_rates()[("final", "airspeed")]) < 1e-8
+    weight = pyo.value(mission.airframe.block.flight_weight)
+    b = level.block
+    for n in b.aircraft_points:
+        normal = pyo.value(b.aircraft.lift[n] + b.aircraft.thrust[n] * pyo.sin(b.angle_of_attack[n]))
+        assert normal == pytest.approx(weight, rel=1e-6), n
+    found = {f.name: f for f in mission.requirement_findings["mission requirements"]}
+    assert "its least shaft energy over 60 s" in found["mission energy"].message
+
+
+@pytest.mark.slow
+def test_the_minimum_time_mission_is_no_longer_than_the_minimum_energy_one(min_energy_climb_then_km,
+                                                                           solve_and_certify):
+    """The same climb then 1 km level, minimising the weighted sum with time 1 and energy 0:
+    the mission's total time (both legs' durations). Independent comparison: the minimum-energy
+    mission is feasible for it, so its total time is no shorter; and a kilometre is flown
+    fastest at the leg's 20 m/s upper bound, which it holds along the level leg."""
+    spec = ObjectiveSpec(kind="weighted", energy_weight=0.0, time_weight=1.0)
+    mission = climb_then_level(LevelLeg(distance_m=1000.0, **LEVEL_AIRSPEEDS), spec)
+    solve_and_certify(mission)
+    fastest = mission.summary()["duration_s"]
+    assert mission.objective_value() == pytest.approx(fastest / spec.time_ref_s, rel=1e-12)
+    assert fastest <= min_energy_climb_then_km.summary()["duration_s"] * (1.0 + 1e-8)
+    level = mission.phases["leg2_level"]
+    assert np.median(level.values("airspeed")) == pytest.approx(20.0, abs=1e-4)
+    assert mission.summary()["battery_energy_used_Wh"] > min_energy_climb_then_km.summary()["battery_energy_used_Wh"]
 
 
 # ---------------------------------------------------------------------------- requirements
@@ -386,6 +452,57 @@ def test_a_bad_mission_description_names_the_key_path(data, key, allowed):
     assert caught.value.field == key and allowed in caught.value.allowed
 
 
+@pytest.mark.parametrize("make, field, allowed", [
+    (lambda: LevelLeg(distance_m=500.0, duration_s=60.0), "level_leg.duration_s", "not both"),
+    (lambda: LevelLeg(duration_s=0.0), "level_leg.duration_s", "(0, 7200] s"),
+    (lambda: LevelLeg(duration_s=1e4), "level_leg.duration_s", "(0, 7200] s"),
+    (lambda: ObjectiveSpec(kind="weighted", energy_weight=1.0, time_weight=0.0, leg="leg1_climb"),
+     "objective.leg", "only with kind 'final'"),
+    (lambda: ObjectiveSpec(kind="final", quantity="airspeed", leg=-1), "objective.leg", "index >= 0"),
+    (lambda: ScenarioOptions(objective_spec=ObjectiveSpec(kind="final", quantity="airspeed", leg=0)),
+     "objective.leg", "only for a mission of legs"),
+])
+def test_a_level_leg_takes_a_distance_or_a_duration_and_an_objective_names_a_leg(make, field, allowed):
+    with pytest.raises(ConfigError) as caught:
+        make()
+    assert caught.value.field == field and allowed in caught.value.allowed
+
+
+def test_a_level_leg_without_distance_or_duration_flies_a_kilometre():
+    assert LevelLeg().distance_m == 1000.0 and LevelLeg(duration_s=60.0).distance_m is None
+
+
+@pytest.mark.parametrize("leg", ["leg3_range", 2, "climb"])
+def test_an_objective_at_a_leg_that_is_not_flown_is_refused_listing_the_legs(leg):
+    data = {**BASE, "objective": {"kind": "final", "quantity": "airspeed", "leg": leg},
+            "legs": [{"kind": "climb"}, {"kind": "range"}]}
+    with pytest.raises(ConfigError) as caught:
+        Study.from_dict(data)
+    assert caught.value.field == "objective.leg"
+    assert caught.value.allowed == "allowed: leg1_climb, leg2_range (or their index 0 to 1)"
+
+
+def test_a_final_quantity_at_a_leg_is_that_leg_s_final_state():
+    """By name or by index, the objective is the state at the end of the leg it names (not
+    the mission's end); its units are the quantity's; a weighted sum is over every leg."""
+    legs = resolve_legs((ClimbLeg(100.0), LevelLeg(duration_s=60.0)), load_config())
+    by_index = ObjectiveSpec(kind="final", quantity="airspeed", sense="maximize", leg=0)
+    assert objective_leg(by_index, legs) == objective_leg(dataclasses.replace(by_index, leg="leg1_climb"), legs) \
+        == "leg1_climb"
+    assert objective_leg(dataclasses.replace(by_index, leg=None), legs) == "leg2_level"
+    mission = MissionScenario(load_config(), "TP", MissionOptions(
+        legs=(ClimbLeg(100.0), LevelLeg(duration_s=60.0)), nfe=2, airframe=AirframeOptions(wing_mesh=MESH),
+        objective_spec=by_index))
+    climb, level = mission.phases.values()
+    assert mission.model.objective_physical.expr is climb.final("airspeed")
+    assert mission.model.objective.sense == pyo.maximize and mission.objective_units == "m/s"
+    weighted = ObjectiveSpec(kind="weighted", energy_weight=1.0, time_weight=1.0)
+    energy_and_time, _ = weighted.mission_expression(mission.phases, "leg2_level")
+    climb.block.duration.set_value(20.0)
+    level.final("battery_energy_used").set_value(1.0e4)
+    assert pyo.value(energy_and_time) == pytest.approx(1.0e4 / weighted.energy_ref_J + 80.0 / weighted.time_ref_s)
+
+
 def test_a_mission_description_round_trips_and_maps_onto_the_mission():
     data = {"problem": "DTP", "objective": "min_energy", "resolution": {"nfe": 5, "wing_mesh": [3, 9]},
             "legs": [{"kind": "climb", "target_altitude_m": 80.0, "final_airspeed_m_s": 15.0},
@@ -396,6 +513,13 @@ def test_a_mission_description_round_trips_and_maps_onto_the_mission():
     assert study.to_dict()["legs"] == data["legs"]
     options = study.scenario_options()
     assert isinstance(options, MissionOptions) and (options.nfe, options.airframe.wing_mesh) == (5, (3, 9))
+    timed = Study.from_dict({**data, "objective": {"kind": "final", "leg": "leg1_climb", "quantity": "airspeed",
+                                                   "sense": "maximize"},
+                             "legs": [data["legs"][0], {"kind": "level", "duration_s": 90.0}]})
+    assert timed.objective == "min_energy" and timed.legs[1] == LevelLeg(duration_s=90.0)
+    assert Study.from_dict(timed.to_dict()) == timed
+    assert timed.scenario_options().objective_spec == ObjectiveSpec(kind="final", quantity="airspeed",
+                                                                    sense="maximize", leg="leg1_climb")
     shipped = load_study("tp_climb_then_range")
     assert [leg.kind for leg in shipped.legs] == ["climb", "range"] and shipped.objective == "max_range"
     legs = resolve_legs(study.legs, study.config())

@@ -320,8 +320,8 @@ LEG_TRIM_STARTS = ((0.05, 0.3), (0.05, 0.1), (0.1, 0.6), (0.0, 0.05))
 def _level_leg_guess(scenario, polar: PolarConfig) -> None:
     """The level leg flown at one trimmed steady point of the polar aircraft: the airspeed of
     the leg's bounds with the least battery energy per distance ``P / V`` (DP: its held airspeed),
-    alpha and throttle of steady level flight there, the duration ``D / V``, distance and energy
-    growing linearly."""
+    alpha and throttle of steady level flight there, the duration ``D / V`` (or the leg's fixed
+    duration ``T``, the distance ``V T``), distance and energy growing linearly."""
     from uav_pyomo.dae.trajectory import trim_level_flight
 
     leg, phase = scenario.leg, scenario.phase
@@ -349,12 +349,12 @@ def _level_leg_guess(scenario, polar: PolarConfig) -> None:
                                   f"{leg.altitude_m:g} m between {speeds[0]:g} and {speeds[-1]:g} m/s")
     _, speed, alpha, throttle, power = min(points)
     tau = phase.tau_values()
-    duration = leg.distance_m / speed
+    duration = leg.distance_m / speed if leg.duration_s is None else leg.duration_s
     phase.block.duration.set_value(duration)
     ones = np.ones_like(tau)
     for name, values in (("airspeed", speed * ones), ("flight_path_angle", 0.0 * ones),
                          ("altitude", leg.altitude_m * ones),
-                         ("distance", pyo.value(phase.initial("distance")) + leg.distance_m * tau),
+                         ("distance", pyo.value(phase.initial("distance")) + speed * duration * tau),
                          ("battery_energy_used", power * duration * tau), ("angle_of_attack", alpha * ones),
                          ("throttle", throttle * ones)):
         phase.set_profile(name, values)

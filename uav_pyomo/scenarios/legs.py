@@ -8,7 +8,8 @@ requirements check read it.
 A mission of several legs (:class:`~uav_pyomo.scenarios.mission.MissionScenario`) is a list of
 :class:`ClimbLeg` (to a target altitude, ending in steady level flight), :class:`RangeLeg`
 (level, until the mission's energy budget is used; the last leg only) and :class:`LevelLeg`
-(level over a fixed distance), flown one after the other from the mission's initial state.
+(level over a fixed distance or a fixed duration), flown one after the other from the mission's
+initial state.
 :func:`resolve_legs` checks the list as a whole and gives each leg's :class:`MissionLeg`; its
 errors name the leg as ``legs[i].<field>`` (``i`` from 0, as in the TOML's ``[[legs]]`` array and
 the Python list), the leg's phase is ``leg<i+1>_<kind>`` (``leg1_climb``, ``leg2_range``).
@@ -25,27 +26,37 @@ from uav_pyomo.config import ConfigError, UavConfig
 
 #: Length of a level leg (m): above zero, at most 1000 km.
 LEG_DISTANCE_DOMAIN = Domain(0.0, 1e6, low_open=True, unit="m")
+#: Duration of a level leg (s): above zero, at most the phases' two hours
+#: (``PhaseConfig.duration_max_s``).
+LEG_DURATION_DOMAIN = Domain(0.0, 7200.0, low_open=True, unit="s")
+#: Length of a level leg when neither its distance nor its duration is given (m).
+DEFAULT_LEG_DISTANCE_M = 1000.0
 #: Airspeed bounds of a level leg (m/s): forward, subsonic flight.
 LEG_AIRSPEED_DOMAIN = Domain(0.0, 340.0, low_open=True, high_open=True, unit="m/s")
 
 
 class LegPoint(NamedTuple):
-    """A level leg with every value resolved against the mission (SI units)."""
+    """A level leg with every value resolved against the mission (SI units): one of
+    ``distance_m`` and ``duration_s`` is fixed, the other None (free)."""
 
-    distance_m: float
+    distance_m: float | None
     altitude_m: float
     airspeed_min_m_s: float
     airspeed_max_m_s: float
+    duration_s: float | None = None
 
 
 @dataclass(frozen=True)
 class LevelLeg:
-    """The level leg of the ``min_energy_level`` objective.
+    """A level leg: the leg of the ``min_energy_level`` objective, or a leg of a mission.
 
     Attributes
     ----------
-    distance_m : float
-        Ground distance flown (m), in (0, 1e6]; default 1 km.
+    distance_m : float or None
+        Ground distance flown (m), in (0, 1e6], the duration free; default
+        :data:`DEFAULT_LEG_DISTANCE_M` when ``duration_s`` is not given either.
+    duration_s : float or None
+        Time flown (s), in (0, 7200], the distance free; only without ``distance_m``.
     altitude_m : float or None
         Constant altitude (m) in the configuration's altitude domain; None: the mission's
         ``cruise.altitude_m``.
@@ -55,15 +66,22 @@ class LevelLeg:
     """
 
     kind: ClassVar[str] = "level"
-    distance_m: float = 1000.0
+    distance_m: float | None = None
     altitude_m: float | None = None
     airspeed_min_m_s: float | None = None
     airspeed_max_m_s: float | None = None
+    duration_s: float | None = None
 
     def __post_init__(self):
-        _check_fields(self, "level_leg", {"distance_m": LEG_DISTANCE_DOMAIN, "altitude_m": ALTITUDE_DOMAIN,
-                                          "airspeed_min_m_s": LEG_AIRSPEED_DOMAIN,
-                                          "airspeed_max_m_s": LEG_AIRSPEED_DOMAIN}, required=("distance_m",))
+        if self.distance_m is not None and self.duration_s is not None:
+            raise ConfigError("level_leg.duration_s", self.duration_s,
+                              f"a level leg flies a fixed distance or a fixed duration, not both (distance_m = "
+                              f"{self.distance_m!r} is given): omit one; {LEG_DURATION_DOMAIN.describe()}")
+        if self.distance_m is None and self.duration_s is None:
+            object.__setattr__(self, "distance_m", DEFAULT_LEG_DISTANCE_M)
+        _check_fields(self, "level_leg", {"distance_m": LEG_DISTANCE_DOMAIN, "duration_s": LEG_DURATION_DOMAIN,
+                                          "altitude_m": ALTITUDE_DOMAIN, "airspeed_min_m_s": LEG_AIRSPEED_DOMAIN,
+                                          "airspeed_max_m_s": LEG_AIRSPEED_DOMAIN})
 
     def resolved(self, config: UavConfig) -> LegPoint:
         """The leg with the mission's values where this one has None.
@@ -75,7 +93,11 @@ class LevelLeg:
         """
         low, high = _airspeed_bounds(self, config, "level_leg")
         altitude = config.mission.cruise.altitude_m if self.altitude_m is None else self.altitude_m
-        return LegPoint(float(self.distance_m), float(altitude), low, high)
+        return LegPoint(_optional_float(self.distance_m), float(altitude), low, high, _optional_float(self.duration_s))
+
+
+def _optional_float(value) -> float | None:
+    return None if value is None else float(value)
 
 
 def _check_fields(leg, prefix: str, domains: dict, required: tuple[str, ...] = ()) -> None:
@@ -161,8 +183,8 @@ class MissionLeg(NamedTuple):
 
     ``name`` is its phase (``leg<i+1>_<kind>``); ``start_altitude_m`` and ``end_altitude_m``
     where it starts and ends; the airspeed bounds along it; ``final_airspeed_m_s`` the
-    climb's airspeed at the top (None: free); ``distance_m`` the level leg's distance (None for
-    the other kinds).
+    climb's airspeed at the top (None: free); ``distance_m`` and ``duration_s`` the level leg's
+    distance or duration, the one it fixes (None: free, and for the other kinds).
     """
 
     name: str
@@ -173,6 +195,7 @@ class MissionLeg(NamedTuple):
     airspeed_max_m_s: float
     final_airspeed_m_s: float | None
     distance_m: float | None
+    duration_s: float | None = None
 
 
 def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
@@ -208,7 +231,7 @@ def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
             raise ConfigError(f"{where}.kind", leg.kind,
                               "a range leg flies until the energy limit is used: only as the last leg")
         start = end = altitude
-        final_airspeed = distance = None
+        final_airspeed = distance = duration = None
         if leg.kind == "climb":
             end = config.mission.climb.target_altitude_m if leg.target_altitude_m is None else leg.target_altitude_m
             if not end > start:
@@ -223,8 +246,8 @@ def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
                 raise ConfigError(f"{where}.altitude_m", leg.altitude_m,
                                   f"a level leg of a mission flies at the altitude it starts at, {start:g} m "
                                   "(omit it)")
-            distance = float(leg.distance_m)
+            distance, duration = _optional_float(leg.distance_m), _optional_float(leg.duration_s)
         resolved.append(MissionLeg(f"leg{i + 1}_{leg.kind}", leg.kind, float(start), float(end), float(low),
-                                   float(high), final_airspeed, distance))
+                                   float(high), final_airspeed, distance, duration))
         altitude = end
     return tuple(resolved)

@@ -11,13 +11,17 @@ The legs (:mod:`uav_pyomo.scenarios.legs`: :class:`ClimbLeg`, :class:`RangeLeg`,
 - climb: to its target altitude, ending level and steady (gamma = 0, dV/dt = dgamma/dt = 0),
   the airspeed at the top free unless the leg fixes it;
 - range: level (gamma = 0 at every point), ending at a steady airspeed, until the energy limit;
-- level: level over its distance, ending at a steady airspeed, duration free.
+- level: level over its distance (the duration free) or for its duration (the distance free),
+  ending at a steady airspeed.
 
 One airframe carries the aerostructure at every collocation node of every leg and the sizing
 pull-up (at the initial altitude, at an airspeed no lower than any of the mission's): the same
 design flies the whole mission. The energy limit (``mission.cruise.energy_budget_Wh``, or the
 usable battery with ``energy_limit = "usable_battery"``) bounds the energy of the whole mission,
-the battery energy used at the end of the last leg. Objective: the ground distance the last leg
+the battery energy used at the end of the last leg. Objective: with an
+:class:`~uav_pyomo.scenarios.objectives.ObjectiveSpec` (``MissionOptions.objective_spec``), the
+weighted sum of the mission's energy and total time, or a quantity at the end of a named leg
+(:meth:`ObjectiveSpec.mission_expression`); else the ground distance the last leg
 flies, maximised, when it is a range leg (``max_range``: the legs before it are flown for the
 least energy they can leave it, not for their own distance; maximising the mission's total
 distance instead turns the climb of a climb-then-range mission into a slow cruise-climb over
@@ -66,6 +70,7 @@ from uav_pyomo.scenarios.flight_worthiness import (FlightWorthinessReport, fligh
 from uav_pyomo.scenarios.initialization import (InitializationError, StageLog, _level_leg_guess, _stage,
                                                 _usable_polar_solution, fit_polar, raise_unmet_requirements)
 from uav_pyomo.scenarios.legs import LEG_KINDS, ClimbLeg, LegPoint, MissionLeg, RangeLeg, resolve_legs
+from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import (DEFAULT_NFE, IPOPT_OPTIONS, mission_energy_budget_J,
                                           scenario_phase_config)
 from uav_pyomo.scenarios.reporting import JOULE_PER_WH, scenario_tables, spanwise_table, trajectory_table
@@ -103,12 +108,16 @@ class MissionOptions:
     ncp : int
         Radau collocation points per element, in [1, 5].
     airframe : AirframeOptions
+    objective_spec : ObjectiveSpec or None
+        What the mission optimises (its ``leg`` checked against the legs when the mission is
+        built, :func:`objective_leg`); None: :func:`mission_objective`'s figure of merit.
     """
 
     legs: tuple = (ClimbLeg(), RangeLeg())
     nfe: int | tuple[int, ...] | None = None
     ncp: int = 3
     airframe: AirframeOptions = field(default_factory=AirframeOptions)
+    objective_spec: ObjectiveSpec | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "legs", tuple(self.legs))
@@ -127,6 +136,8 @@ class MissionOptions:
             raise ConfigError("ncp", self.ncp, "must be an integer in [1, 5]")
         if not isinstance(self.airframe, AirframeOptions):
             raise ConfigError("airframe", self.airframe, "must be an AirframeOptions")
+        if self.objective_spec is not None and not isinstance(self.objective_spec, ObjectiveSpec):
+            raise ConfigError("objective_spec", self.objective_spec, "must be an ObjectiveSpec or None")
 
     def leg_nfe(self, index: int) -> int | None:
         """Finite elements of leg ``index`` (None: its kind's default grid)."""
@@ -139,6 +150,35 @@ class MissionOptions:
         nfe = [self.leg_nfe(i) or DEFAULT_NFE[GRID_OF_KIND[leg.kind]] for i, leg in enumerate(self.legs)]
         return estimate_resources(self.airframe.wing_mesh, self.airframe.resolved_tail_mesh,
                                   sum(nfe) * self.ncp + 2)
+
+
+def objective_leg(spec: ObjectiveSpec, legs) -> str:
+    """The phase of the leg at whose end ``spec`` takes its final quantity.
+
+    Parameters
+    ----------
+    spec : ObjectiveSpec
+    legs : sequence of MissionLeg
+        The resolved legs (:func:`~uav_pyomo.scenarios.legs.resolve_legs`).
+
+    Returns
+    -------
+    str
+        The phase ``spec.leg`` names (by name or index from 0), or the last leg's when None.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``objective.leg`` with the allowed names and indices when it names no leg.
+    """
+    names = [leg.name for leg in legs]
+    if spec.leg is None:
+        return names[-1]
+    if isinstance(spec.leg, str) and spec.leg in names:
+        return spec.leg
+    if isinstance(spec.leg, int) and spec.leg < len(names):
+        return names[spec.leg]
+    raise ConfigError("objective.leg", spec.leg, f"allowed: {', '.join(names)} (or their index 0 to {len(names) - 1})")
 
 
 class LegStart(NamedTuple):
@@ -249,10 +289,12 @@ class MissionScenario:
                 phase.fix_final("airspeed", leg.final_airspeed_m_s)
         else:
             phase.hold("flight_path_angle", 0.0)  # level: the altitude ODE keeps h constant
-        if leg.kind == "level":
+        if leg.kind == "level" and leg.distance_m is not None:
             phase.block.leg_distance = pyo.Constraint(
                 expr=phase.final("distance") - phase.initial("distance") == leg.distance_m * u.m,
                 doc="the level leg flies its distance")
+        elif leg.kind == "level":
+            phase.block.duration.fix(leg.duration_s)
         phase.require_steady_final(STEADY_FINAL_STATES[leg.kind])
 
     def _initial_state(self) -> None:
@@ -289,7 +331,10 @@ class MissionScenario:
 
     def _objective(self) -> None:
         last = self.last_phase
-        if self.objective == "max_range":
+        spec = self.options.objective_spec
+        if spec is not None:
+            expr, sense = spec.mission_expression(self.phases, objective_leg(spec, self.legs))
+        elif self.objective == "max_range":
             expr, sense = last.final("distance") - last.initial("distance"), "maximize"
         else:
             expr, sense = last.final("battery_energy_used"), "minimize"
@@ -301,7 +346,8 @@ class MissionScenario:
 
     @property
     def objective_units(self) -> str:
-        return OBJECTIVE_UNITS[self.objective]
+        spec = self.options.objective_spec
+        return OBJECTIVE_UNITS[self.objective] if spec is None else spec.units
 
     def energy_budget_J(self) -> float:
         """Energy the whole mission may use (J): :func:`~uav_pyomo.scenarios.problems.mission_energy_budget_J`."""
@@ -405,7 +451,8 @@ class MissionScenario:
         phase = self.phases[leg.name]
         stage = f"{leg.name} polar trajectory"
         if leg.kind == "level":
-            point = LegPoint(leg.distance_m, leg.start_altitude_m, leg.airspeed_min_m_s, leg.airspeed_max_m_s)
+            point = LegPoint(leg.distance_m, leg.start_altitude_m, leg.airspeed_min_m_s, leg.airspeed_max_m_s,
+                             leg.duration_s)
             _level_leg_guess(LegView(self.config, self.airframe, phase, point), polar)
         else:
             craft = PolarAircraft(polar=polar, propulsion=self.airframe.performance().propulsion,
@@ -506,7 +553,9 @@ class MissionScenario:
         line per leg (file stem -> Figure)."""
         table = self.trajectory_table()
         legs = {name: rows.drop(columns="leg") for name, rows in table.groupby("leg", sort=False)}
-        title = f"{self.problem}, mission of {len(self.legs)} legs ({self.objective.replace('_', ' ')})"
+        spec = self.options.objective_spec
+        what = self.objective.replace('_', ' ') if spec is None else spec.describe()
+        title = f"{self.problem}, mission of {len(self.legs)} legs ({what})"
         return {"trajectory_plot": trajectory_figure(legs, f"{title}: flight path"),
                 "controls_plot": controls_figure(legs, f"{title}: controls"),
                 "power_energy_plot": power_energy_figure(legs, f"{title}: battery power and energy")}
@@ -556,8 +605,10 @@ class MissionScenario:
             energy_before = energy
         mass = self.airframe.block.mass
         fw = self.flight_worthiness()
+        spec = self.options.objective_spec
         return {
             "problem": self.problem, "objective_name": self.objective, "legs": legs,
+            **({} if spec is None else {"objective_spec": spec.to_dict()}),
             "duration_s": sum(leg["duration_s"] for leg in legs),
             "battery_energy_used_Wh": energy_before / JOULE_PER_WH,
             "energy_limit_Wh": self.energy_budget_J() / JOULE_PER_WH,

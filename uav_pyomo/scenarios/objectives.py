@@ -17,6 +17,12 @@ weights go from energy to time the optima trace the energy-time Pareto front of 
 
 ``kind = "final"``: a state at the phase's end (tau = 1), one of :data:`FINAL_QUANTITIES`, or
 the phase's duration, minimised or maximised in its own SI units.
+
+A mission of several legs (:class:`~uav_pyomo.scenarios.mission.MissionScenario`) takes a spec
+too (:meth:`ObjectiveSpec.mission_expression`): the weighted sum is over the whole mission (E the
+battery energy of every leg, t the sum of the legs' durations); a final quantity is the state at
+the end of the leg ``leg`` names (its phase name, ``leg1_climb``, or its index from 0; None: the
+last leg), ``duration`` that leg's duration.
 """
 
 from __future__ import annotations
@@ -67,6 +73,10 @@ class ObjectiveSpec:
         ``kind = 'weighted'`` only: E_ref (J), > 0; None: :data:`DEFAULT_ENERGY_REF_J`.
     time_ref_s : float or None
         ``kind = 'weighted'`` only: t_ref (s), > 0; None: :data:`DEFAULT_TIME_REF_S`.
+    leg : str, int or None
+        ``kind = 'final'`` of a mission of legs only: the leg at whose end the quantity is
+        taken, its phase name (``'leg1_climb'``) or its index from 0 (checked against the legs
+        by the mission); None: the last leg.
 
     Raises
     ------
@@ -81,6 +91,7 @@ class ObjectiveSpec:
     time_weight: float | None = None
     energy_ref_J: float | None = None
     time_ref_s: float | None = None
+    leg: str | int | None = None
 
     def __post_init__(self):
         if self.kind not in OBJECTIVE_KINDS:
@@ -94,9 +105,15 @@ class ObjectiveSpec:
             for name in ("energy_weight", "time_weight", "energy_ref_J", "time_ref_s"):
                 if getattr(self, name) is not None:
                     raise ConfigError(f"objective.{name}", getattr(self, name), "only with kind 'weighted'")
+            if self.leg is not None and not (isinstance(self.leg, str) or
+                                             (isinstance(self.leg, int) and not isinstance(self.leg, bool)
+                                              and self.leg >= 0)):
+                raise ConfigError("objective.leg", self.leg, "a leg's phase name (leg1_climb) or its index >= 0")
             return
-        if self.quantity is not None:
-            raise ConfigError("objective.quantity", self.quantity, "only with kind 'final'")
+        for name in ("quantity", "leg"):
+            if getattr(self, name) is not None:
+                raise ConfigError(f"objective.{name}", getattr(self, name), "only with kind 'final' (a weighted "
+                                  "sum of a mission is over all its legs)")
         if self.sense != "minimize":
             raise ConfigError("objective.sense", self.sense, "a weighted sum of energy and time is "
                               "minimised: allowed: minimize")
@@ -123,14 +140,31 @@ class ObjectiveSpec:
 
     def expression(self, phase):
         """The objective's Pyomo expression on ``phase`` (:class:`uav_pyomo.dae.phase.Phase`) and
-        its sense."""
-        duration = phase.block.duration
+        its sense (a spec naming a leg is refused by ``ScenarioOptions``)."""
+        return self._expression(phase.final("battery_energy_used"), phase.block.duration, phase)
+
+    def mission_expression(self, phases, leg_phase: str):
+        """The objective's Pyomo expression over a mission and its sense.
+
+        Parameters
+        ----------
+        phases : dict of str to Phase
+            The mission's phases in flight order, the first starting at zero energy used.
+        leg_phase : str
+            The phase of the leg a final quantity is taken at (the mission's
+            :meth:`~uav_pyomo.scenarios.mission.MissionScenario.objective_leg`).
+        """
+        mission_time = sum(phase.block.duration for phase in phases.values())
+        last = list(phases.values())[-1]
+        return self._expression(last.final("battery_energy_used"), mission_time, phases[leg_phase])
+
+    def _expression(self, energy, time, phase):
+        """The weighted sum of ``energy`` (J) and ``time`` (s), or the final quantity of ``phase``."""
         if self.kind == "weighted":
-            energy = phase.final("battery_energy_used")
             return (self.energy_weight * energy / (self.energy_ref_J * u.J)
-                    + self.time_weight * duration / (self.time_ref_s * u.s)), self.sense
+                    + self.time_weight * time / (self.time_ref_s * u.s)), self.sense
         if self.quantity == "duration":
-            return duration, self.sense
+            return phase.block.duration, self.sense
         return phase.final(self.quantity), self.sense
 
     def describe(self) -> str:
@@ -139,7 +173,8 @@ class ObjectiveSpec:
             return (f"minimize {self.energy_weight:g} E / {self.energy_ref_J:g} J + "
                     f"{self.time_weight:g} t / {self.time_ref_s:g} s")
         what = "duration" if self.quantity == "duration" else f"final {self.quantity}"
-        return f"{self.sense} {what} ({self.units})"
+        of = "" if self.leg is None else f" of leg {self.leg}"
+        return f"{self.sense} {what}{of} ({self.units})"
 
     def to_dict(self) -> dict:
         """The fields that apply to the kind, resolved (the form :meth:`from_dict` reads back)."""

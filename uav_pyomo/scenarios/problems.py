@@ -182,6 +182,9 @@ class ScenarioOptions:
             raise ConfigError("level_leg", self.level_leg, "must be a LevelLeg")
         if self.objective_spec is not None and not isinstance(self.objective_spec, ObjectiveSpec):
             raise ConfigError("objective_spec", self.objective_spec, "must be an ObjectiveSpec or None")
+        if self.objective_spec is not None and self.objective_spec.leg is not None:
+            raise ConfigError("objective.leg", self.objective_spec.leg,
+                              "only for a mission of legs ([[legs]]): a single phase has no legs, omit it")
 
     @classmethod
     def from_run_options(cls, options: RunOptions) -> "ScenarioOptions":
@@ -360,7 +363,7 @@ class Scenario:
         phase.require_steady_final(self.steady_final_states())
 
     def _level_leg_conditions(self) -> None:
-        """The level leg: level at its altitude, the distance flown fixed, the final airspeed
+        """The level leg: level at its altitude, the distance flown (or the duration) fixed, the final airspeed
         the initial one (free within the leg's bounds, unless DP holds it) so that no kinetic
         energy is traded for distance."""
         phase = self.phase
@@ -371,7 +374,10 @@ class Scenario:
                               f"[{self.leg.airspeed_min_m_s:g}, {self.leg.airspeed_max_m_s:g}] m/s")
         phase.hold("flight_path_angle", 0.0)
         phase.fix_initial("altitude", self.leg.altitude_m)
-        phase.fix_final("distance", self.config.mission.initial_state.x_m + self.leg.distance_m)
+        if self.leg.distance_m is not None:
+            phase.fix_final("distance", self.config.mission.initial_state.x_m + self.leg.distance_m)
+        else:
+            phase.block.duration.fix(self.leg.duration_s)
         if self.problem != "DP":
             self.model.level_leg_same_airspeed = pyo.Constraint(
                 expr=phase.final("airspeed") == phase.initial("airspeed"),

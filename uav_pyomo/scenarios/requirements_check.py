@@ -209,10 +209,9 @@ def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, pr
     if objective == "min_energy_level":
         level_leg = LevelLeg().resolved(config) if level_leg is None else level_leg
         h = level_leg.altitude_m
-        speed, energy_per_metre = _best_level_airspeed(chain, polar, weight, h, level_leg.airspeed_min_m_s,
-                                                       level_leg.airspeed_max_m_s)
-        points = {"the level leg": (h, speed)}
-        leg_energy_Wh = energy_per_metre * level_leg.distance_m / 3600.0
+        best = _best_level_airspeed(chain, polar, weight, h, level_leg.airspeed_min_m_s, level_leg.airspeed_max_m_s)
+        points = {"the level leg": (h, best.airspeed_m_s)}
+        leg_energy_Wh = best.least_energy_J(level_leg) / 3600.0
         stall_point = (h, level_leg.airspeed_max_m_s)
     elif objective == "max_range":
         points = {"the cruise start": (mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s)}
@@ -294,18 +293,18 @@ def check_leg_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float
     else:
         findings = [_stall(config, polar, weight, leg.start_altitude_m, leg.airspeed_max_m_s, name="stall",
                            against=f"{leg.name}'s upper airspeed bound")]
-    speed, energy_per_metre = _best_level_airspeed(chain, polar, weight, leg.end_altitude_m, *bounds)
+    best = _best_level_airspeed(chain, polar, weight, leg.end_altitude_m, *bounds)
     if leg.kind == "climb":
-        arrival = speed if leg.final_airspeed_m_s is None else leg.final_airspeed_m_s
+        arrival = best.airspeed_m_s if leg.final_airspeed_m_s is None else leg.final_airspeed_m_s
         findings += [_level_flight(chain, polar, weight, f"{leg.name} arrival", leg.end_altitude_m, arrival),
                      _climb(config, polar, chain, weight, problem, leg.start_altitude_m, bounds)]
         rise = leg.end_altitude_m - leg.start_altitude_m
         return LegFindings(findings, mass_kg * STANDARD_GRAVITY_M_PER_S2 * rise / 3600.0,
                            f"the potential energy of its {rise:g} m climb")
-    findings.append(_level_flight(chain, polar, weight, f"along {leg.name}", leg.end_altitude_m, speed))
+    findings.append(_level_flight(chain, polar, weight, f"along {leg.name}", leg.end_altitude_m, best.airspeed_m_s))
     if leg.kind == "level":
-        return LegFindings(findings, energy_per_metre * leg.distance_m / 3600.0,
-                           f"its least shaft energy over {leg.distance_m:g} m")
+        over = f"{leg.distance_m:g} m" if leg.distance_m is not None else f"{leg.duration_s:g} s"
+        return LegFindings(findings, best.least_energy_J(leg) / 3600.0, f"its least shaft energy over {over}")
     return LegFindings(findings, 0.0, "none: it flies on what is left")
 
 
@@ -350,16 +349,32 @@ def _chain_of(config: UavConfig, propulsion) -> tuple["_DriveChain | _ThrustBoun
     return (_ThrustBound(propulsion) if thrust_control else _DriveChain(propulsion)), thrust_control
 
 
+class LevelFlightBest(NamedTuple):
+    """Level flight over a leg's airspeed bounds: ``airspeed_m_s`` the airspeed with the most
+    power to spare, ``energy_per_metre_J_m`` the least shaft energy per metre ``P_shaft(V) / V``,
+    ``power_W`` the least shaft power ``P_shaft(V)``."""
+
+    airspeed_m_s: float
+    energy_per_metre_J_m: float
+    power_W: float
+
+    def least_energy_J(self, leg) -> float:
+        """The least shaft energy of a level leg (a ``LegPoint`` or a ``MissionLeg``): over its
+        distance at the least energy per metre, or over its duration at the least power."""
+        if leg.distance_m is not None:
+            return self.energy_per_metre_J_m * leg.distance_m
+        return self.power_W * leg.duration_s
+
+
 def _best_level_airspeed(chain: "_DriveChain | _ThrustBound", polar: PolarConfig, weight_N: float,
-                         altitude_m: float, low_m_s: float, high_m_s: float) -> tuple[float, float]:
-    """(the airspeed of ``[low, high]`` with the most power to spare in level flight, the least
-    shaft energy per metre ``P_shaft(V) / V`` over the bounds, J/m), on
-    :data:`AIRSPEED_SAMPLES` airspeeds."""
+                         altitude_m: float, low_m_s: float, high_m_s: float) -> LevelFlightBest:
+    """Level flight within ``[low, high]`` (:class:`LevelFlightBest`), on :data:`AIRSPEED_SAMPLES`
+    airspeeds."""
     speeds = np.linspace(low_m_s, high_m_s, AIRSPEED_SAMPLES)
     shaft = np.array([chain.shaft_power_for(_level_drag_N(polar, weight_N, float(v), altitude_m), float(v),
                                             altitude_m) for v in speeds])
     spare = [chain.maximum(float(v), altitude_m)[0] - p for v, p in zip(speeds, shaft)]
-    return float(speeds[int(np.argmax(spare))]), float(np.min(shaft / speeds))
+    return LevelFlightBest(float(speeds[int(np.argmax(spare))]), float(np.min(shaft / speeds)), float(np.min(shaft)))
 
 
 def _level_flight(chain: "_DriveChain | _ThrustBound", polar: PolarConfig, weight_N: float, where: str,

@@ -41,8 +41,8 @@ The TOML form (the shipped descriptions in ``uav_pyomo/studies/`` are commented 
 
     [[legs]]                         # a mission of several legs (uav_pyomo.scenarios.mission),
     kind = "climb"                   # TP or DTP; objective "max_range" when the last leg is
-    target_altitude_m = 100.0        # "range", else "min_energy"
-    [[legs]]
+    target_altitude_m = 100.0        # "range", else "min_energy", or a table without mission:
+    [[legs]]                         # {kind = "final", leg = "leg1_climb", quantity = "airspeed"}
     kind = "range"                   # kinds: "climb", "range", "level" (uav_pyomo.scenarios.legs)
 
     [overrides]                      # configuration keys (`uav-pyomo config` lists them)
@@ -65,7 +65,7 @@ from uav_pyomo.config import ConfigError, UavConfig, load_config
 from uav_pyomo.dae.performance import ThrustControlPropulsion
 from uav_pyomo.scenarios.airframe import DEFAULT_WING_MESH, AirframeOptions
 from uav_pyomo.scenarios.legs import LEG_KINDS, LevelLeg, resolve_legs
-from uav_pyomo.scenarios.mission import MissionOptions, MissionScenario, mission_objective
+from uav_pyomo.scenarios.mission import MissionOptions, MissionScenario, mission_objective, objective_leg
 from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import Scenario, ScenarioOptions
 from uav_pyomo.scenarios.registry import START_CHOICES, RunOptions, canonical_names
@@ -235,14 +235,16 @@ class Study:
     legs : tuple of ClimbLeg, RangeLeg, LevelLeg, or None
         A mission of several legs (:class:`~uav_pyomo.scenarios.mission.MissionScenario`), TP or
         DTP, whose objective is ``max_range`` when the last leg is a range leg, else
-        ``min_energy`` (:func:`~uav_pyomo.scenarios.mission.mission_objective`); in the TOML, an
+        ``min_energy`` (:func:`~uav_pyomo.scenarios.mission.mission_objective`), unless
+        ``objective_spec`` states another over the mission; in the TOML, an
         array of tables ``[[legs]]`` with ``kind`` and the leg's fields. None: the objective's
         own single-phase mission.
     overrides : tuple of (str, object)
         Configuration ``(dotted key, value)`` pairs, sorted by key, validated on the shipped data.
     objective_spec : ObjectiveSpec or None
-        What is optimised over the objective's mission (None: the built-in objective's figure
-        of merit); in the TOML, the ``objective`` table's keys besides ``mission``.
+        What is optimised over the objective's mission, or over the mission of ``legs`` (its
+        ``leg`` one of them; None: the built-in objective's figure of merit); in the TOML, the
+        ``objective`` table's keys besides ``mission``.
 
     Raises
     ------
@@ -300,14 +302,12 @@ class Study:
         object.__setattr__(self, "free_design_bounds", options.airframe.free_design_bounds)
 
     def _check_legs(self) -> None:
-        """A mission of legs: TP or DTP, the objective its last leg states, no objective table or
-        level leg of its own, the legs consistent with the study's configuration."""
+        """A mission of legs: TP or DTP, the objective its last leg states, no level leg of its
+        own, the legs consistent with the study's configuration, the objective table's leg one
+        of them."""
         object.__setattr__(self, "legs", MissionOptions(legs=self.legs).legs)
         if self.problem == "DP":
             raise ConfigError("problem", self.problem, "a mission of legs is posed as TP or DTP")
-        if self.objective_spec is not None:
-            raise ConfigError("objective", self.objective_spec.to_dict(),
-                              "a mission of legs takes an objective name (max_range, min_energy)")
         if self.level_leg is not None:
             raise ConfigError("level_leg", self.level_leg, "not with legs: give the level leg as a [[legs]] entry")
         if self.resolution.start == "coarse":
@@ -315,9 +315,11 @@ class Study:
                               "a mission of legs starts from its legs' polar trajectories: auto or polar")
         expected = mission_objective(self.legs)
         if self.objective != expected:
-            raise ConfigError("objective", self.objective,
+            raise ConfigError("objective" if self.objective_spec is None else "objective.mission", self.objective,
                               f"a mission whose last leg is a {self.legs[-1].kind} leg: {expected!r}")
-        resolve_legs(self.legs, self.config())
+        legs = resolve_legs(self.legs, self.config())
+        if self.objective_spec is not None:
+            objective_leg(self.objective_spec, legs)
 
     # -- mapping onto the scenarios ---------------------------------------------------------
 
@@ -328,7 +330,8 @@ class Study:
         airframe = self.components.airframe_options(wing_mesh=res.wing_mesh, free_design=self.free_design,
                                                     free_design_bounds=self.free_design_bounds)
         if self.legs is not None:
-            return MissionOptions(legs=self.legs, nfe=res.nfe, ncp=res.ncp, airframe=airframe)
+            return MissionOptions(legs=self.legs, nfe=res.nfe, ncp=res.ncp, airframe=airframe,
+                                  objective_spec=self.objective_spec)
         return ScenarioOptions(nfe=res.nfe, ncp=res.ncp, airframe=airframe, start=res.start,
                                level_leg=self.level_leg or LevelLeg(), objective_spec=self.objective_spec)
 
@@ -402,7 +405,8 @@ class Study:
         for key in ("problem", "objective"):
             if key not in data:
                 raise ConfigError(key, None, "required")
-        objective, spec = cls._objective_from(data["objective"])
+        legs = cls._legs_from(data["legs"]) if "legs" in data else None
+        objective, spec = cls._objective_from(data["objective"], legs)
         resolution_data = dict(data.get("resolution", {}))
         _check_keys(resolution_data, [f.name for f in dataclasses.fields(Resolution)], "resolution")
         components_data = dict(data.get("components", {}))
@@ -427,7 +431,7 @@ class Study:
                    description=data.get("description", ""), resolution=Resolution(**resolution_data),
                    free_design=free, free_design_bounds=bounds, components=Components(**components_data),
                    level_leg=level_leg, overrides=tuple(_flat_overrides(overrides).items()),
-                   legs=cls._legs_from(data["legs"]) if "legs" in data else None)
+                   legs=legs)
 
     @staticmethod
     def _legs_from(tables) -> tuple:
@@ -453,16 +457,18 @@ class Study:
         return tuple(legs)
 
     @staticmethod
-    def _objective_from(value) -> tuple[str, ObjectiveSpec | None]:
+    def _objective_from(value, legs) -> tuple[str, ObjectiveSpec | None]:
         """``objective`` -> (built-in objective, spec): a name, or a table with ``mission`` (the
-        built-in objective whose mission is flown) and the :class:`ObjectiveSpec` fields."""
+        built-in objective whose mission is flown; with ``legs``, optional: the legs state it,
+        :func:`~uav_pyomo.scenarios.mission.mission_objective`) and the :class:`ObjectiveSpec`
+        fields."""
         if not isinstance(value, Mapping):
             return value, None
         table = dict(value)
-        if "mission" not in table:
+        if "mission" not in table and legs is None:
             raise ConfigError("objective.mission", None,
                               "required in an objective table: the built-in objective whose mission is flown")
-        mission = table.pop("mission")
+        mission = table.pop("mission") if "mission" in table else mission_objective(legs)
         return mission, ObjectiveSpec.from_dict(table)
 
     @staticmethod
