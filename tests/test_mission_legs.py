@@ -6,7 +6,8 @@ no shorter than TP's; a TP climb then 1 km level flight for minimum
 energy, checked against the single-leg minimum-energy climb, and against the same mission flown
 for the least time (an objective over the mission); a climb then 60 s level flight, the objective
 a final quantity at a named leg; the requirements stages of a mission that cannot be flown (a leg,
-the whole mission's energy); the leg list's and the mission objective's validation."""
+the whole mission's energy, a descent steeper than the glide); a climb then a descent, steady
+near idle; the leg list's and the mission objective's validation."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from uav_pyomo.config import ConfigError, load_config
 from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.simulate import resimulate
 from uav_pyomo.scenarios.airframe import AirframeOptions
-from uav_pyomo.scenarios.legs import ClimbLeg, LevelLeg, RangeLeg, resolve_legs
+from uav_pyomo.scenarios.legs import DESCENT_ANGLE_DEG, ClimbLeg, DescentLeg, LevelLeg, RangeLeg, resolve_legs
 from uav_pyomo.scenarios.flight_worthiness import check_limits
 from uav_pyomo.scenarios.mission import LegView, MissionOptions, MissionScenario, objective_leg
 from uav_pyomo.scenarios.objectives import ObjectiveSpec
@@ -340,6 +341,47 @@ def test_the_minimum_time_mission_is_no_longer_than_the_minimum_energy_one(min_e
     assert mission.summary()["battery_energy_used_Wh"] > min_energy_climb_then_km.summary()["battery_energy_used_Wh"]
 
 
+@pytest.mark.slow
+def test_a_climb_then_descent_mission_descends_steadily_near_idle(solve_and_certify):
+    """Climb to 100 m, then descend to 50 m between 13 and 20 m/s at the default steepest angle
+    (the baseline's best glide, -2.5 deg), the mission's energy minimised (8 climb elements, 16
+    descent ones: on 6, 14 s each, longer than the 6 s phugoid at 13 m/s, the collocated glide
+    is smoother than the dynamics its controls fly, re-simulated 0.5 m/s and 2.4 deg off even
+    element by element). Certified; the descent ends level and steady at 50 m, at the airspeed
+    it started at. Read as an aircraft: it rides its steepest angle (the idle glide at 13-14
+    m/s, -2.7 to -2.85 deg, is a little steeper), so it flies near idle: the weight's component
+    along the path, W sin(2.5 deg), carries most of the drag, and the thrust is at most a fifth
+    of level flight's at its end; the altitude never rises (no zoom, no porpoise); the thrust
+    stays at or above 0 (no braking). Re-simulated with scipy: distance, altitude and energy
+    within 1 % of their ranges (the climb test's tolerance), the airspeed within 5 % of the
+    median (the cruise's: its range here is only 0.7 m/s), the flight-path angle within a tenth
+    of the leg's steepest angle."""
+    legs = (ClimbLeg(100.0), DescentLeg(50.0, **LEVEL_AIRSPEEDS))
+    mission = MissionScenario(load_config(), "TP", MissionOptions(legs=legs, nfe=(8, 16),
+                                                                  airframe=AirframeOptions(wing_mesh=MESH)))
+    mission.initialize()
+    solve_and_certify(mission)
+    descent = mission.phases["leg2_descent"]
+    assert all(f.met for f in mission.requirement_findings["leg2_descent requirements"])
+    assert pyo.value(descent.final("altitude")) == pytest.approx(50.0, abs=1e-9)
+    assert pyo.value(descent.final("flight_path_angle")) == 0.0
+    rates = descent.endpoint_rates()
+    assert abs(rates[("final", "airspeed")]) < 1e-8 and abs(rates[("final", "flight_path_angle")]) < 1e-8
+    speeds = descent.values("airspeed")
+    assert speeds[-1] == pytest.approx(speeds[0], rel=1e-8)
+    gamma = np.degrees(descent.values("flight_path_angle"))
+    assert gamma.min() >= DESCENT_ANGLE_DEG - 1e-6 and np.median(gamma) == pytest.approx(DESCENT_ANGLE_DEG, abs=1e-4)
+    assert np.all(np.diff(descent.values("altitude")) <= 1e-6)
+    b = descent.block
+    thrust = np.array([pyo.value(b.aircraft.thrust[n]) for n in b.aircraft_points])
+    assert thrust.min() >= -1e-6 and np.median(thrust) <= 0.2 * thrust[-1]
+    descent.aircraft.reset_twin()
+    summary = resimulate(descent, rtol=1e-8).summary
+    assert (summary.loc[["distance", "altitude", "battery_energy_used"], "relative_difference"] < 1e-2).all(), summary
+    assert summary.loc["airspeed", "max_abs_difference"] < 0.05 * np.median(speeds), summary
+    assert summary.loc["flight_path_angle", "max_abs_difference"] < 0.1 * math.radians(-DESCENT_ANGLE_DEG), summary
+
+
 # ---------------------------------------------------------------------------- requirements
 #: The drive chain held to 150 W of motor power (888 W in the data): about 130 W at the shaft, enough
 #: for the hand launch and the climb (37 W level at 13 m/s) but not for level flight at 25-28 m/s
@@ -354,20 +396,39 @@ def mission_study(legs, overrides):
                             "resolution": {"nfe": 4, "wing_mesh": list(MESH)}})
 
 
+def assert_fails_before_any_nlp(record, stage: str, pattern: str) -> None:
+    """The run failed in ``stage``, its message matching ``pattern``, before any polar
+    trajectory (so before any NLP); the climb's findings met and not in the message."""
+    assert record.outcome == "failed"
+    status = record.summary["status"]
+    assert status["stage"] == stage
+    assert re.search(pattern, status["message"]), status["message"]
+    assert "leg1_climb" not in status["message"]
+    mission = record.problem
+    assert all(f.met for f in mission.requirement_findings["leg1_climb requirements"])
+    assert not any("polar trajectory" in name for name in mission.timings)
+
+
 def test_a_level_leg_faster_than_the_drive_chain_holds_fails_in_its_requirements_stage():
     """The run stops before any NLP (no polar trajectory, no conversion), its failure record
     naming the leg's stage and the requirement with its numbers."""
     record = mission_study([{"kind": "climb", "target_altitude_m": 100.0}, FAST_LEG], WEAK_MOTOR).run()
-    assert record.outcome == "failed"
-    status = record.summary["status"]
-    assert status["stage"] == "leg2_level requirements"
-    assert re.search(r"the drive chain's maximum shaft power 1\d\d W \(the motor's power limit of 150 W\) is "
-                     r"below the 1\d\d W needed for level flight at 25(\.\d+)? m/s \(along leg2_level, 100 m\)",
-                     status["message"]), status["message"]
-    assert "leg1_climb" not in status["message"]  # the climb's findings are met
-    mission = record.problem
-    assert all(f.met for f in mission.requirement_findings["leg1_climb requirements"])
-    assert not any("polar trajectory" in stage for stage in mission.timings)
+    assert_fails_before_any_nlp(
+        record, "leg2_level requirements",
+        r"the drive chain's maximum shaft power 1\d\d W \(the motor's power limit of 150 W\) is below the 1\d\d W "
+        r"needed for level flight at 25(\.\d+)? m/s \(along leg2_level, 100 m\)")
+
+
+def test_a_descent_steeper_than_the_aircraft_glides_fails_in_its_requirements_stage():
+    """-10 deg is beyond the steepest idle glide between 13 and 20 m/s (4.1 deg, at 20 m/s, on
+    the baseline's polar): with thrust >= 0 and no airbrakes the aircraft could only dive. The
+    run stops before any NLP, naming the leg, the glide and the requested angle."""
+    legs = [{"kind": "climb", "target_altitude_m": 100.0},
+            {"kind": "descent", "target_altitude_m": 50.0, "flight_path_angle_min_deg": -10.0, **LEVEL_AIRSPEEDS}]
+    assert_fails_before_any_nlp(
+        mission_study(legs, {}).run(), "leg2_descent requirements",
+        r"the idle glide \(thrust 0\) at 20 m/s, is 4\.\d\d deg \(along leg2_descent, 75 m, between 13 and 20 m/s\): "
+        r"the leg's steepest angle -10 deg is steeper: the aircraft could only dive")
 
 
 def test_a_mission_beyond_its_energy_budget_fails_in_the_mission_requirements_stage():
@@ -394,6 +455,9 @@ def test_a_mission_beyond_its_energy_budget_fails_in_the_mission_requirements_st
     ([ClimbLeg(), LevelLeg(altitude_m=50.0)], "legs[1].altitude_m", "the altitude it starts at, 100 m"),
     ([ClimbLeg(), RangeLeg(airspeed_min_m_s=20.0, airspeed_max_m_s=15.0)], "legs[1].airspeed_min_m_s",
      "below the upper bound 15 m/s"),
+    ([ClimbLeg(), DescentLeg(target_altitude_m=120.0)], "legs[1].target_altitude_m",
+     "below the altitude the leg starts at, 100 m"),
+    ([DescentLeg()], "legs[0].target_altitude_m", "below the altitude the leg starts at, 0 m"),
 ])
 def test_a_bad_leg_list_is_refused_naming_the_leg(legs, field, allowed):
     with pytest.raises(ConfigError) as caught:
@@ -405,6 +469,8 @@ def test_a_bad_leg_list_is_refused_naming_the_leg(legs, field, allowed):
     (lambda: ClimbLeg(target_altitude_m=2e4), "climb_leg.target_altitude_m"),
     (lambda: ClimbLeg(final_airspeed_m_s=-1.0), "climb_leg.final_airspeed_m_s"),
     (lambda: RangeLeg(airspeed_max_m_s=400.0), "range_leg.airspeed_max_m_s"),
+    (lambda: DescentLeg(flight_path_angle_min_deg=0.0), "descent_leg.flight_path_angle_min_deg"),
+    (lambda: DescentLeg(flight_path_angle_min_deg=-60.0), "descent_leg.flight_path_angle_min_deg"),
     (lambda: MissionOptions(legs=(ClimbLeg(), "range")), "legs[1]"),
 ])
 def test_a_leg_out_of_its_domain_is_named(make, field):

@@ -343,18 +343,20 @@ class RangeRequirement:
 
 # ---------------------------------------------------------------------- guesses
 def trim_level_flight(aircraft, altitude_m: float, airspeed_m_s: float,
-                      start: tuple[float, float] = (0.05, 0.3)) -> tuple[float, float]:
-    """(alpha, throttle) of steady level flight from the aircraft's ``numpy_forces`` (numpy),
-    Newton-type from ``start`` (alpha rad, throttle); an electric chain's equations extended
-    beyond full throttle have other roots, which a start far from the solution can reach."""
+                      start: tuple[float, float] = (0.05, 0.3), flight_path_angle_rad: float = 0.0
+                      ) -> tuple[float, float]:
+    """(alpha, throttle) of steady level flight (or, with ``flight_path_angle_rad``, of a steady
+    climb or descent at that angle) from the aircraft's ``numpy_forces`` (numpy), Newton-type
+    from ``start`` (alpha rad, throttle); an electric chain's equations extended beyond full
+    throttle have other roots, which a start far from the solution can reach."""
     from scipy.optimize import fsolve
 
     def residual(z):
         alpha, throttle = z
         f = aircraft.numpy_forces(altitude_m, airspeed_m_s, alpha, throttle)
         weight = f.mass_kg * STANDARD_GRAVITY_M_PER_S2
-        return [(f.lift_N + f.thrust_N * math.sin(alpha)) / weight - 1.0,
-                (f.thrust_N * math.cos(alpha) - f.drag_N) / weight]
+        return [(f.lift_N + f.thrust_N * math.sin(alpha)) / weight - math.cos(flight_path_angle_rad),
+                (f.thrust_N * math.cos(alpha) - f.drag_N) / weight - math.sin(flight_path_angle_rad)]
 
     alpha, throttle = fsolve(residual, list(start), xtol=1e-12)
     return float(alpha), float(throttle)

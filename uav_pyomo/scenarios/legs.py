@@ -8,8 +8,9 @@ requirements check read it.
 A mission of several legs (:class:`~uav_pyomo.scenarios.mission.MissionScenario`) is a list of
 :class:`ClimbLeg` (to a target altitude, ending in steady level flight), :class:`RangeLeg`
 (level, until the mission's energy budget is used; the last leg only) and :class:`LevelLeg`
-(level over a fixed distance or a fixed duration), flown one after the other from the mission's
-initial state.
+(level over a fixed distance or a fixed duration) and :class:`DescentLeg` (to a target altitude
+below, no steeper than a stated flight-path angle, ending in steady level flight), flown one
+after the other from the mission's initial state.
 :func:`resolve_legs` checks the list as a whole and gives each leg's :class:`MissionLeg`; its
 errors name the leg as ``legs[i].<field>`` (``i`` from 0, as in the TOML's ``[[legs]]`` array and
 the Python list), the leg's phase is ``leg<i+1>_<kind>`` (``leg1_climb``, ``leg2_range``).
@@ -174,8 +175,54 @@ class RangeLeg:
                                           "airspeed_max_m_s": LEG_AIRSPEED_DOMAIN})
 
 
+#: Steepest flight-path angle of a descent leg by default (deg): the baseline's best glide.
+#: The electric chain's thrust cannot be negative (no airbrakes, no reverse thrust), so no
+#: steady descent is steeper than the idle glide (thrust 0) at the airspeed flown; a bound
+#: steeper than that glide leaves the aircraft only unsteady ways down, a dive it must pull out
+#: of or a porpoise that burns height in drag. The baseline's polar (100 m, 13 m/s) glides at
+#: -2.47 deg at its best lift-to-drag ratio, 23 at 11.5 m/s, and at -2.54 deg at 13 m/s; the
+#: full model, with the tail's trim drag, at -2.85 deg at 13 m/s (measured at thrust 0).
+DESCENT_ANGLE_DEG = -2.5
+#: Steepest flight-path angle a descent leg may state (deg): descending, no steeper than the
+#: phases' own -45 deg bound.
+DESCENT_ANGLE_DOMAIN = Domain(-45.0, 0.0, high_open=True, unit="deg")
+
+
+@dataclass(frozen=True)
+class DescentLeg:
+    """A descent of a mission: from where the previous leg ends to a target altitude below it,
+    no steeper than a stated flight-path angle, ending in steady level flight (gamma = 0,
+    dV/dt = dgamma/dt = 0).
+
+    Attributes
+    ----------
+    target_altitude_m : float or None
+        Altitude at the end of the descent (m), in the configuration's altitude domain and below
+        the altitude the leg starts at; None: the launch altitude (``mission.initial_state``).
+    flight_path_angle_min_deg : float
+        Steepest descent (deg), the flight-path angle's lower bound along the leg, in
+        [-45, 0); default :data:`DESCENT_ANGLE_DEG`. The requirements check refuses an angle
+        steeper than the aircraft's steepest steady glide within the leg's airspeed bounds.
+    airspeed_min_m_s, airspeed_max_m_s : float or None
+        Airspeed bounds along the leg (m/s), in (0, 340); None: the mission's envelope.
+    """
+
+    kind: ClassVar[str] = "descent"
+    target_altitude_m: float | None = None
+    flight_path_angle_min_deg: float = DESCENT_ANGLE_DEG
+    airspeed_min_m_s: float | None = None
+    airspeed_max_m_s: float | None = None
+
+    def __post_init__(self):
+        _check_fields(self, "descent_leg", {"target_altitude_m": ALTITUDE_DOMAIN,
+                                            "flight_path_angle_min_deg": DESCENT_ANGLE_DOMAIN,
+                                            "airspeed_min_m_s": LEG_AIRSPEED_DOMAIN,
+                                            "airspeed_max_m_s": LEG_AIRSPEED_DOMAIN},
+                     required=("flight_path_angle_min_deg",))
+
+
 #: The leg classes by the ``kind`` of their TOML table.
-LEG_KINDS = {leg.kind: leg for leg in (ClimbLeg, RangeLeg, LevelLeg)}
+LEG_KINDS = {leg.kind: leg for leg in (ClimbLeg, RangeLeg, LevelLeg, DescentLeg)}
 
 
 class MissionLeg(NamedTuple):
@@ -184,7 +231,8 @@ class MissionLeg(NamedTuple):
     ``name`` is its phase (``leg<i+1>_<kind>``); ``start_altitude_m`` and ``end_altitude_m``
     where it starts and ends; the airspeed bounds along it; ``final_airspeed_m_s`` the
     climb's airspeed at the top (None: free); ``distance_m`` and ``duration_s`` the level leg's
-    distance or duration, the one it fixes (None: free, and for the other kinds).
+    distance or duration, the one it fixes (None: free, and for the other kinds);
+    ``flight_path_angle_min_deg`` a descent's steepest angle (None for the other kinds).
     """
 
     name: str
@@ -196,6 +244,7 @@ class MissionLeg(NamedTuple):
     final_airspeed_m_s: float | None
     distance_m: float | None
     duration_s: float | None = None
+    flight_path_angle_min_deg: float | None = None
 
 
 def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
@@ -203,7 +252,7 @@ def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
 
     Parameters
     ----------
-    legs : sequence of ClimbLeg, RangeLeg, LevelLeg
+    legs : sequence of ClimbLeg, RangeLeg, LevelLeg, DescentLeg
         Flown in order from ``mission.initial_state``.
     config : UavConfig
 
@@ -216,11 +265,11 @@ def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
     ConfigError
         ``legs`` when it is empty or holds something else than legs; ``legs[i].kind`` for a
         range leg that is not the last; ``legs[i].target_altitude_m`` for a climb that does not
-        climb; ``legs[i].altitude_m`` for a level leg at another altitude than the one it starts
-        at; ``legs[i].airspeed_min_m_s`` when a leg's bounds leave no airspeed.
+        climb or a descent that does not descend; ``legs[i].altitude_m`` for a level leg at another
+        altitude than the one it starts at; ``legs[i].airspeed_min_m_s`` when a leg's bounds leave no airspeed.
     """
     if isinstance(legs, (str, bytes)) or not hasattr(legs, "__len__") or len(legs) == 0:
-        raise ConfigError("legs", legs, "a non-empty list of legs (ClimbLeg, RangeLeg, LevelLeg)")
+        raise ConfigError("legs", legs, "a non-empty list of legs (ClimbLeg, RangeLeg, LevelLeg, DescentLeg)")
     altitude = config.mission.initial_state.altitude_m
     resolved = []
     for i, leg in enumerate(legs):
@@ -231,7 +280,13 @@ def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
             raise ConfigError(f"{where}.kind", leg.kind,
                               "a range leg flies until the energy limit is used: only as the last leg")
         start = end = altitude
-        final_airspeed = distance = duration = None
+        final_airspeed = distance = duration = steepest = None
+        if leg.kind == "descent":
+            end = config.mission.initial_state.altitude_m if leg.target_altitude_m is None else leg.target_altitude_m
+            if not end < start:
+                raise ConfigError(f"{where}.target_altitude_m", end,
+                                  f"must be below the altitude the leg starts at, {start:g} m")
+            steepest = float(leg.flight_path_angle_min_deg)
         if leg.kind == "climb":
             end = config.mission.climb.target_altitude_m if leg.target_altitude_m is None else leg.target_altitude_m
             if not end > start:
@@ -248,6 +303,6 @@ def resolve_legs(legs, config: UavConfig) -> tuple[MissionLeg, ...]:
                                   "(omit it)")
             distance, duration = _optional_float(leg.distance_m), _optional_float(leg.duration_s)
         resolved.append(MissionLeg(f"leg{i + 1}_{leg.kind}", leg.kind, float(start), float(end), float(low),
-                                   float(high), final_airspeed, distance, duration))
+                                   float(high), final_airspeed, distance, duration, steepest))
         altitude = end
     return tuple(resolved)

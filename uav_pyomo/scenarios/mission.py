@@ -12,7 +12,9 @@ The legs (:mod:`uav_pyomo.scenarios.legs`: :class:`ClimbLeg`, :class:`RangeLeg`,
   the airspeed at the top free unless the leg fixes it;
 - range: level (gamma = 0 at every point), ending at a steady airspeed, until the energy limit;
 - level: level over its distance (the duration free) or for its duration (the distance free),
-  ending at a steady airspeed.
+  ending at a steady airspeed;
+- descent: to its target altitude below, the flight-path angle no steeper than the leg's
+  steepest, ending level and steady.
 
 One airframe carries the aerostructure at every collocation node of every leg and the sizing
 pull-up (at the initial altitude, at an airspeed no lower than any of the mission's): the same
@@ -33,14 +35,15 @@ baseline path is one phase and is not posed here.
 
 :meth:`MissionScenario.initialize` follows the legs. First, before any NLP, for each leg its
 polar (``<leg> polar``, at the leg's altitude and airspeed) and its physical requirements
-(``<leg> requirements``: stall, level-flight power, climb capability, each naming the leg;
+(``<leg> requirements``: stall, level-flight power, climb capability, a descent no steeper
+than the idle glide, each naming the leg;
 :func:`~uav_pyomo.scenarios.requirements_check.check_leg_requirements`), then the mission's
 energy (``mission requirements``: the legs' least energies against the energy limit, the budget
 against the usable battery; :func:`~uav_pyomo.scenarios.requirements_check.check_mission_energy`);
 a requirement not met fails its stage, naming it. Then for each leg its polar-trajectory optimum
 from where the previous leg's guess ended (``<leg> polar trajectory``: :func:`~uav_pyomo.dae.trajectory.build_climb_problem`
 (minimum energy) or :func:`~uav_pyomo.dae.trajectory.build_range_problem` (on the budget left),
-or a level leg's trimmed steady point), transferred into its phase; then the combined
+or a level leg's trimmed steady point, or a descent's steady descent), transferred into its phase; then the combined
 airframe's stages, each named as in :mod:`uav_pyomo.scenarios.initialization`: ``propulsion``,
 ``aerostructure``, ``nlp``, ``scaling``. There is no trimmed-flight square solve: the full NLP
 starts from the aerostructure stage's point (as the single-leg scenarios do where that solve
@@ -54,6 +57,7 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
+import numpy as np
 import pandas as pd
 import pyomo.environ as pyo
 
@@ -61,8 +65,9 @@ from uav_pyomo.config import ConfigError, UavConfig
 from uav_pyomo.dae.performance import PolarAircraft, ThrustControlPropulsion
 from uav_pyomo.dae.phase import PathLimits, Phase
 from uav_pyomo.dae.simulate import transfer_solution
+from uav_pyomo.dae.dynamics import STANDARD_GRAVITY_M_PER_S2
 from uav_pyomo.dae.trajectory import (ClimbRequirement, RangeRequirement, Trajectory, build_climb_problem,
-                                      build_range_problem, set_objective)
+                                      build_range_problem, set_objective, trim_level_flight)
 from uav_pyomo.results.plots import controls_figure, power_energy_figure, trajectory_figure
 from uav_pyomo.scenarios.airframe import Airframe, AirframeOptions
 from uav_pyomo.scenarios.flight_worthiness import (FlightWorthinessReport, flight_worthiness, node_table,
@@ -74,16 +79,20 @@ from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import (DEFAULT_NFE, IPOPT_OPTIONS, mission_energy_budget_J,
                                           scenario_phase_config)
 from uav_pyomo.scenarios.reporting import JOULE_PER_WH, scenario_tables, spanwise_table, trajectory_table
-from uav_pyomo.scenarios.requirements_check import LegFindings, check_leg_requirements, check_mission_energy
+from uav_pyomo.scenarios.requirements_check import (LegFindings, check_leg_requirements, check_mission_energy,
+                                                    idle_glide_angle_rad)
 from uav_pyomo.scenarios.resolution import ResourceEstimate, check_nfe, estimate_resources
 
 u = pyo.units
 
 #: The default grid (``problems.DEFAULT_NFE``, ``GRID_GROWTH``) each leg kind takes.
-GRID_OF_KIND = {"climb": "climb", "range": "cruise", "level": "cruise"}
+GRID_OF_KIND = {"climb": "climb", "range": "cruise", "level": "cruise", "descent": "climb"}
 #: Steady end of each leg kind (rates zero at tau = 1): a level leg's gamma is held everywhere.
 STEADY_FINAL_STATES = {"climb": ("airspeed", "flight_path_angle"), "range": ("airspeed",),
-                       "level": ("airspeed",)}
+                       "level": ("airspeed",), "descent": ("airspeed", "flight_path_angle")}
+#: How much shallower than the idle glide a descent's guess flies: a little thrust keeps the
+#: propeller's induced velocity off its bound of zero at the start of the solve.
+GLIDE_GUESS_FRACTION = 0.9
 OBJECTIVE_UNITS = {"max_range": "m", "min_energy": "J"}
 
 
@@ -98,7 +107,7 @@ class MissionOptions:
 
     Attributes
     ----------
-    legs : tuple of ClimbLeg, RangeLeg, LevelLeg
+    legs : tuple of ClimbLeg, RangeLeg, LevelLeg, DescentLeg
         In flight order (checked as a whole against the configuration by
         :func:`~uav_pyomo.scenarios.legs.resolve_legs` when the mission is built); default:
         climb to ``mission.climb.target_altitude_m``, then cruise for range.
@@ -123,7 +132,7 @@ class MissionOptions:
         object.__setattr__(self, "legs", tuple(self.legs))
         for i, leg in enumerate(self.legs):
             if not isinstance(leg, tuple(LEG_KINDS.values())):
-                raise ConfigError(f"legs[{i}]", leg, "a leg: ClimbLeg, RangeLeg or LevelLeg")
+                raise ConfigError(f"legs[{i}]", leg, "a leg: ClimbLeg, RangeLeg, LevelLeg or DescentLeg")
         if not self.legs:
             raise ConfigError("legs", self.legs, "a non-empty list of legs")
         if isinstance(self.nfe, (tuple, list)):
@@ -273,16 +282,21 @@ class MissionScenario:
     # ------------------------------------------------------------------ set-up
     def _phase_config(self, index: int, leg: MissionLeg):
         """The leg's phase: the mission's envelope between the leg's airspeed bounds, the floor
-        the altitude it starts at (less the configured margin), a steady start for the first."""
-        floor = leg.start_altitude_m - self.config.mission.flight_worthiness.altitude_margin_below_start_m
-        return scenario_phase_config(self.config, GRID_OF_KIND[leg.kind], (floor, PathLimits.altitude_max_m),
-                                     (leg.airspeed_min_m_s, leg.airspeed_max_m_s), self.options.leg_nfe(index),
-                                     self.options.ncp, steady_initial=index == 0)
+        the lowest altitude it starts or ends at (less the configured margin), a descent's
+        steepest flight-path angle, a steady start for the first."""
+        lowest = min(leg.start_altitude_m, leg.end_altitude_m)
+        floor = lowest - self.config.mission.flight_worthiness.altitude_margin_below_start_m
+        config = scenario_phase_config(self.config, GRID_OF_KIND[leg.kind], (floor, PathLimits.altitude_max_m),
+                                       (leg.airspeed_min_m_s, leg.airspeed_max_m_s), self.options.leg_nfe(index),
+                                       self.options.ncp, steady_initial=index == 0)
+        if leg.flight_path_angle_min_deg is None:
+            return config
+        return replace(config, limits=replace(config.limits, flight_path_angle_min_deg=leg.flight_path_angle_min_deg))
 
     def _leg_conditions(self, leg: MissionLeg) -> None:
         """Boundary conditions of each leg kind (module docstring)."""
         phase = self.phases[leg.name]
-        if leg.kind == "climb":
+        if leg.kind in ("climb", "descent"):
             phase.fix_final("altitude", leg.end_altitude_m)
             phase.fix_final("flight_path_angle", 0.0)
             if leg.final_airspeed_m_s is not None:
@@ -295,6 +309,10 @@ class MissionScenario:
                 doc="the level leg flies its distance")
         elif leg.kind == "level":
             phase.block.duration.fix(leg.duration_s)
+        if leg.kind == "descent":
+            phase.block.descent_same_airspeed = pyo.Constraint(
+                expr=phase.final("airspeed") == phase.initial("airspeed"),
+                doc="the descent ends at the airspeed it started at (no height traded for speed at its end)")
         phase.require_steady_final(STEADY_FINAL_STATES[leg.kind])
 
     def _initial_state(self) -> None:
@@ -406,10 +424,10 @@ class MissionScenario:
         return timings
 
     def _polar_airspeed(self, leg: MissionLeg, start_airspeed_m_s: float) -> float:
-        """Airspeed of a leg's polar, within the leg's bounds: a climb's at its start (the launch,
+        """Airspeed of a leg's polar, within the leg's bounds: a climb's or a descent's at its start (the launch,
         or the airspeed the leg before was fitted at or, a climb, its stated top airspeed), a range
         leg's the baseline cruise airspeed, a level leg's mid-bounds."""
-        if leg.kind == "climb":
+        if leg.kind in ("climb", "descent"):
             speed = start_airspeed_m_s
         elif leg.kind == "range":
             speed = self.config.mission.baseline_trajectory.cruise_airspeed_m_per_s
@@ -447,13 +465,16 @@ class MissionScenario:
         """The leg's guess with the polar aircraft from ``start``, set on its phase; returns
         where it ends. Climb: the polar minimum-energy climb to the leg's target (to the start
         airspeed unless the leg fixes one); range: the polar maximum-range cruise on the energy
-        left; level: its trimmed steady point (:func:`~uav_pyomo.scenarios.initialization._level_leg_guess`)."""
+        left; level: its trimmed steady point (:func:`~uav_pyomo.scenarios.initialization._level_leg_guess`);
+        descent: one steady descent (:meth:`_glide_guess`)."""
         phase = self.phases[leg.name]
         stage = f"{leg.name} polar trajectory"
         if leg.kind == "level":
             point = LegPoint(leg.distance_m, leg.start_altitude_m, leg.airspeed_min_m_s, leg.airspeed_max_m_s,
                              leg.duration_s)
             _level_leg_guess(LegView(self.config, self.airframe, phase, point), polar)
+        elif leg.kind == "descent":
+            self._glide_guess(leg, polar, start)
         else:
             craft = PolarAircraft(polar=polar, propulsion=self.airframe.performance().propulsion,
                                   mass_kg=float(pyo.value(self.airframe.block.flight_mass)))
@@ -495,6 +516,35 @@ class MissionScenario:
             phase.set_profile(name, values + (value - values[0]))
         return LegStart(*(float(phase.values(name)[-1]) for name in
                           ("distance", "altitude", "airspeed", "flight_path_angle", "battery_energy_used")))
+
+    def _glide_guess(self, leg: MissionLeg, polar, start: LegStart) -> None:
+        """A descent's guess: one steady descent of the polar aircraft at the airspeed it starts
+        at (within the leg's bounds), at the leg's steepest angle or, where that is steeper than
+        the idle glide there (thrust 0), :data:`GLIDE_GUESS_FRACTION` of the glide's angle;
+        alpha and throttle trimmed for it (numpy), altitude, distance and energy linear in tau."""
+        phase = self.phases[leg.name]
+        craft = PolarAircraft(polar=polar, propulsion=self.airframe.performance().propulsion,
+                              mass_kg=float(pyo.value(self.airframe.block.flight_mass)))
+        altitude = 0.5 * (leg.start_altitude_m + leg.end_altitude_m)
+        airspeed = min(max(start.airspeed_m_s, leg.airspeed_min_m_s), leg.airspeed_max_m_s)
+        glide = idle_glide_angle_rad(polar, craft.mass_kg * STANDARD_GRAVITY_M_PER_S2, airspeed, altitude)
+        gamma = max(math.radians(leg.flight_path_angle_min_deg), GLIDE_GUESS_FRACTION * glide)
+        alpha, throttle = trim_level_flight(craft, altitude, airspeed, flight_path_angle_rad=gamma)
+        if not 0.0 <= throttle <= 1.0:
+            raise InitializationError(f"{leg.name} polar trajectory", f"the polar aircraft has no steady descent at "
+                                      f"{math.degrees(gamma):.2f} deg and {airspeed:g} m/s (throttle {throttle:.2f})")
+        power = float(craft.numpy_forces(altitude, airspeed, alpha, throttle).battery_power_W)
+        drop = leg.start_altitude_m - leg.end_altitude_m
+        duration = drop / (airspeed * math.sin(-gamma))
+        tau = phase.tau_values()
+        phase.block.duration.set_value(duration)
+        ones = np.ones_like(tau)
+        for name, values in (("airspeed", airspeed * ones), ("flight_path_angle", gamma * ones),
+                             ("altitude", leg.start_altitude_m - drop * tau),
+                             ("distance", airspeed * math.cos(gamma) * duration * tau),
+                             ("battery_energy_used", power * duration * tau), ("angle_of_attack", alpha * ones),
+                             ("throttle", throttle * ones)):
+            phase.set_profile(name, values)
 
     # ------------------------------------------------------------------ solve
     def solve(self, progress=None, options: dict | None = None):

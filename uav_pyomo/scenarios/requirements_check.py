@@ -175,6 +175,41 @@ def _level_drag_N(polar: PolarConfig, weight_N: float, airspeed_m_s: float, alti
     return q_s * (polar.zero_lift_drag_coefficient + polar.induced_drag_factor * lift_coefficient**2)
 
 
+#: Fixed-point passes of :func:`idle_glide_angle_rad` (each multiplies the error by about
+#: gamma^2: below 1e-6 rad after three at a 4 deg glide).
+GLIDE_PASSES = 3
+
+
+def idle_glide_angle_rad(polar: PolarConfig, weight_N: float, airspeed_m_s: float, altitude_m: float) -> float:
+    """Flight-path angle (rad, negative) of the polar aircraft's steady glide at zero thrust:
+    ``tan(gamma) = -D / L`` with ``L = W cos(gamma)``, by fixed-point passes from level flight.
+    The electric chain's thrust cannot be negative, so no steady descent at that airspeed is
+    steeper."""
+    q_s = 0.5 * float(isa_troposphere(altitude_m).density_kg_m3) * airspeed_m_s**2 * polar.reference_area_m2
+    gamma = 0.0
+    for _ in range(GLIDE_PASSES):
+        lift_coefficient = weight_N * math.cos(gamma) / q_s
+        drag_coefficient = polar.zero_lift_drag_coefficient + polar.induced_drag_factor * lift_coefficient**2
+        gamma = -math.atan(drag_coefficient / lift_coefficient)
+    return gamma
+
+
+def _descent(polar: PolarConfig, weight_N: float, leg: MissionLeg) -> Finding:
+    """``steady descent``: the leg's steepest angle against the steepest steady glide (thrust 0)
+    within its airspeed bounds, at its mid altitude."""
+    altitude = 0.5 * (leg.start_altitude_m + leg.end_altitude_m)
+    speeds = np.linspace(leg.airspeed_min_m_s, leg.airspeed_max_m_s, AIRSPEED_SAMPLES)
+    glides = [idle_glide_angle_rad(polar, weight_N, float(v), altitude) for v in speeds]
+    steepest = int(np.argmin(glides))
+    glide_deg, requested = -math.degrees(glides[steepest]), -leg.flight_path_angle_min_deg
+    return Finding(
+        "steady descent", requested, glide_deg, "deg",
+        f"the steepest steady descent without airbrakes, the idle glide (thrust 0) at {speeds[steepest]:.3g} m/s, "
+        f"is {glide_deg:.2f} deg (along {leg.name}, {altitude:g} m, between {leg.airspeed_min_m_s:g} and "
+        f"{leg.airspeed_max_m_s:g} m/s): the leg's steepest angle {leg.flight_path_angle_min_deg:g} deg is "
+        f"{'steeper: the aircraft could only dive' if requested > glide_deg * (1.0 + TOLERANCE) else 'within it'}")
+
+
 def check_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float, problem: str,
                        objective: str, propulsion=None, level_leg=None) -> list[Finding]:
     """The findings of the module docstring for ``problem`` and ``objective``.
@@ -240,7 +275,8 @@ class LegFindings(NamedTuple):
     least_energy_Wh : float
         A lower bound of the battery energy the leg uses: a climb's potential energy
         ``m g dh``, a level leg's least shaft energy ``P_shaft(V) D / V`` over its airspeed
-        bounds, 0 for a range leg (it flies on what the legs before it leave).
+        bounds, 0 for a range leg (it flies on what the legs before it leave) and a descent
+        (it may glide).
     energy_words : str
         What ``least_energy_Wh`` is, for the mission's energy finding.
     """
@@ -262,7 +298,9 @@ def check_leg_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float
       airspeed of its bounds with the most power to spare: a climb's ``level flight at
       <leg> arrival`` (at its target altitude and ``final_airspeed_m_s`` when it states one),
       ``level flight along <leg>`` for a range or level leg;
-    - ``climb`` for a climb leg, at the altitude it starts at, within its airspeed bounds.
+    - ``climb`` for a climb leg, at the altitude it starts at, within its airspeed bounds;
+    - a descent's ``level flight at <leg> arrival`` and ``steady descent`` (its steepest angle
+      against the steepest idle glide within its bounds, :func:`idle_glide_angle_rad`).
 
     Parameters
     ----------
@@ -294,6 +332,10 @@ def check_leg_requirements(config: UavConfig, polar: PolarConfig, mass_kg: float
         findings = [_stall(config, polar, weight, leg.start_altitude_m, leg.airspeed_max_m_s, name="stall",
                            against=f"{leg.name}'s upper airspeed bound")]
     best = _best_level_airspeed(chain, polar, weight, leg.end_altitude_m, *bounds)
+    if leg.kind == "descent":
+        findings += [_level_flight(chain, polar, weight, f"{leg.name} arrival", leg.end_altitude_m, best.airspeed_m_s),
+                     _descent(polar, weight, leg)]
+        return LegFindings(findings, 0.0, "none: it may glide")
     if leg.kind == "climb":
         arrival = best.airspeed_m_s if leg.final_airspeed_m_s is None else leg.final_airspeed_m_s
         findings += [_level_flight(chain, polar, weight, f"{leg.name} arrival", leg.end_altitude_m, arrival),

@@ -43,7 +43,7 @@ The TOML form (the shipped descriptions in ``uav_pyomo/studies/`` are commented 
     kind = "climb"                   # TP or DTP; objective "max_range" when the last leg is
     target_altitude_m = 100.0        # "range", else "min_energy", or a table without mission:
     [[legs]]                         # {kind = "final", leg = "leg1_climb", quantity = "airspeed"}
-    kind = "range"                   # kinds: "climb", "range", "level" (uav_pyomo.scenarios.legs)
+    kind = "range"                   # kinds: "climb", "range", "level", "descent" (scenarios.legs)
 
     [overrides]                      # configuration keys (`uav-pyomo config` lists them)
     wing.span_m = 3.0
@@ -232,7 +232,7 @@ class Study:
     components : Components
     level_leg : LevelLeg or None
         The leg of ``min_energy_level`` (None: its defaults); only with that objective.
-    legs : tuple of ClimbLeg, RangeLeg, LevelLeg, or None
+    legs : tuple of ClimbLeg, RangeLeg, LevelLeg, DescentLeg, or None
         A mission of several legs (:class:`~uav_pyomo.scenarios.mission.MissionScenario`), TP or
         DTP, whose objective is ``max_range`` when the last leg is a range leg, else
         ``min_energy`` (:func:`~uav_pyomo.scenarios.mission.mission_objective`), unless
