@@ -324,6 +324,23 @@ def test_a_level_leg_of_fixed_duration_flies_it_level_and_steady(solve_and_certi
 
 
 @pytest.mark.slow
+def test_a_single_level_leg_of_fixed_duration_flies_slower_than_a_leg_of_fixed_distance(min_energy_climb_then_km,
+                                                                                     solve_and_certify):
+    """``min_energy_level`` over 60 s (TP, 4 elements, the mission's 10-30 m/s envelope):
+    certified, lasting its 60 s. The least energy over a time is flown at the least power, over
+    a distance at the least power per metre: slower than the kilometre of the climb-then-level
+    mission cruises at (for a parabolic polar at constant propulsive efficiency 3^(-1/4) = 0.76
+    of it; measured 11.6 against 14.7 m/s)."""
+    config = load_config(overrides={"mission.problem": "TP", "mission.objective": "min_energy_level"})
+    scenario = prepare(config, "TP", "min_energy_level", ScenarioOptions(
+        nfe=4, airframe=AirframeOptions(wing_mesh=MESH), level_leg=LevelLeg(duration_s=60.0)))
+    solve_and_certify(scenario)
+    assert scenario.phase.block.duration.fixed and scenario.phase.duration_value() == 60.0
+    for_distance = np.median(min_energy_climb_then_km.phases["leg2_level"].values("airspeed"))
+    assert np.median(scenario.phase.values("airspeed")) < for_distance
+
+
+@pytest.mark.slow
 def test_the_minimum_time_mission_is_no_longer_than_the_minimum_energy_one(min_energy_climb_then_km,
                                                                            solve_and_certify):
     """The same climb then 1 km level, minimising the weighted sum with time 1 and energy 0:

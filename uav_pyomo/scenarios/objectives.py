@@ -110,10 +110,11 @@ class ObjectiveSpec:
                                               and self.leg >= 0)):
                 raise ConfigError("objective.leg", self.leg, "a leg's phase name (leg1_climb) or its index >= 0")
             return
-        for name in ("quantity", "leg"):
-            if getattr(self, name) is not None:
-                raise ConfigError(f"objective.{name}", getattr(self, name), "only with kind 'final' (a weighted "
-                                  "sum of a mission is over all its legs)")
+        if self.quantity is not None:
+            raise ConfigError("objective.quantity", self.quantity, "only with kind 'final'")
+        if self.leg is not None:
+            raise ConfigError("objective.leg", self.leg,
+                              "only with kind 'final' (a weighted sum of a mission is over all its legs)")
         if self.sense != "minimize":
             raise ConfigError("objective.sense", self.sense, "a weighted sum of energy and time is "
                               "minimised: allowed: minimize")
@@ -151,8 +152,8 @@ class ObjectiveSpec:
         phases : dict of str to Phase
             The mission's phases in flight order, the first starting at zero energy used.
         leg_phase : str
-            The phase of the leg a final quantity is taken at (the mission's
-            :meth:`~uav_pyomo.scenarios.mission.MissionScenario.objective_leg`).
+            The phase of the leg a final quantity is taken at
+            (:func:`~uav_pyomo.scenarios.mission.objective_leg`).
         """
         mission_time = sum(phase.block.duration for phase in phases.values())
         last = list(phases.values())[-1]
