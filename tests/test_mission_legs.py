@@ -276,10 +276,11 @@ def min_energy_climb_then_km(solve_and_certify):
 @pytest.mark.slow
 def test_a_climb_then_level_mission_climbs_as_the_single_leg_minimum_energy_climb(min_energy_climb_then_km):
     """Climb to 100 m, then 1 km level between 13 and 20 m/s, minimum energy of the whole
-    mission (8 climb elements, 4 level ones). The level leg holds its 13 m/s lower bound from the
-    top of the climb (speeding up would buy kinetic energy that a 1 km leg ending in steady
-    flight cannot repay), so the mission's climb is the single-leg TP minimum-energy climb, which
-    arrives at the launch's 13 m/s: the same optimum, to the solver's tolerance."""
+    mission (8 climb elements, 4 level ones). The level leg starts and ends at its 13 m/s lower
+    bound (between, it accelerates to its least energy per metre, 14.7 m/s, and bleeds that
+    kinetic energy back into distance before the end), so the mission's climb is the single-leg
+    TP minimum-energy climb, which arrives at the launch's 13 m/s: the same optimum, to the
+    solver's tolerance."""
     mission = min_energy_climb_then_km
     climb, level = mission.phases.values()
     assert pyo.value(level.final("distance") - level.initial("distance")) == pytest.approx(1000.0, rel=1e-9)
