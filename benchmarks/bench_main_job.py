@@ -43,7 +43,7 @@ RUN_MODULES = ("uav_pyomo.cli", "uav_pyomo.scenarios.run", "uav_pyomo.scenarios.
 #: print in the order run, the NLP's parts (:data:`NLP_PARTS`) under the ``nlp`` stage.
 SEGMENTS = (
     ("build", "uav_pyomo.scenarios.problems", "Scenario.__init__"),
-    ("stage {stage}", "uav_pyomo.scenarios.initialization", "_stage"),
+    ("stage {stage}", "uav_pyomo.scenarios.initialization", "run_stage"),
     ("  every NLP built (conversion, derivatives)", "uav_pyomo.solver.nlp",
      "CasadiNLP.__post_init__"),
     ("    row templates", "uav_pyomo.solver.row_templates", "RowTemplates.__init__"),

@@ -269,7 +269,7 @@ def _trim_path(phase, craft) -> None:
 StageLog = Callable[[str, float], None]
 
 
-def _stage(name: str, timings: dict, function, log: StageLog | None = None):
+def run_stage(name: str, timings: dict, function, log: StageLog | None = None):
     start = time.perf_counter()
     try:
         result = function()
@@ -310,14 +310,14 @@ def raise_unmet_requirements(stage: str, findings) -> None:
         raise InitializationError(stage, "; ".join(unmet))
 
 
-#: Airspeeds sampled within a level leg's bounds for its guess (:func:`_level_leg_guess`).
+#: Airspeeds sampled within a level leg's bounds for its guess (:func:`level_leg_guess`).
 LEG_AIRSPEED_SAMPLES = 21
 #: Starts (alpha rad, throttle) of the level leg's trim, tried in turn until one gives a trim
 #: within the throttle's range (the electric chain's equations have roots beyond full throttle).
 LEG_TRIM_STARTS = ((0.05, 0.3), (0.05, 0.1), (0.1, 0.6), (0.0, 0.05))
 
 
-def _level_leg_guess(scenario, polar: PolarConfig) -> None:
+def level_leg_guess(scenario, polar: PolarConfig) -> None:
     """The level leg flown at one trimmed steady point of the polar aircraft: the airspeed of
     the leg's bounds with the least battery energy per distance ``P / V`` (DP: its held airspeed),
     alpha and throttle of steady level flight there, the duration ``D / V`` (or the leg's fixed
@@ -362,7 +362,7 @@ def _level_leg_guess(scenario, polar: PolarConfig) -> None:
 
 def _solve_polar_trajectory(scenario, polar):
     if scenario.leg is not None:
-        _level_leg_guess(scenario, polar)
+        level_leg_guess(scenario, polar)
         return None
     problem, phase = _polar_phase(scenario, polar)
     if scenario.problem == "DP":
@@ -371,7 +371,7 @@ def _solve_polar_trajectory(scenario, polar):
         return None
     guess = [(var, var.value) for var in problem.model.component_data_objects(pyo.Var)]
     report = problem.solve()
-    if not _usable_polar_solution(report):
+    if not usable_polar_solution(report):
         # IPOPT's adaptive barrier update has diverged from a start a step from the optimum (the
         # DTP range on a 3 x 9 wing, 30 elements: within 5e-2 of feasibility at iteration 9, then
         # dual infeasibility 1e21); the monotone update reaches it (133 iterations)
@@ -379,17 +379,17 @@ def _solve_polar_trajectory(scenario, polar):
             var.set_value(value, skip_validation=True)
         first = report.results.solver.termination_condition
         report = problem.solve(options={"mu_strategy": "monotone"})
-        if _usable_polar_solution(report):
+        if usable_polar_solution(report):
             scenario.initialization_notes.append(
                 f"polar trajectory: IPOPT's adaptive barrier update ended with {first}; solved with the "
                 "monotone update")
-    if not _usable_polar_solution(report):
+    if not usable_polar_solution(report):
         raise InitializationError("polar trajectory", report.message)
     transfer_solution(phase, scenario.phase)
     return report
 
 
-def _usable_polar_solution(report) -> bool:
+def usable_polar_solution(report) -> bool:
     """Optimal, or IPOPT's "solved to acceptable level" (TerminationCondition.feasible): a good
     enough guess (the report has loaded its final point)."""
     return report.optimal or report.results.solver.termination_condition == pyo.TerminationCondition.feasible
@@ -560,7 +560,7 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
     if start is not None:
         _copy_design(start.airframe, airframe)
         scenario.coarse_objective = start.objective_value()
-    _stage("design", timings, airframe.initialize_design, log)
+    run_stage("design", timings, airframe.initialize_design, log)
     if scenario.phase_name == "climb":
         altitude = 0.5 * (mission.initial_state.altitude_m + mission.climb.target_altitude_m)
         speed = mission.initial_state.airspeed_m_per_s
@@ -569,17 +569,17 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
         altitude, speed = leg.altitude_m, 0.5 * (leg.airspeed_min_m_s + leg.airspeed_max_m_s)
     else:
         altitude, speed = mission.cruise.altitude_m, mission.baseline_trajectory.cruise_airspeed_m_per_s
-    polar = _stage("polar", timings, lambda: fit_polar(airframe, altitude, speed), log)
+    polar = run_stage("polar", timings, lambda: fit_polar(airframe, altitude, speed), log)
     scenario.polar = polar
-    _stage("requirements", timings, lambda: _check_requirements(scenario, polar), log)
+    run_stage("requirements", timings, lambda: _check_requirements(scenario, polar), log)
     if start is None:
-        _stage("polar trajectory", timings, lambda: _solve_polar_trajectory(scenario, polar), log)
+        run_stage("polar trajectory", timings, lambda: _solve_polar_trajectory(scenario, polar), log)
     else:
-        _stage("coarse trajectory", timings,
+        run_stage("coarse trajectory", timings,
                lambda: transfer_solution(start.phase, scenario.phase), log)
     if adjust_guess is not None:
-        _stage("adjusted guess", timings, lambda: adjust_guess(scenario), log)
-    _stage("propulsion", timings, scenario.phase.initialize_aircraft, log)
+        run_stage("adjusted guess", timings, lambda: adjust_guess(scenario), log)
+    run_stage("propulsion", timings, scenario.phase.initialize_aircraft, log)
 
     def aerostructure():
         airframe.copy_flight_conditions()
@@ -587,12 +587,12 @@ def initialize_scenario(scenario, start=None, log: StageLog | None = None,
             airframe.set_sizing_airspeed(pyo.value(start.airframe.block.aero.vlm.airspeed[SIZING]))
         airframe.initialize_aerostructure()
 
-    _stage("aerostructure", timings, aerostructure, log)
+    run_stage("aerostructure", timings, aerostructure, log)
     nlp_log = None if log is None else (lambda step, seconds: log(f"nlp {step}", seconds))
-    scenario.nlp = _stage("nlp", timings, lambda: CasadiNLP(
+    scenario.nlp = run_stage("nlp", timings, lambda: CasadiNLP(
         scenario.model, min_template_size=SCENARIO_MIN_TEMPLATE_SIZE, log=nlp_log), log)
-    _stage("scaling", timings, lambda: _scale_trajectory(scenario), log)
-    _stage("trimmed flight", timings, lambda: _trimmed_flight_or_keep(scenario), log)
+    run_stage("scaling", timings, lambda: _scale_trajectory(scenario), log)
+    run_stage("trimmed flight", timings, lambda: _trimmed_flight_or_keep(scenario), log)
     timings["initialization"] = sum(timings.values())
     # the split of the nlp stage (the final solve reuses that NLP: it reports no conversion)
     timings["nlp_conversion"] = scenario.nlp.times.conversion

@@ -72,8 +72,9 @@ from uav_pyomo.results.plots import controls_figure, power_energy_figure, trajec
 from uav_pyomo.scenarios.airframe import Airframe, AirframeOptions
 from uav_pyomo.scenarios.flight_worthiness import (FlightWorthinessReport, flight_worthiness, node_table,
                                                    strip_table)
-from uav_pyomo.scenarios.initialization import (InitializationError, StageLog, _level_leg_guess, _stage,
-                                                _usable_polar_solution, fit_polar, raise_unmet_requirements)
+from uav_pyomo.scenarios.initialization import (SCENARIO_MIN_TEMPLATE_SIZE, InitializationError, StageLog,
+                                                level_leg_guess, run_stage,
+                                                usable_polar_solution, fit_polar, raise_unmet_requirements)
 from uav_pyomo.scenarios.legs import LEG_KINDS, ClimbLeg, LegPoint, MissionLeg, RangeLeg, resolve_legs
 from uav_pyomo.scenarios.objectives import ObjectiveSpec
 from uav_pyomo.scenarios.problems import (DEFAULT_NFE, IPOPT_OPTIONS, mission_energy_budget_J,
@@ -379,23 +380,23 @@ class MissionScenario:
 
         timings: dict[str, float] = {}
         airframe = self.airframe
-        _stage("design", timings, airframe.initialize_design, log)
+        run_stage("design", timings, airframe.initialize_design, log)
         state = self.config.mission.initial_state
         polars, found, speed = [], [], state.airspeed_m_per_s
         for i, leg in enumerate(self.legs):
             altitude, speed = 0.5 * (leg.start_altitude_m + leg.end_altitude_m), self._polar_airspeed(leg, speed)
-            polars.append(_stage(f"{leg.name} polar", timings,
+            polars.append(run_stage(f"{leg.name} polar", timings,
                                  lambda a=altitude, v=speed: fit_polar(airframe, a, v), log))
-            found.append(_stage(f"{leg.name} requirements", timings,
+            found.append(run_stage(f"{leg.name} requirements", timings,
                                 lambda leg=leg, first=i == 0: self._leg_requirements(leg, polars[-1], first), log))
             if leg.kind == "climb" and leg.final_airspeed_m_s is not None:
                 speed = leg.final_airspeed_m_s
         if not self.thrust_control:
-            _stage("mission requirements", timings, lambda: self._mission_requirements(found), log)
+            run_stage("mission requirements", timings, lambda: self._mission_requirements(found), log)
         start = LegStart(state.x_m, state.altitude_m, state.airspeed_m_per_s,
                          math.radians(state.flight_path_angle_deg), 0.0)
         for leg, polar in zip(self.legs, polars):
-            start = _stage(f"{leg.name} polar trajectory", timings,
+            start = run_stage(f"{leg.name} polar trajectory", timings,
                            lambda leg=leg, polar=polar, start=start: self._polar_leg(leg, polar, start), log)
 
         def propulsion():
@@ -410,11 +411,12 @@ class MissionScenario:
             for phase in self.phases.values():
                 phase.set_scaling(equations=True)
 
-        _stage("propulsion", timings, propulsion, log)
-        _stage("aerostructure", timings, aerostructure, log)
+        run_stage("propulsion", timings, propulsion, log)
+        run_stage("aerostructure", timings, aerostructure, log)
         nlp_log = None if log is None else (lambda step, seconds: log(f"nlp {step}", seconds))
-        self.nlp = _stage("nlp", timings, lambda: CasadiNLP(self.model, log=nlp_log), log)
-        _stage("scaling", timings, scaling, log)
+        self.nlp = run_stage("nlp", timings, lambda: CasadiNLP(
+            self.model, min_template_size=SCENARIO_MIN_TEMPLATE_SIZE, log=nlp_log), log)
+        run_stage("scaling", timings, scaling, log)
         timings["initialization"] = sum(timings.values())
         # the split of the nlp stage, as a single-leg scenario's (the solve reuses that NLP)
         timings["nlp_conversion"] = self.nlp.times.conversion
@@ -465,14 +467,14 @@ class MissionScenario:
         """The leg's guess with the polar aircraft from ``start``, set on its phase; returns
         where it ends. Climb: the polar minimum-energy climb to the leg's target (to the start
         airspeed unless the leg fixes one); range: the polar maximum-range cruise on the energy
-        left; level: its trimmed steady point (:func:`~uav_pyomo.scenarios.initialization._level_leg_guess`);
+        left; level: its trimmed steady point (:func:`~uav_pyomo.scenarios.initialization.level_leg_guess`);
         descent: one steady descent (:meth:`_glide_guess`)."""
         phase = self.phases[leg.name]
         stage = f"{leg.name} polar trajectory"
         if leg.kind == "level":
             point = LegPoint(leg.distance_m, leg.start_altitude_m, leg.airspeed_min_m_s, leg.airspeed_max_m_s,
                              leg.duration_s)
-            _level_leg_guess(LegView(self.config, self.airframe, phase, point), polar)
+            level_leg_guess(LegView(self.config, self.airframe, phase, point), polar)
         elif leg.kind == "descent":
             self._glide_guess(leg, polar, start)
         else:
@@ -502,12 +504,12 @@ class MissionScenario:
                 polar_phase = problem.trajectory.phases["cruise"]
             polar_phase.require_steady_final(STEADY_FINAL_STATES[leg.kind])
             report = problem.solve()
-            if not _usable_polar_solution(report):  # as the single-leg polar stage: the monotone update
+            if not usable_polar_solution(report):  # as the single-leg polar stage: the monotone update
                 first = report.results.solver.termination_condition
                 report = problem.solve(options={"mu_strategy": "monotone"})
                 self.initialization_notes.append(f"{stage}: IPOPT's adaptive barrier update ended with {first}; "
                                                  "retried with the monotone update")
-            if not _usable_polar_solution(report):
+            if not usable_polar_solution(report):
                 raise InitializationError(stage, report.message)
             transfer_solution(polar_phase, phase)
         # the single-leg guesses start at zero distance and energy: shifted to where this leg starts
